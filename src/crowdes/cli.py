@@ -1,0 +1,61 @@
+"""``crowdes`` command line.
+
+Each feature registers its sub-commands from its own module (listed in
+``_SUBCOMMAND_MODULES``) through a ``register(subparsers)`` function, so the CLI
+stays a thin layer on top of the library. Errors are one line on stderr with
+exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from crowdes._version import __version__
+from crowdes.errors import CrowdESError
+
+__all__ = ["main"]
+
+# module path -> each must define ``register(subparsers: argparse._SubParsersAction) -> None``
+_SUBCOMMAND_MODULES: tuple[str, ...] = (
+    "crowdes.metrics._cli",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit code 2
+        self.exit(2, f"crowdes: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``crowdes`` argument parser."""
+    parser = _Parser(prog="crowdes", description="Continuous crowd generation and crowd metrics.")
+    parser.add_argument("--version", action="version", version=f"crowdes {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for mod in _SUBCOMMAND_MODULES:
+        importlib.import_module(mod).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``crowdes`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        rc = args.func(args)
+    except CrowdESError as exc:
+        print(f"crowdes: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("crowdes: interrupted", file=sys.stderr)
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,502 @@
+"""``CrowdScenario``: columnar crowd tracks plus the agents' parameters.
+
+The table has one row per (agent, frame), sorted by agent then frame, with the
+columns of the benchmark's interchange CSV: ``scene, agent_id, agent_type,
+frame, x, y``. Coordinates are world metres (``coords="world"``) or pixel
+``(col, row)`` (``coords="pixel"``) as the ``coords`` attribute says.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+
+from crowdes._types import FloatArray, IntArray
+from crowdes.errors import DataFormatError, ScenarioError
+from crowdes.params import AgentParams, AgentType
+from crowdes.scene import Scene, apply_homography
+
+__all__ = ["REQUIRED_COLUMNS", "AgentTrack", "Coords", "CrowdScenario"]
+
+Coords = Literal["world", "pixel"]
+REQUIRED_COLUMNS = ("agent_id", "agent_type", "frame", "x", "y")
+
+
+@dataclass(frozen=True)
+class AgentTrack:
+    """One agent's track (a view into a :class:`CrowdScenario`).
+
+    Attributes:
+        agent_id: The agent's id.
+        agent_type: The agent's type (from its first row).
+        frames: (L,) int frame indices, increasing.
+        xy: (L, 2) float positions (the scenario's ``coords``).
+        params: The agent's :class:`AgentParams`, if known.
+    """
+
+    agent_id: int
+    agent_type: AgentType
+    frames: IntArray
+    xy: FloatArray
+    params: AgentParams | None = None
+
+
+def _readonly(a: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class CrowdScenario:
+    """Columnar crowd tracks (immutable).
+
+    Attributes:
+        agent_id: (R,) int64 agent ids.
+        agent_type: (R,) int64 :class:`AgentType` values.
+        frame: (R,) int64 frame indices (>= 0).
+        x: (R,) float64 x coordinate (metres or pixel column).
+        y: (R,) float64 y coordinate (metres or pixel row).
+        fps: Frames per second.
+        scene: Optional scene name.
+        coords: ``"world"`` (metres) or ``"pixel"`` (col, row).
+        params: Optional mapping agent_id -> :class:`AgentParams`.
+
+    Build one with :meth:`from_arrays`, :meth:`from_columns` or :meth:`from_csv`;
+    the plain constructor expects arrays that are already validated and sorted.
+
+    Example:
+        >>> s = CrowdScenario.from_arrays(agent_id=[1, 1, 0], frame=[1, 0, 0],
+        ...                               x=[1.0, 0.0, 5.0], y=[0.0, 0.0, 5.0], fps=5)
+        >>> s.n_agents, s.agent_id.tolist(), s.frame.tolist()
+        (2, [0, 1, 1], [0, 0, 1])
+    """
+
+    agent_id: IntArray
+    agent_type: IntArray
+    frame: IntArray
+    x: FloatArray
+    y: FloatArray
+    fps: float
+    scene: str | None = None
+    coords: Coords = "world"
+    params: Mapping[int, AgentParams] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        if self.coords not in ("world", "pixel"):
+            raise ScenarioError(f"coords must be 'world' or 'pixel', got {self.coords!r}")
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ScenarioError(f"fps must be a positive number of frames per second, got {self.fps!r}")
+        object.__setattr__(self, "fps", float(self.fps))
+        for name in ("agent_id", "agent_type", "frame", "x", "y"):
+            _readonly(getattr(self, name))
+        ids = self.agent_id
+        if ids.size:
+            cut = np.flatnonzero(ids[1:] != ids[:-1]) + 1
+            starts = np.concatenate([[0], cut]).astype(np.int64)
+        else:
+            starts = np.zeros(0, dtype=np.int64)
+        ends = np.concatenate([starts[1:], [ids.size]]).astype(np.int64)
+        object.__setattr__(self, "_starts", _readonly(starts))
+        object.__setattr__(self, "_ends", _readonly(ends))
+
+    # ---------------------------------------------------------- constructors
+    @classmethod
+    def from_arrays(
+        cls,
+        agent_id: Any,
+        frame: Any,
+        x: Any,
+        y: Any,
+        *,
+        agent_type: Any = None,
+        fps: float,
+        scene: str | None = None,
+        coords: Coords = "world",
+        params: Mapping[int, AgentParams] | None = None,
+        source: str | None = None,
+    ) -> CrowdScenario:
+        """Validate, sort by (agent, frame) and wrap column arrays.
+
+        Args:
+            agent_id: (R,) integer agent ids.
+            frame: (R,) integer frame indices >= 0.
+            x: (R,) x coordinates (metres or pixels).
+            y: (R,) y coordinates.
+            agent_type: (R,) agent types, or a scalar; default pedestrian.
+            fps: Frame rate, frames per second.
+            scene: Optional scene name.
+            coords: ``"world"`` or ``"pixel"``.
+            params: Optional mapping agent_id -> :class:`AgentParams`.
+            source: Where the data came from, for error messages.
+
+        Raises:
+            ScenarioError / DataFormatError: naming the row and value that is wrong.
+        """
+        cols = {"agent_id": agent_id, "frame": frame, "x": x, "y": y}
+        arrays: dict[str, np.ndarray[Any, Any]] = {}
+        n = None
+        for name, values in cols.items():
+            arr = np.asarray(values)
+            if arr.ndim != 1:
+                arr = arr.reshape(-1) if arr.ndim == 0 else arr
+                if arr.ndim != 1:
+                    raise ScenarioError(f"column {name!r} must be 1-D, got shape {arr.shape}")
+            if n is None:
+                n = arr.shape[0]
+            elif arr.shape[0] != n:
+                raise ScenarioError(
+                    f"column {name!r} has {arr.shape[0]} rows, expected {n} (like 'agent_id')"
+                )
+            arrays[name] = arr
+        assert n is not None
+        if agent_type is None:
+            types = np.zeros(n, dtype=np.int64)
+        else:
+            types_arr = np.asarray(agent_type)
+            types = np.broadcast_to(types_arr, (n,)) if types_arr.ndim == 0 else types_arr
+            if types.shape != (n,):
+                raise ScenarioError(f"column 'agent_type' has {types.shape[0]} rows, expected {n}")
+        arrays["agent_type"] = np.asarray(types)
+        line_of = (lambda i: i + 2) if source is not None else (lambda i: None)
+        row_word = "line" if source is not None else "row"
+
+        def bad(name: str, i: int, why: str) -> DataFormatError:
+            v = arrays[name][i]
+            if source is None:
+                return DataFormatError(f"row {i}: {why}", column=name, value=v)
+            return DataFormatError(why, path=source, line=line_of(i), column=name, value=v)
+
+        out: dict[str, np.ndarray[Any, Any]] = {}
+        for name in ("x", "y"):
+            try:
+                col = arrays[name].astype(np.float64)
+            except (TypeError, ValueError):
+                i = _first_nonnumeric(arrays[name])
+                raise bad(name, i, "not a number") from None
+            badf = np.flatnonzero(~np.isfinite(col))
+            if badf.size:
+                raise bad(name, int(badf[0]), "NaN or infinite coordinate")
+            out[name] = col
+        for name, what in (("agent_id", "agent id"), ("frame", "frame index"), ("agent_type", "agent type")):
+            try:
+                col = arrays[name].astype(np.float64)
+            except (TypeError, ValueError):
+                i = _first_nonnumeric(arrays[name])
+                raise bad(name, i, f"{what} is not a number") from None
+            badf = np.flatnonzero(~np.isfinite(col))
+            if badf.size:
+                raise bad(name, int(badf[0]), f"{what} is NaN or infinite")
+            nonint = np.flatnonzero(col != np.round(col))
+            if nonint.size:
+                raise bad(name, int(nonint[0]), f"{what} must be an integer")
+            out[name] = col.astype(np.int64)
+        neg = np.flatnonzero(out["frame"] < 0)
+        if neg.size:
+            raise bad("frame", int(neg[0]), "frame index must be >= 0")
+        valid_types = np.isin(out["agent_type"], [t.value for t in AgentType])
+        if not valid_types.all():
+            i = int(np.flatnonzero(~valid_types)[0])
+            raise bad("agent_type", i, "agent type must be 0 (pedestrian), 1 (rider) or 2 (vehicle)")
+        order = np.lexsort((out["frame"], out["agent_id"]))
+        aid = out["agent_id"][order]
+        fr = out["frame"][order]
+        dup = np.flatnonzero((aid[1:] == aid[:-1]) & (fr[1:] == fr[:-1]))
+        if dup.size:
+            j = int(dup[0])
+            i0, i1 = sorted((int(order[j]), int(order[j + 1])))
+            raise ScenarioError(
+                f"{source + ': ' if source else ''}duplicate (agent_id, frame) = "
+                f"({aid[j]}, {fr[j]}) at {row_word}s {line_of(i0) if source else i0} and "
+                f"{line_of(i1) if source else i1}"
+            )
+        p = dict(params or {})
+        unknown = set(p) - set(np.unique(aid).tolist())
+        if unknown:
+            raise ScenarioError(f"params given for agent ids with no track rows: {sorted(unknown)[:10]}")
+        return cls(
+            agent_id=aid,
+            agent_type=out["agent_type"][order],
+            frame=fr,
+            x=out["x"][order],
+            y=out["y"][order],
+            fps=fps,
+            scene=scene,
+            coords=coords,
+            params=p,
+        )
+
+    @classmethod
+    def from_columns(
+        cls,
+        columns: Mapping[str, Any],
+        *,
+        fps: float,
+        coords: Coords = "world",
+        params: Mapping[int, AgentParams] | None = None,
+        source: str | None = None,
+    ) -> CrowdScenario:
+        """Build from any mapping of columns (a dict of arrays, a pandas DataFrame...).
+
+        Needs ``agent_id, frame, x, y``; ``agent_type`` (default pedestrian) and
+        ``scene`` are optional; other columns are ignored.
+        """
+        keys = list(columns.keys())
+        for name in ("agent_id", "frame", "x", "y"):
+            if name not in keys:
+                where = f"{source}: " if source else ""
+                raise DataFormatError(
+                    f"{where}missing required column {name!r} (have: {', '.join(map(str, keys))})",
+                    column=name,
+                )
+        scene = None
+        if "scene" in keys:
+            sc = np.asarray(columns["scene"])
+            uniq = np.unique(sc.astype(str)) if sc.size else np.zeros(0, dtype=str)
+            if uniq.size == 1:
+                scene = str(uniq[0])
+            elif uniq.size > 1:
+                raise ScenarioError(
+                    f"{source + ': ' if source else ''}one scenario must hold one scene; "
+                    f"column 'scene' has {uniq.size} values ({', '.join(uniq[:5].tolist())}...)"
+                )
+        return cls.from_arrays(
+            columns["agent_id"],
+            columns["frame"],
+            columns["x"],
+            columns["y"],
+            agent_type=columns["agent_type"] if "agent_type" in keys else None,
+            fps=fps,
+            scene=scene,
+            coords=coords,
+            params=params,
+            source=source,
+        )
+
+    @classmethod
+    def from_csv(cls, path: str | Path, *, fps: float, coords: Coords = "world") -> CrowdScenario:
+        """Read the benchmark CSV (``scene, agent_id, agent_type, frame, x, y``).
+
+        ``scene`` and ``agent_type`` are optional, extra columns are ignored,
+        ``.csv.gz`` is read transparently. Errors name the file, line, column
+        and value.
+
+        Args:
+            path: CSV file.
+            fps: Frame rate of the tracks, frames per second.
+            coords: Whether ``x, y`` are world metres or pixel ``(col, row)``.
+        """
+        p = Path(path)
+        try:
+            raw = p.read_bytes()
+        except OSError as exc:
+            raise DataFormatError(f"cannot read file: {exc.strerror}", path=p) from None
+        if p.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
+            try:
+                raw = gzip.decompress(raw)
+            except (OSError, EOFError) as exc:
+                raise DataFormatError(f"not a valid gzip file: {exc}", path=p) from None
+        try:
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            raise DataFormatError(f"not UTF-8 text (byte {exc.start})", path=p) from None
+        rows = list(csv.reader(io.StringIO(text)))
+        while rows and not any(c.strip() for c in rows[-1]):
+            rows.pop()
+        if not rows:
+            raise DataFormatError("empty file (no header, no rows)", path=p)
+        header = [h.strip() for h in rows[0]]
+        body = rows[1:]
+        if not body:
+            raise DataFormatError("file has a header but no data rows", path=p, line=1)
+        width = len(header)
+        for i, r in enumerate(body):
+            if len(r) != width:
+                raise DataFormatError(
+                    f"expected {width} fields like the header, found {len(r)}", path=p, line=i + 2
+                )
+        for name in ("agent_id", "frame", "x", "y"):
+            if name not in header:
+                raise DataFormatError(
+                    f"missing required column (header: {','.join(header)})", path=p, line=1, column=name
+                )
+        wanted = ("scene", *REQUIRED_COLUMNS)
+        cols = {h: np.array([r[j].strip() for r in body]) for j, h in enumerate(header) if h in wanted}
+        return cls.from_columns(cols, fps=fps, coords=coords, source=str(p))
+
+    def to_csv(self, path: str | Path, *, scene: str | None = None) -> None:
+        """Write the benchmark CSV (gzip-compressed if the name ends in ``.gz``).
+
+        Floats are written with ``repr`` precision, so a round trip is exact.
+        """
+        name = scene if scene is not None else (self.scene or "")
+        buf = io.StringIO()
+        buf.write("scene,agent_id,agent_type,frame,x,y\n")
+        for a, t, f, x, y in zip(
+            self.agent_id.tolist(), self.agent_type.tolist(), self.frame.tolist(),
+            self.x.tolist(), self.y.tolist(), strict=True,
+        ):
+            buf.write(f"{name},{a},{t},{f},{x!r},{y!r}\n")
+        data = buf.getvalue().encode("utf-8")
+        p = Path(path)
+        if p.suffix == ".gz":
+            data = gzip.compress(data, mtime=0)
+        p.write_bytes(data)
+
+    # ------------------------------------------------------------- queries
+    @property
+    def n_rows(self) -> int:
+        """Number of (agent, frame) rows."""
+        return int(self.agent_id.size)
+
+    @property
+    def n_agents(self) -> int:
+        """Number of distinct agents."""
+        starts: IntArray = object.__getattribute__(self, "_starts")
+        return int(starts.size)
+
+    @property
+    def agent_bounds(self) -> tuple[IntArray, IntArray]:
+        """(starts, ends): row ranges ``[starts[i], ends[i])`` of each agent."""
+        return object.__getattribute__(self, "_starts"), object.__getattribute__(self, "_ends")
+
+    @property
+    def agent_ids(self) -> IntArray:
+        """(N,) the distinct agent ids, ascending."""
+        starts, _ = self.agent_bounds
+        return self.agent_id[starts]
+
+    @property
+    def n_frames(self) -> int:
+        """Frames from frame 0 to the last frame with data (``max(frame) + 1``)."""
+        return int(self.frame.max()) + 1 if self.frame.size else 0
+
+    @property
+    def duration(self) -> float:
+        """Seconds covered from frame 0: ``n_frames / fps``."""
+        return self.n_frames / self.fps
+
+    @property
+    def xy(self) -> FloatArray:
+        """(R, 2) positions."""
+        return np.stack([self.x, self.y], axis=1)
+
+    def agents(self) -> Iterator[AgentTrack]:
+        """Iterate over agents in id order."""
+        starts, ends = self.agent_bounds
+        for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+            aid = int(self.agent_id[s])
+            yield AgentTrack(
+                agent_id=aid,
+                agent_type=AgentType(int(self.agent_type[s])),
+                frames=self.frame[s:e],
+                xy=np.stack([self.x[s:e], self.y[s:e]], axis=1),
+                params=self.params.get(aid),
+            )
+
+    def __len__(self) -> int:
+        return self.n_rows
+
+    def __repr__(self) -> str:
+        return (
+            f"CrowdScenario(scene={self.scene!r}, agents={self.n_agents}, rows={self.n_rows}, "
+            f"frames={self.n_frames}, fps={self.fps:g}, coords={self.coords!r})"
+        )
+
+    # ------------------------------------------------------- transformations
+    def _replace(self, **kw: Any) -> CrowdScenario:
+        base = {
+            "agent_id": self.agent_id, "agent_type": self.agent_type, "frame": self.frame,
+            "x": self.x, "y": self.y, "fps": self.fps, "scene": self.scene,
+            "coords": self.coords, "params": self.params,
+        }
+        base.update(kw)
+        return CrowdScenario(**base)
+
+    def with_params(self, params: Mapping[int, AgentParams]) -> CrowdScenario:
+        """A copy with the given per-agent parameters."""
+        unknown = set(params) - set(self.agent_ids.tolist())
+        if unknown:
+            raise ScenarioError(f"params given for agent ids with no track rows: {sorted(unknown)[:10]}")
+        return self._replace(params=dict(params))
+
+    def to_world(self, scene: Scene) -> CrowdScenario:
+        """Pixel ``(col, row)`` -> world metres with ``scene.homography`` (no-op if already world)."""
+        if self.coords == "world":
+            return self
+        xy = apply_homography(scene.homography, self.xy)
+        return self._replace(x=xy[:, 0].copy(), y=xy[:, 1].copy(), coords="world")
+
+    def to_pixels(self, scene: Scene) -> CrowdScenario:
+        """World metres -> pixel ``(col, row)`` (no-op if already pixel)."""
+        if self.coords == "pixel":
+            return self
+        xy = apply_homography(scene.inverse_homography, self.xy)
+        return self._replace(x=xy[:, 0].copy(), y=xy[:, 1].copy(), coords="pixel")
+
+    def slice_frames(self, start: int, stop: int) -> CrowdScenario:
+        """Rows with ``start <= frame < stop`` (frame numbers are kept as they are)."""
+        keep = (self.frame >= start) & (self.frame < stop)
+        left = set(np.unique(self.agent_id[keep]).tolist())
+        return self._replace(
+            agent_id=self.agent_id[keep], agent_type=self.agent_type[keep], frame=self.frame[keep],
+            x=self.x[keep], y=self.y[keep],
+            params={k: v for k, v in self.params.items() if k in left},
+        )
+
+    def resample(self, fps: float) -> CrowdScenario:
+        """Linear resampling to another frame rate.
+
+        Each agent keeps its time span ``[first, last] / fps``; new frames are
+        the integers ``k`` with ``k / new_fps`` inside that span (an agent seen
+        for less than one new frame period keeps its nearest frame).
+
+        >>> s = CrowdScenario.from_arrays([0, 0], [0, 5], [0.0, 5.0], [0.0, 0.0], fps=25)
+        >>> r = s.resample(5)
+        >>> r.frame.tolist(), r.x.tolist()
+        ([0, 1], [0.0, 5.0])
+        """
+        if not (math.isfinite(fps) and fps > 0):
+            raise ScenarioError(f"fps must be positive, got {fps!r}")
+        if fps == self.fps:
+            return self
+        ratio = fps / self.fps
+        ids, types, frames, xs, ys = [], [], [], [], []
+        starts, ends = self.agent_bounds
+        for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+            f = self.frame[s:e].astype(np.float64) * ratio
+            lo, hi = math.ceil(f[0] - 1e-9), math.floor(f[-1] + 1e-9)
+            if hi < lo:
+                new = np.array([round(f[0])], dtype=np.int64)
+            else:
+                new = np.arange(lo, hi + 1, dtype=np.int64)
+            t = np.clip(new.astype(np.float64), f[0], f[-1])
+            xs.append(np.interp(t, f, self.x[s:e]))
+            ys.append(np.interp(t, f, self.y[s:e]))
+            frames.append(new)
+            ids.append(np.full(new.size, self.agent_id[s]))
+            types.append(np.full(new.size, self.agent_type[s]))
+        if not ids:
+            return self._replace(fps=fps)
+        return self._replace(
+            agent_id=np.concatenate(ids), agent_type=np.concatenate(types),
+            frame=np.concatenate(frames), x=np.concatenate(xs), y=np.concatenate(ys), fps=fps,
+        )
+
+
+def _first_nonnumeric(values: np.ndarray[Any, Any]) -> int:
+    for i, v in enumerate(values.tolist()):
+        try:
+            float(v)
+        except (TypeError, ValueError):
+            return i
+    return 0
