@@ -8,7 +8,7 @@ from crowdes._version import __version__
 from crowdes.errors import CrowdESError
 from crowdes.params import AgentParams, AgentType
 from crowdes.scenario import CrowdScenario
-from crowdes.scene import Scene
+from crowdes.scene import Scene, SemanticClass
 
 __all__ = [
     "AgentParams",
@@ -16,5 +16,6 @@ __all__ = [
     "CrowdESError",
     "CrowdScenario",
     "Scene",
+    "SemanticClass",
     "__version__",
 ]

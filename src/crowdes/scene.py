@@ -1,23 +1,75 @@
-"""``Scene``: the image frame a crowd lives in (size, pixel<->world mapping, fps).
+"""``Scene``: the image frame a crowd lives in (size, pixel<->world mapping, fps, maps).
 
 Pixel coordinates are ``(x=col, y=row)`` with the origin at the top-left
 corner; world coordinates are metres. ``homography`` maps homogeneous pixel
 ``(col, row, 1)`` to homogeneous world ``(x, y, 1)``.
+
+A scene may carry a semantic map (``(H, W)`` uint8 :class:`SemanticClass`
+ids) and a walkable mask (``(H, W)`` bool). Either one can be given; the
+other is derived (walkable = the pixel's class is in ``walkable_classes``;
+from a bare mask, walkable pixels become sidewalk and the rest building, and
+``semantics_known`` is False).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from crowdes._types import FloatArray
+from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError
 
-__all__ = ["Scene", "apply_homography"]
+__all__ = [
+    "DEFAULT_WALKABLE_CLASSES",
+    "SEMANTIC_PALETTE",
+    "Scene",
+    "SemanticClass",
+    "apply_homography",
+]
+
+
+class SemanticClass(IntEnum):
+    """The 7 semantic classes of a scene map (the integer is the map's pixel value).
+
+    >>> SemanticClass(5).name
+    'SIDEWALK'
+    """
+
+    BUILDING = 0
+    STRUCTURE = 1
+    BUSH = 2
+    GRASS = 3
+    TREE = 4
+    SIDEWALK = 5
+    ROAD = 6
+
+
+DEFAULT_WALKABLE_CLASSES: tuple[SemanticClass, ...] = (
+    SemanticClass.GRASS,
+    SemanticClass.TREE,
+    SemanticClass.SIDEWALK,
+    SemanticClass.ROAD,
+)
+"""Classes walkable by default (DESIGN.md): grass, tree, sidewalk, road."""
+
+SEMANTIC_PALETTE: dict[SemanticClass, tuple[int, int, int]] = {
+    SemanticClass.BUILDING: (255, 255, 0),
+    SemanticClass.STRUCTURE: (0, 0, 255),
+    SemanticClass.BUSH: (255, 0, 255),
+    SemanticClass.GRASS: (0, 255, 255),
+    SemanticClass.TREE: (0, 255, 0),
+    SemanticClass.SIDEWALK: (128, 128, 128),
+    SemanticClass.ROAD: (192, 192, 192),
+}
+"""RGB colour of each class in a colour-coded semantic PNG (:meth:`Scene.from_image`)."""
+
+_N_CLASSES = len(SemanticClass)
 
 
 def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
@@ -55,6 +107,19 @@ class Scene:
         fps: Frame rate of tracks recorded in this scene, frames per second.
         length: Optional number of frames of the recording.
         name: Optional scene name.
+        semantic: Optional (height, width) uint8 map of :class:`SemanticClass` ids.
+        walkable: Optional (height, width) bool walkable mask; derived from
+            ``semantic`` and ``walkable_classes`` when not given.
+        semantics_known: Whether ``semantic`` holds real classes (False when it
+            was derived from a binary walkable mask). ``None`` = infer.
+        walkable_classes: Classes counted as walkable when deriving ``walkable``.
+
+    Example:
+        >>> sem = np.full((4, 6), SemanticClass.BUILDING, dtype=np.uint8)
+        >>> sem[1:3, :] = SemanticClass.SIDEWALK
+        >>> s = Scene.from_semantic(sem, meters_per_pixel=0.5)
+        >>> s.walkable.sum(), s.semantics_known, s.walkable_fraction
+        (np.int64(12), True, 0.5)
     """
 
     height: int
@@ -63,6 +128,10 @@ class Scene:
     fps: float = 5.0
     length: int | None = None
     name: str | None = None
+    semantic: np.ndarray[Any, np.dtype[np.uint8]] | None = None
+    walkable: BoolArray | None = None
+    semantics_known: bool | None = None
+    walkable_classes: tuple[SemanticClass, ...] = DEFAULT_WALKABLE_CLASSES
 
     def __post_init__(self) -> None:
         for attr in ("height", "width"):
@@ -83,6 +152,69 @@ class Scene:
         inv = np.linalg.inv(h)
         inv.setflags(write=False)
         object.__setattr__(self, "_inverse", inv)
+        self._init_maps()
+
+    def _init_maps(self) -> None:
+        try:
+            classes = tuple(SemanticClass(int(c)) for c in self.walkable_classes)
+        except (TypeError, ValueError):
+            raise SceneError(
+                f"Scene.walkable_classes must be SemanticClass values 0..{_N_CLASSES - 1}, "
+                f"got {self.walkable_classes!r}"
+            ) from None
+        object.__setattr__(self, "walkable_classes", classes)
+        shape = (self.height, self.width)
+        sem = self.semantic
+        walk = self.walkable
+        if sem is not None:
+            sem_arr = np.asarray(sem)
+            if sem_arr.shape != shape:
+                raise SceneError(
+                    f"Scene.semantic must have shape (height, width) = {shape}, got {sem_arr.shape}"
+                )
+            if sem_arr.dtype == np.bool_ or not (
+                np.issubdtype(sem_arr.dtype, np.integer) or np.issubdtype(sem_arr.dtype, np.floating)
+            ):
+                raise SceneError(f"Scene.semantic must hold integer class ids, got dtype {sem_arr.dtype}")
+            bad = ~np.isin(sem_arr, np.arange(_N_CLASSES))
+            if bad.any():
+                r, c = (int(v) for v in np.argwhere(bad)[0])
+                raise SceneError(
+                    f"Scene.semantic: pixel (row={r}, col={c}) has class {sem_arr[r, c]!r}, "
+                    f"expected an integer 0..{_N_CLASSES - 1} (SemanticClass)"
+                )
+            sem_arr = np.ascontiguousarray(sem_arr, dtype=np.uint8)
+        if walk is not None:
+            walk_arr = np.asarray(walk)
+            if walk_arr.shape != shape:
+                raise SceneError(
+                    f"Scene.walkable must have shape (height, width) = {shape}, got {walk_arr.shape}"
+                )
+            if walk_arr.dtype != np.bool_:
+                vals = np.unique(walk_arr)
+                if not np.isin(vals, (0, 1)).all():
+                    raise SceneError(
+                        f"Scene.walkable must be boolean (or 0/1), found values {vals[:6].tolist()}"
+                    )
+            walk_arr = np.ascontiguousarray(walk_arr, dtype=np.bool_)
+        known = self.semantics_known
+        if sem is not None and walk is None:
+            walk_arr = np.isin(sem_arr, np.asarray([int(c) for c in classes], dtype=np.uint8))
+            known = True if known is None else bool(known)
+        elif sem is None and walk is not None:
+            sem_arr = np.where(walk_arr, np.uint8(SemanticClass.SIDEWALK), np.uint8(SemanticClass.BUILDING))
+            sem_arr = sem_arr.astype(np.uint8)
+            known = False
+        elif sem is not None and walk is not None:
+            known = True if known is None else bool(known)
+        else:
+            known = False
+        if sem is not None or walk is not None:
+            sem_arr.setflags(write=False)
+            walk_arr.setflags(write=False)
+            object.__setattr__(self, "semantic", sem_arr)
+            object.__setattr__(self, "walkable", walk_arr)
+        object.__setattr__(self, "semantics_known", known)
 
     @property
     def inverse_homography(self) -> FloatArray:
@@ -99,6 +231,185 @@ class Scene:
             raise SceneError(f"meters_per_pixel must be positive, got {meters_per_pixel!r}")
         h = np.diag([meters_per_pixel, meters_per_pixel, 1.0])
         return cls(height=height, width=width, homography=h, **kwargs)
+
+    @classmethod
+    def from_semantic(
+        cls,
+        semantic: Any,
+        *,
+        homography: Any = None,
+        meters_per_pixel: float | None = None,
+        fps: float = 5.0,
+        walkable_classes: Iterable[SemanticClass | int] = DEFAULT_WALKABLE_CLASSES,
+        walkable: Any = None,
+        length: int | None = None,
+        name: str | None = None,
+    ) -> Scene:
+        """A scene from a (H, W) map of :class:`SemanticClass` ids.
+
+        Args:
+            semantic: (H, W) integer class ids 0..6.
+            homography: (3, 3) pixel ``(col, row, 1)`` -> world metres. Give this
+                or ``meters_per_pixel``; with neither, world = pixels.
+            meters_per_pixel: Nadir scale (world = pixel x scale, y down).
+            fps: Frame rate of tracks in this scene.
+            walkable_classes: Classes that count as walkable.
+            walkable: Optional explicit (H, W) walkable mask overriding the classes.
+            length: Optional number of frames.
+            name: Optional scene name.
+
+        Raises:
+            SceneError: bad shape, unknown class id, bad homography/scale.
+        """
+        sem = np.asarray(semantic)
+        if sem.ndim != 2:
+            raise SceneError(f"semantic map must be 2-D (H, W), got shape {sem.shape}")
+        h = _homography_from(homography, meters_per_pixel)
+        return cls(
+            height=sem.shape[0], width=sem.shape[1], homography=h, fps=fps, length=length,
+            name=name, semantic=sem, walkable=walkable, semantics_known=True,
+            walkable_classes=tuple(SemanticClass(int(c)) for c in walkable_classes),
+        )
+
+    @classmethod
+    def from_walkable(
+        cls,
+        mask: Any,
+        *,
+        homography: Any = None,
+        meters_per_pixel: float | None = None,
+        fps: float = 5.0,
+        length: int | None = None,
+        name: str | None = None,
+    ) -> Scene:
+        """A scene from a binary (H, W) walkable mask (True / 1 = walkable).
+
+        The semantic map is derived (walkable -> sidewalk, the rest -> building)
+        and ``semantics_known`` is False.
+
+        >>> s = Scene.from_walkable(np.eye(3, dtype=bool), meters_per_pixel=0.1)
+        >>> s.semantic.tolist()[0], s.semantics_known
+        ([5, 0, 0], False)
+        """
+        m = np.asarray(mask)
+        if m.ndim != 2:
+            raise SceneError(f"walkable mask must be 2-D (H, W), got shape {m.shape}")
+        h = _homography_from(homography, meters_per_pixel)
+        return cls(
+            height=m.shape[0], width=m.shape[1], homography=h, fps=fps, length=length,
+            name=name, walkable=m,
+        )
+
+    @classmethod
+    def from_image(
+        cls,
+        path: str | Path,
+        *,
+        homography: Any = None,
+        meters_per_pixel: float | None = None,
+        fps: float = 5.0,
+        walkable_classes: Iterable[SemanticClass | int] = DEFAULT_WALKABLE_CLASSES,
+        length: int | None = None,
+        name: str | None = None,
+    ) -> Scene:
+        """A scene from a colour-coded semantic image (PNG; see :data:`SEMANTIC_PALETTE`).
+
+        An alpha channel is ignored. Any colour not in the palette is an error
+        naming the first such pixel and its colour (so lossy formats such as
+        JPEG are rejected rather than guessed).
+
+        Raises:
+            DataFormatError: unreadable file or a colour outside the palette.
+        """
+        p = Path(path)
+        rgb = _read_rgb(p)
+        codes = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
+        keys = np.array([(r << 16) | (g << 8) | b for r, g, b in SEMANTIC_PALETTE.values()], dtype=np.int32)
+        vals = np.array([int(c) for c in SEMANTIC_PALETTE], dtype=np.uint8)
+        order = np.argsort(keys)
+        keys, vals = keys[order], vals[order]
+        idx = np.clip(np.searchsorted(keys, codes), 0, keys.size - 1)
+        ok = keys[idx] == codes
+        if not ok.all():
+            r, c = (int(v) for v in np.argwhere(~ok)[0])
+            colour = tuple(int(v) for v in rgb[r, c])
+            n_bad = int((~ok).sum())
+            raise DataFormatError(
+                f"pixel (row={r}, col={c}) has colour {colour}, which is not a semantic class "
+                f"colour ({n_bad} such pixels); palette: "
+                + ", ".join(f"{k.name.lower()} {v}" for k, v in SEMANTIC_PALETTE.items()),
+                path=p, value=colour,
+            )
+        return cls.from_semantic(
+            vals[idx], homography=homography, meters_per_pixel=meters_per_pixel, fps=fps,
+            walkable_classes=walkable_classes, length=length, name=name or p.stem,
+        )
+
+    # --------------------------------------------------------------- maps
+    @property
+    def has_maps(self) -> bool:
+        """Whether the scene carries a semantic map and a walkable mask."""
+        return self.walkable is not None
+
+    @property
+    def walkable_fraction(self) -> float | None:
+        """Share of walkable pixels (``None`` without maps)."""
+        return None if self.walkable is None else float(self.walkable.mean())
+
+    def semantic_rgb(self) -> np.ndarray[Any, np.dtype[np.uint8]]:
+        """(H, W, 3) uint8 colour-coded semantic map (inverse of :meth:`from_image`)."""
+        if self.semantic is None:
+            raise SceneError("this scene has no semantic map")
+        lut = np.zeros((256, 3), dtype=np.uint8)
+        for k, v in SEMANTIC_PALETTE.items():
+            lut[int(k)] = v
+        out: np.ndarray[Any, np.dtype[np.uint8]] = lut[self.semantic]
+        return out
+
+    def save_semantic_image(self, path: str | Path) -> None:
+        """Write the colour-coded semantic map as a PNG readable by :meth:`from_image`."""
+        from PIL import Image
+
+        Image.fromarray(self.semantic_rgb(), mode="RGB").save(Path(path), format="PNG")
+
+    def is_walkable(self, points: FloatArray, *, coords: str = "world") -> BoolArray:
+        """(N,) whether each point falls on a walkable pixel (False off the frame).
+
+        Args:
+            points: (N, 2) world metres (``coords="world"``) or pixel ``(col, row)``.
+            coords: ``"world"`` or ``"pixel"``.
+        """
+        if self.walkable is None:
+            raise SceneError("this scene has no walkable mask")
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        px = self.world_to_pixels(pts) if coords == "world" else pts
+        col = np.rint(px[:, 0])
+        row = np.rint(px[:, 1])
+        inside = np.isfinite(col) & np.isfinite(row)
+        inside &= (col >= 0) & (col < self.width) & (row >= 0) & (row < self.height)
+        out = np.zeros(pts.shape[0], dtype=np.bool_)
+        out[inside] = self.walkable[row[inside].astype(np.int64), col[inside].astype(np.int64)]
+        return out
+
+    def replace(self, **changes: Any) -> Scene:
+        """A copy with some fields changed (maps are re-derived as in the constructor)."""
+        base: dict[str, Any] = {
+            "height": self.height, "width": self.width, "homography": self.homography,
+            "fps": self.fps, "length": self.length, "name": self.name,
+            "semantic": self.semantic, "walkable": self.walkable,
+            "semantics_known": self.semantics_known, "walkable_classes": self.walkable_classes,
+        }
+        if "semantic" in changes and "walkable" not in changes:
+            base["walkable"] = None
+            base["semantics_known"] = None
+        if "walkable" in changes and "semantic" not in changes:
+            base["semantic"] = None
+            base["semantics_known"] = None
+        if "walkable_classes" in changes and "walkable" not in changes:
+            base["walkable"] = None
+            base["semantics_known"] = self.semantics_known
+        base.update(changes)
+        return Scene(**base)
 
     def pixels_to_world(self, points: FloatArray) -> FloatArray:
         """(N, 2) pixel ``(col, row)`` -> (N, 2) world metres."""
@@ -140,7 +451,7 @@ class Scene:
             raise DataFormatError(str(exc), path=p) from None
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``scene.json`` mapping."""
+        """The ``scene.json`` mapping (calibration only; maps are not included)."""
         d: dict[str, Any] = {
             "height": self.height,
             "width": self.width,
@@ -155,3 +466,33 @@ class Scene:
     def to_json(self, path: str | Path) -> None:
         """Write ``scene.json`` (readable by :meth:`from_json`)."""
         Path(path).write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
+
+
+def _homography_from(homography: Any, meters_per_pixel: float | None) -> FloatArray:
+    if homography is not None and meters_per_pixel is not None:
+        raise SceneError("give either homography or meters_per_pixel, not both")
+    if meters_per_pixel is not None:
+        mpp = float(meters_per_pixel)
+        if not (np.isfinite(mpp) and mpp > 0):
+            raise SceneError(f"meters_per_pixel must be positive, got {meters_per_pixel!r}")
+        return np.diag([mpp, mpp, 1.0])
+    if homography is None:
+        return np.eye(3)
+    return _check_homography(homography, "Scene")
+
+
+def _read_rgb(path: Path) -> np.ndarray[Any, np.dtype[np.uint8]]:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            im.load()
+            if im.mode not in ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr"):
+                raise DataFormatError(f"unsupported image mode {im.mode!r}", path=path)
+            rgb = im.convert("RGB")
+            arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(rgb, dtype=np.uint8)
+    except FileNotFoundError:
+        raise DataFormatError("image file not found", path=path) from None
+    except (OSError, UnidentifiedImageError) as exc:
+        raise DataFormatError(f"cannot read image: {exc}", path=path) from None
+    return arr
