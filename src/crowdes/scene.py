@@ -96,7 +96,7 @@ def _check_homography(h: Any, what: str) -> FloatArray:
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Scene:
     """A scene's image frame and its calibration.
 
@@ -215,6 +215,17 @@ class Scene:
             object.__setattr__(self, "semantic", sem_arr)
             object.__setattr__(self, "walkable", walk_arr)
         object.__setattr__(self, "semantics_known", known)
+
+    def __repr__(self) -> str:
+        maps = "none"
+        if self.walkable is not None:
+            maps = f"walkable {self.walkable.mean():.1%}" + (
+                ", semantic" if self.semantics_known else ", binary"
+            )
+        return (
+            f"Scene({self.width}x{self.height}, fps={self.fps:g}, length={self.length}, "
+            f"name={self.name!r}, maps={maps})"
+        )
 
     @property
     def inverse_homography(self) -> FloatArray:
