@@ -1,0 +1,641 @@
+"""Numba kernels of the navigation mesh (private).
+
+Conventions: ``V`` (n_vertices, 2) float64 vertex coordinates; ``T`` (F, 3)
+int64 counter-clockwise triangles; ``N`` (F, 3) int64 neighbours, ``N[t, i]``
+being the triangle across the edge opposite ``T[t, i]`` (``-1`` on the
+boundary). "Nodes" are the reflex corners of the walkable domain (interior
+angle >= pi), the only places where a Euclidean shortest path can bend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__: list[str] = []
+
+_INF = np.inf
+
+
+@njit(cache=True, inline="always")
+def _orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
+    # > 0 when c is left of the directed line a->b (counter-clockwise turn).
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+# ------------------------------------------------------------------ building
+@njit(cache=True)
+def delaunay_flip(V: np.ndarray, T: np.ndarray, N: np.ndarray, max_passes: int) -> int:
+    """Lawson edge flips in place until every interior edge is locally Delaunay.
+
+    Boundary edges (``N == -1``) are the constraints, so the result is the
+    constrained Delaunay triangulation of the polygon; its well-shaped
+    triangles keep point location and straight walks short.
+    """
+    total = 0
+    for _ in range(max_passes):
+        flips = 0
+        for t in range(T.shape[0]):
+            for i in range(3):
+                u = N[t, i]
+                if u < 0:
+                    continue
+                a = T[t, i]
+                b = T[t, (i + 1) % 3]
+                c = T[t, (i + 2) % 3]
+                j = -1
+                for k in range(3):
+                    if N[u, k] == t:
+                        j = k
+                if j < 0:
+                    continue
+                d = T[u, j]
+                adx = V[a, 0] - V[d, 0]
+                ady = V[a, 1] - V[d, 1]
+                bdx = V[b, 0] - V[d, 0]
+                bdy = V[b, 1] - V[d, 1]
+                cdx = V[c, 0] - V[d, 0]
+                cdy = V[c, 1] - V[d, 1]
+                det = (
+                    (adx * adx + ady * ady) * (bdx * cdy - cdx * bdy)
+                    + (bdx * bdx + bdy * bdy) * (cdx * ady - adx * cdy)
+                    + (cdx * cdx + cdy * cdy) * (adx * bdy - bdx * ady)
+                )
+                s = max(abs(adx), abs(ady), abs(bdx), abs(bdy), abs(cdx), abs(cdy))
+                if det <= 1e-10 * s * s * s * s:
+                    continue
+                # The flip must give two proper counter-clockwise triangles.
+                o1 = _orient(V[a, 0], V[a, 1], V[b, 0], V[b, 1], V[d, 0], V[d, 1])
+                o2 = _orient(V[a, 0], V[a, 1], V[d, 0], V[d, 1], V[c, 0], V[c, 1])
+                if o1 <= 1e-12 * s * s or o2 <= 1e-12 * s * s:
+                    continue
+                n_ca = N[t, (i + 1) % 3]
+                n_ab = N[t, (i + 2) % 3]
+                n_bd = N[u, (j + 1) % 3]
+                n_dc = N[u, (j + 2) % 3]
+                T[t, 0] = a
+                T[t, 1] = b
+                T[t, 2] = d
+                N[t, 0] = n_bd
+                N[t, 1] = u
+                N[t, 2] = n_ab
+                T[u, 0] = a
+                T[u, 1] = d
+                T[u, 2] = c
+                N[u, 0] = n_dc
+                N[u, 1] = n_ca
+                N[u, 2] = t
+                if n_bd >= 0:
+                    for k in range(3):
+                        if N[n_bd, k] == u:
+                            N[n_bd, k] = t
+                if n_ca >= 0:
+                    for k in range(3):
+                        if N[n_ca, k] == t:
+                            N[n_ca, k] = u
+                flips += 1
+                break  # triangle t changed: continue with the next one
+        total += flips
+        if flips == 0:
+            break
+    return total
+
+
+@njit(cache=True)
+def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float):  # type: ignore[no-untyped-def]
+    """Make a triangulation conforming: split every triangle whose unpaired edge
+    passes through another vertex (ear-clipping engines drop collinear ring
+    points and leave such T-junctions). One split per triangle per call;
+    returns the new (F', 3) triangles and the number of splits."""
+    F = T.shape[0]
+    cand = np.zeros(V.shape[0], np.bool_)
+    for t in range(F):
+        for i in range(3):
+            if N[t, i] < 0:
+                cand[T[t, (i + 1) % 3]] = True
+                cand[T[t, (i + 2) % 3]] = True
+    cv = np.flatnonzero(cand)
+    out = np.empty((2 * F, 3), np.int64)
+    m_out = 0
+    n_split = 0
+    for t in range(F):
+        done = False
+        for i in range(3):
+            if done or N[t, i] >= 0:
+                continue
+            c = T[t, i]
+            a = T[t, (i + 1) % 3]
+            b = T[t, (i + 2) % 3]
+            ax, ay = V[a, 0], V[a, 1]
+            dx = V[b, 0] - ax
+            dy = V[b, 1] - ay
+            ll = dx * dx + dy * dy
+            if ll <= 0.0:
+                continue
+            length = np.sqrt(ll)
+            best = -1
+            bestd = 2.0
+            for k in range(cv.shape[0]):
+                m = cv[k]
+                if m == a or m == b or m == c:
+                    continue
+                px = V[m, 0] - ax
+                py = V[m, 1] - ay
+                s = (px * dx + py * dy) / ll
+                if s <= 0.0 or s >= 1.0:
+                    continue
+                if abs(dx * py - dy * px) > eps * length:
+                    continue
+                dm = abs(s - 0.5)
+                if dm < bestd:
+                    bestd = dm
+                    best = m
+            if best >= 0:
+                out[m_out, 0] = c
+                out[m_out, 1] = a
+                out[m_out, 2] = best
+                out[m_out + 1, 0] = c
+                out[m_out + 1, 1] = best
+                out[m_out + 1, 2] = b
+                m_out += 2
+                n_split += 1
+                done = True
+        if not done:
+            out[m_out, 0] = T[t, 0]
+            out[m_out, 1] = T[t, 1]
+            out[m_out, 2] = T[t, 2]
+            m_out += 1
+    return out[:m_out].copy(), n_split
+
+
+@njit(cache=True)
+def boundary_wedges(V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+    """Corners of the domain: one wedge per boundary vertex (per pinch side).
+
+    Returns ``(vertex, prev, next, angle, fan_start, fan_tris)``: for wedge k,
+    its vertex, the boundary neighbours before/after it (interior on the
+    left of prev->vertex->next), the interior angle (radians) and the CSR
+    list of the triangles of its fan.
+    """
+    F = T.shape[0]
+    n_b = 0
+    for t in range(F):
+        for i in range(3):
+            if N[t, i] < 0:
+                n_b += 1
+    wv = np.empty(n_b, np.int64)
+    wp = np.empty(n_b, np.int64)
+    wn = np.empty(n_b, np.int64)
+    wa = np.empty(n_b, np.float64)
+    fan_start = np.zeros(n_b + 1, np.int64)
+    fan = np.empty(3 * F + n_b, np.int64)
+    nf = 0
+    k = 0
+    for t0 in range(F):
+        for i0 in range(3):
+            if N[t0, i0] >= 0:
+                continue
+            # boundary edge b -> v (counter-clockwise in t0): walk v's fan.
+            b = T[t0, (i0 + 1) % 3]
+            v = T[t0, (i0 + 2) % 3]
+            t = t0
+            prev = b
+            ang = 0.0
+            fan_start[k] = nf
+            w = -1
+            for _ in range(F + 1):
+                # in t: vertices prev, v, x counter-clockwise
+                iv = 0
+                for q in range(3):
+                    if T[t, q] == v:
+                        iv = q
+                x = T[t, (iv + 1) % 3]
+                ux = V[x, 0] - V[v, 0]
+                uy = V[x, 1] - V[v, 1]
+                px = V[prev, 0] - V[v, 0]
+                py = V[prev, 1] - V[v, 1]
+                ang += np.arctan2(ux * py - uy * px, ux * px + uy * py)
+                fan[nf] = t
+                nf += 1
+                nb = N[t, (iv + 2) % 3]  # across edge (v, x)
+                if nb < 0:
+                    w = x
+                    break
+                t = nb
+                prev = x
+            wv[k] = v
+            wp[k] = b
+            wn[k] = w
+            wa[k] = ang
+            k += 1
+    fan_start[k] = nf
+    return wv, wp, wn, wa, fan_start, fan[:nf]
+
+
+@njit(cache=True)
+def build_grid(V: np.ndarray, T: np.ndarray, x0: float, y0: float, cs: float, nx: int, ny: int, pad: float):  # type: ignore[no-untyped-def]
+    """Uniform-grid bucket index of triangles (CSR ``start``/``items``)."""
+    F = T.shape[0]
+    counts = np.zeros(nx * ny + 1, np.int64)
+    lo = np.empty((F, 4), np.int64)
+    for t in range(F):
+        xmin = min(V[T[t, 0], 0], V[T[t, 1], 0], V[T[t, 2], 0]) - pad
+        xmax = max(V[T[t, 0], 0], V[T[t, 1], 0], V[T[t, 2], 0]) + pad
+        ymin = min(V[T[t, 0], 1], V[T[t, 1], 1], V[T[t, 2], 1]) - pad
+        ymax = max(V[T[t, 0], 1], V[T[t, 1], 1], V[T[t, 2], 1]) + pad
+        i0 = max(0, min(nx - 1, int((xmin - x0) / cs)))
+        i1 = max(0, min(nx - 1, int((xmax - x0) / cs)))
+        j0 = max(0, min(ny - 1, int((ymin - y0) / cs)))
+        j1 = max(0, min(ny - 1, int((ymax - y0) / cs)))
+        lo[t, 0] = i0
+        lo[t, 1] = i1
+        lo[t, 2] = j0
+        lo[t, 3] = j1
+        for j in range(j0, j1 + 1):
+            for i in range(i0, i1 + 1):
+                counts[j * nx + i + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    items = np.empty(start[-1], np.int64)
+    for t in range(F):
+        for j in range(lo[t, 2], lo[t, 3] + 1):
+            for i in range(lo[t, 0], lo[t, 1] + 1):
+                c = j * nx + i
+                items[fill[c]] = t
+                fill[c] += 1
+    return start, items
+
+
+@njit(cache=True, inline="always")
+def _in_tri(V: np.ndarray, T: np.ndarray, t: int, px: float, py: float, eps: float) -> bool:
+    for e in range(3):
+        a = T[t, e]
+        b = T[t, (e + 1) % 3]
+        dx = V[b, 0] - V[a, 0]
+        dy = V[b, 1] - V[a, 1]
+        o = dx * (py - V[a, 1]) - dy * (px - V[a, 0])
+        if o < -eps * np.sqrt(dx * dx + dy * dy):
+            return False
+    return True
+
+
+@njit(cache=True)
+def locate(P: np.ndarray, V: np.ndarray, T: np.ndarray, x0: float, y0: float, cs: float,
+           nx: int, ny: int, start: np.ndarray, items: np.ndarray, eps: float) -> np.ndarray:
+    """(N,) triangle containing each point (closed, tolerance ``eps`` metres), -1 outside."""
+    out = np.full(P.shape[0], -1, np.int64)
+    for n in range(P.shape[0]):
+        px = P[n, 0]
+        py = P[n, 1]
+        if not (np.isfinite(px) and np.isfinite(py)):
+            continue
+        fi = (px - x0) / cs
+        fj = (py - y0) / cs
+        if fi < 0.0 or fj < 0.0 or fi >= nx or fj >= ny:
+            continue
+        c = int(fj) * nx + int(fi)
+        for k in range(start[c], start[c + 1]):
+            t = items[k]
+            if _in_tri(V, T, t, px, py, eps):
+                out[n] = t
+                break
+    return out
+
+
+@njit(cache=True)
+def nudge_inside(P: np.ndarray, loc: np.ndarray, V: np.ndarray, T: np.ndarray, rel: float) -> np.ndarray:
+    """Copy of P where points on (or within ``rel`` of) their triangle's border are
+    moved a relative ``rel`` towards the triangle's centroid, so that they lie
+    strictly inside it (makes straight walks free of degenerate starts)."""
+    Q = P.copy()
+    for n in range(P.shape[0]):
+        t = loc[n]
+        if t < 0:
+            continue
+        cx = (V[T[t, 0], 0] + V[T[t, 1], 0] + V[T[t, 2], 0]) / 3.0
+        cy = (V[T[t, 0], 1] + V[T[t, 1], 1] + V[T[t, 2], 1]) / 3.0
+        ax, ay = V[T[t, 0], 0], V[T[t, 0], 1]
+        bx, by = V[T[t, 1], 0], V[T[t, 1], 1]
+        qx, qy = V[T[t, 2], 0], V[T[t, 2], 1]
+        area2 = _orient(ax, ay, bx, by, qx, qy)
+        px, py = P[n, 0], P[n, 1]
+        l0 = _orient(bx, by, qx, qy, px, py) / area2
+        l1 = _orient(qx, qy, ax, ay, px, py) / area2
+        l2 = _orient(ax, ay, bx, by, px, py) / area2
+        m = min(l0, l1, l2)
+        if m < rel:
+            # move to the barycentric point with min coordinate = rel
+            f = (rel - m) / (1.0 / 3.0 - m)
+            Q[n, 0] = px + f * (cx - px)
+            Q[n, 1] = py + f * (cy - py)
+    return Q
+
+
+@njit(cache=True)
+def nearest_on_boundary(P: np.ndarray, V: np.ndarray, bedges: np.ndarray, btri: np.ndarray,
+                        bcomp: np.ndarray, comp: np.ndarray, T: np.ndarray, rel: float):  # type: ignore[no-untyped-def]
+    """Closest boundary point of each point (restricted to island ``comp[n]``
+    when ``comp[n] >= 0``), pulled a relative ``rel`` into the triangle of that
+    boundary edge so it is strictly walkable. Returns (points, triangle)."""
+    out = np.empty_like(P)
+    tri = np.full(P.shape[0], -1, np.int64)
+    for n in range(P.shape[0]):
+        px = P[n, 0]
+        py = P[n, 1]
+        best = _INF
+        bx = px
+        by = py
+        bt = -1
+        for e in range(bedges.shape[0]):
+            if comp[n] >= 0 and bcomp[e] != comp[n]:
+                continue
+            a = bedges[e, 0]
+            b = bedges[e, 1]
+            ax = V[a, 0]
+            ay = V[a, 1]
+            dx = V[b, 0] - ax
+            dy = V[b, 1] - ay
+            ll = dx * dx + dy * dy
+            s = 0.0
+            if ll > 0.0:
+                s = ((px - ax) * dx + (py - ay) * dy) / ll
+                s = min(1.0, max(0.0, s))
+            qx = ax + s * dx
+            qy = ay + s * dy
+            d2 = (qx - px) ** 2 + (qy - py) ** 2
+            if d2 < best:
+                best = d2
+                bx = qx
+                by = qy
+                bt = btri[e]
+        if bt >= 0:
+            cx = (V[T[bt, 0], 0] + V[T[bt, 1], 0] + V[T[bt, 2], 0]) / 3.0
+            cy = (V[T[bt, 0], 1] + V[T[bt, 1], 1] + V[T[bt, 2], 1]) / 3.0
+            bx = bx + rel * (cx - bx)
+            by = by + rel * (cy - by)
+        out[n, 0] = bx
+        out[n, 1] = by
+        tri[n] = bt
+    return out, tri
+
+
+# ------------------------------------------------------------------ visibility
+@njit(cache=True)
+def _walk(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: int,
+          V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
+    """Straight walk from triangle ``t`` along the line p->q.
+
+    Stops with True on reaching the triangle ``tq`` (point target, ``qv < 0``)
+    or any triangle incident to vertex ``qv``; False when the segment leaves
+    the domain. Vertices exactly on the line count as left of it (a consistent
+    symbolic perturbation), so the walk never cycles.
+    """
+    F = T.shape[0]
+    for _ in range(F + 1):
+        if qv >= 0:
+            if T[t, 0] == qv or T[t, 1] == qv or T[t, 2] == qv:
+                return True
+        elif t == tq:
+            return True
+        s0 = _orient(px, py, qx, qy, V[T[t, 0], 0], V[T[t, 0], 1]) >= 0.0
+        s1 = _orient(px, py, qx, qy, V[T[t, 1], 0], V[T[t, 1], 1]) >= 0.0
+        s2 = _orient(px, py, qx, qy, V[T[t, 2], 0], V[T[t, 2], 1]) >= 0.0
+        # forward exit edge: from a vertex right of the line to one left of it
+        if (not s0) and s1:
+            nb = N[t, 2]
+        elif (not s1) and s2:
+            nb = N[t, 0]
+        elif (not s2) and s0:
+            nb = N[t, 1]
+        else:
+            return False
+        if nb < 0:
+            return False
+        t = nb
+    return False
+
+
+@njit(cache=True)
+def visible_from_vertex(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int,
+                        qx: float, qy: float, qv: int, tq: int,
+                        V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
+    """Whether the segment from wedge corner ``v`` to q stays in the domain."""
+    px = V[v, 0]
+    py = V[v, 1]
+    for k in range(fan_start[wedge], fan_start[wedge + 1]):
+        t = fan[k]
+        iv = 0
+        for q in range(3):
+            if T[t, q] == v:
+                iv = q
+        b = T[t, (iv + 1) % 3]
+        c = T[t, (iv + 2) % 3]
+        if b == qv or c == qv or (qv < 0 and t == tq):
+            return True
+        if _orient(px, py, qx, qy, V[b, 0], V[b, 1]) < 0.0 and _orient(px, py, qx, qy, V[c, 0], V[c, 1]) >= 0.0:
+            nb = N[t, iv]
+            if nb < 0:
+                return False
+            return _walk(px, py, nb, qx, qy, qv, tq, V, T, N)
+    return False
+
+
+@njit(cache=True, inline="always")
+def _tangent(sx: float, sy: float, k: int, NP: np.ndarray, NPrev: np.ndarray, NNext: np.ndarray) -> bool:
+    # A taut path through corner k from s has both corner edges on one side of line s-k.
+    ax = NP[k, 0]
+    ay = NP[k, 1]
+    o1 = _orient(sx, sy, ax, ay, NPrev[k, 0], NPrev[k, 1])
+    o2 = _orient(sx, sy, ax, ay, NNext[k, 0], NNext[k, 1])
+    tol = 1e-12 * ((ax - sx) ** 2 + (ay - sy) ** 2 + 1e-300)
+    return not ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol))
+
+
+@njit(cache=True)
+def node_graph(nv: np.ndarray, NP: np.ndarray, NPrev: np.ndarray, NNext: np.ndarray,
+               ncomp: np.ndarray, fan_start: np.ndarray, fan: np.ndarray, wedge_of: np.ndarray,
+               V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+    """Edges (i, j, length) of the reduced visibility graph over the nodes."""
+    R = nv.shape[0]
+    cap = 1024
+    ei = np.empty(cap, np.int64)
+    ej = np.empty(cap, np.int64)
+    ew = np.empty(cap, np.float64)
+    m = 0
+    for i in range(R):
+        for j in range(i + 1, R):
+            if ncomp[i] != ncomp[j]:
+                continue
+            if not _tangent(NP[i, 0], NP[i, 1], j, NP, NPrev, NNext):
+                continue
+            if not _tangent(NP[j, 0], NP[j, 1], i, NP, NPrev, NNext):
+                continue
+            if nv[i] == nv[j]:
+                ok = True
+            else:
+                ok = visible_from_vertex(nv[i], fan_start, fan, wedge_of[i], NP[j, 0], NP[j, 1],
+                                         nv[j], -1, V, T, N)
+            if ok:
+                if m == cap:
+                    cap *= 2
+                    ei2 = np.empty(cap, np.int64)
+                    ej2 = np.empty(cap, np.int64)
+                    ew2 = np.empty(cap, np.float64)
+                    ei2[:m] = ei[:m]
+                    ej2[:m] = ej[:m]
+                    ew2[:m] = ew[:m]
+                    ei, ej, ew = ei2, ej2, ew2
+                ei[m] = i
+                ej[m] = j
+                ew[m] = np.sqrt((NP[i, 0] - NP[j, 0]) ** 2 + (NP[i, 1] - NP[j, 1]) ** 2)
+                m += 1
+    return ei[:m], ej[:m], ew[:m]
+
+
+@njit(cache=True)
+def direct_visible(S: np.ndarray, TS: np.ndarray, G: np.ndarray, TG: np.ndarray,
+                   V: np.ndarray, T: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """(N,) whether each start sees its goal (both located, strictly inside)."""
+    out = np.zeros(S.shape[0], np.bool_)
+    for n in range(S.shape[0]):
+        if TS[n] < 0 or TG[n] < 0:
+            continue
+        out[n] = _walk(S[n, 0], S[n, 1], TS[n], G[n, 0], G[n, 1], -1, TG[n], V, T, N)
+    return out
+
+
+@njit(cache=True)
+def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray, NP: np.ndarray,
+                NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray, D: np.ndarray,
+                V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+    """Per goal u and node a: ``dg[u, a]`` = shortest length a -> goal through a
+    node b that sees the goal, and ``last[u, a]`` = that b (-1 if none)."""
+    U = G.shape[0]
+    R = nv.shape[0]
+    dg = np.full((U, R), _INF)
+    last = np.full((U, R), -1, np.int64)
+    vis = np.empty(R, np.int64)
+    vd = np.empty(R, np.float64)
+    for u in range(U):
+        gx = G[u, 0]
+        gy = G[u, 1]
+        nvis = 0
+        for b in range(R):
+            if ncomp[b] != gcomp[u]:
+                continue
+            if not _tangent(gx, gy, b, NP, NPrev, NNext):
+                continue
+            # walk from the goal (strictly inside its triangle) to the corner
+            if _walk(gx, gy, TG[u], NP[b, 0], NP[b, 1], nv[b], -1, V, T, N):
+                vis[nvis] = b
+                vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
+                nvis += 1
+        for a in range(R):
+            if ncomp[a] != gcomp[u]:
+                continue
+            best = _INF
+            arg = -1
+            for k in range(nvis):
+                b = vis[k]
+                c = D[a, b] + vd[k]
+                if c < best:
+                    best = c
+                    arg = b
+            dg[u, a] = best
+            last[u, a] = arg
+    return dg, last
+
+
+@njit(cache=True)
+def first_hops(S: np.ndarray, TS: np.ndarray, scomp: np.ndarray, gidx: np.ndarray,
+               dg: np.ndarray, last: np.ndarray, nv: np.ndarray, NP: np.ndarray,
+               NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray,
+               V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+    """For starts that do not see their goal: best first corner ``a`` (visible
+    from s, minimising |s-a| + dg[a]), last corner ``b`` and total length."""
+    M = S.shape[0]
+    R = nv.shape[0]
+    A = np.full(M, -1, np.int64)
+    B = np.full(M, -1, np.int64)
+    L = np.full(M, _INF)
+    keys = np.empty(R, np.float64)
+    cand = np.empty(R, np.int64)
+    for n in range(M):
+        if TS[n] < 0:
+            continue
+        sx = S[n, 0]
+        sy = S[n, 1]
+        u = gidx[n]
+        nc = 0
+        for a in range(R):
+            if ncomp[a] != scomp[n]:
+                continue
+            d = dg[u, a]
+            if d == _INF:
+                continue
+            if not _tangent(sx, sy, a, NP, NPrev, NNext):
+                continue
+            keys[nc] = np.sqrt((NP[a, 0] - sx) ** 2 + (NP[a, 1] - sy) ** 2) + d
+            cand[nc] = a
+            nc += 1
+        if nc == 0:
+            continue
+        order = np.argsort(keys[:nc])
+        for k in range(nc):
+            a = cand[order[k]]
+            if _walk(sx, sy, TS[n], NP[a, 0], NP[a, 1], nv[a], -1, V, T, N):
+                A[n] = a
+                B[n] = last[u, a]
+                L[n] = keys[order[k]]
+                break
+    return A, B, L
+
+
+@njit(cache=True)
+def control_along(S: np.ndarray, G: np.ndarray, A: np.ndarray, B: np.ndarray, dist: np.ndarray,
+                  NP: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+    """Point at arc length ``dist`` along s -> a -> ... -> b -> g (``A < 0``:
+    straight s -> g), extrapolated past g along the last segment."""
+    M = S.shape[0]
+    out = np.empty((M, 2))
+    for n in range(M):
+        rem = dist[n]
+        px = S[n, 0]
+        py = S[n, 1]
+        gx = G[n, 0]
+        gy = G[n, 1]
+        cur = A[n]
+        dx = 0.0
+        dy = 0.0
+        done = False
+        for _ in range(nxt.shape[0] + 2):
+            if cur >= 0:
+                qx = NP[cur, 0]
+                qy = NP[cur, 1]
+            else:
+                qx = gx
+                qy = gy
+            sx = qx - px
+            sy = qy - py
+            seg = np.sqrt(sx * sx + sy * sy)
+            if seg > 0.0:
+                dx = sx / seg
+                dy = sy / seg
+                if seg >= rem:
+                    out[n, 0] = px + dx * rem
+                    out[n, 1] = py + dy * rem
+                    done = True
+                    break
+                rem -= seg
+            px = qx
+            py = qy
+            if cur < 0:
+                break
+            if cur == B[n]:
+                cur = -1
+            else:
+                cur = nxt[cur, B[n]]
+        if not done:
+            out[n, 0] = gx + dx * rem
+            out[n, 1] = gy + dy * rem
+    return out
