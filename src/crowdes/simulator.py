@@ -1,0 +1,452 @@
+"""``Simulator``: the learned behaviour-state-switching crowd rollout on a navmesh.
+
+Every agent walks in *segments* of ``T_f`` frames (5 fps by default). When an
+agent needs a new segment - on appearing, and every ``T_f`` frames after - the
+network reads its last ``T_h`` positions, its neighbours' last ``T_h``
+positions (the past only), its parameters, the local map and the navmesh
+control point ``c_nav`` (``pace x nav_horizon_s`` metres along the shortest
+path to its goal), predicts ``p(b_f | b_h, C_s)``, a behaviour state is drawn
+from the Markov chain
+
+    p = (1 - stickiness) * softmax(logits / temperature) + stickiness * onehot(b_h)
+
+(``stickiness = 0`` for an agent's first segment, which has no ``b_h``) and the
+decoder produces the segment. All agents needing a segment at the same frame
+are predicted in one batch. Agents enter at their own frame (no waiting for a
+step boundary): each agent has its own phase, so one :meth:`Simulator.step`
+(``T_f`` frames) may run the network on a few batches.
+
+Rules (:class:`RolloutRules`): positions are projected onto the navmesh
+(``nearest_walkable``, no pixel snapping); an agent leaves when it comes within
+``goal_radius`` of its goal (after having been farther than that), or when its
+raw predicted position leaves the scene image; it is removed when it made less
+than ``stall_distance`` metres of progress along its path during ``stall_s``
+seconds, or when it outlives ``max(min_lifetime_s, lifetime_factor x path
+length / pace)`` (capped at ``max_lifetime_s``): no agent lives forever.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from crowdes.errors import ValidationError
+from crowdes.models._sim_geometry import (
+    SceneMaps,
+    agent_frames,
+    gather_neighbours,
+    to_local,
+    to_world,
+    track_pace,
+)
+from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig, agent_features
+from crowdes.params import AgentParams
+from crowdes.scenario import CrowdScenario
+from crowdes.scene import Scene
+
+__all__ = [
+    "RolloutRules",
+    "SimulationState",
+    "Simulator",
+    "agent_params_from_tracks",
+    "scene_maps",
+]
+
+
+class NavMeshLike(Protocol):
+    def contains(self, points: Any) -> Any: ...
+    def nearest_walkable(self, points: Any) -> Any: ...
+    def control_points(self, positions: Any, goals: Any, distance: Any) -> Any: ...
+    def path_length(self, starts: Any, goals: Any) -> Any: ...
+
+
+class RolloutRules(BaseModel):
+    """Sampling and life-cycle rules of the rollout.
+
+    Example:
+        >>> RolloutRules(stickiness=0.0).goal_radius
+        0.5
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    stickiness: float = Field(default=0.5, ge=0, le=1, description="Weight of the previous state (Markov).")
+    temperature: float = Field(default=1.0, gt=0, description="Softmax temperature of the transition.")
+    goal_radius: float = Field(default=0.5, ge=0, description="Leave within this distance of the goal (m).")
+    stall_s: float = Field(default=20.0, gt=0, description="Progress window for the stall rule (s).")
+    stall_distance: float = Field(default=1.0, ge=0, description="Progress needed per window (m).")
+    lifetime_factor: float = Field(default=3.0, gt=0, description="Lifetime cap / expected travel time.")
+    min_lifetime_s: float = Field(default=30.0, gt=0, description="Lifetime cap floor (s).")
+    max_lifetime_s: float = Field(default=600.0, gt=0, description="Absolute lifetime cap (s).")
+
+
+def scene_maps(scene: Scene, *, population: Any = None) -> SceneMaps:
+    """:class:`SceneMaps` of a scene with maps (``population``: optional (H, W) map in [0, 1])."""
+    if scene.walkable is None:
+        raise ValidationError("the scene has no walkable mask; build it with Scene.from_semantic/from_walkable")
+    return SceneMaps(
+        scene.walkable, semantic=scene.semantic, semantics_known=bool(scene.semantics_known),
+        inverse_homography=scene.inverse_homography, population=population,
+    )
+
+
+def agent_params_from_tracks(tracks: CrowdScenario) -> dict[int, AgentParams]:
+    """Ground-truth :class:`AgentParams` of every track (world metres).
+
+    type from the track, pace = mean speed over steps faster than 0.1 m/s,
+    start_time = first frame / fps, start = first position, end = last position.
+    """
+    if tracks.coords != "world":
+        raise ValidationError("agent_params_from_tracks needs world-metre tracks")
+    out: dict[int, AgentParams] = {}
+    for tr in tracks.agents():
+        out[tr.agent_id] = AgentParams(
+            agent_type=tr.agent_type, pace=track_pace(tr.xy, tracks.fps),
+            start_time=float(tr.frames[0]) / tracks.fps,
+            start=(float(tr.xy[0, 0]), float(tr.xy[0, 1])), end=(float(tr.xy[-1, 0]), float(tr.xy[-1, 1])),
+            agent_id=tr.agent_id,
+        )
+    return out
+
+
+_PENDING, _ACTIVE, _DONE = 0, 1, 2
+
+
+@dataclass
+class SimulationState:
+    """Everything a rollout carries between steps (one scene).
+
+    Attributes:
+        scene: The scene (image extent, homography).
+        maps: Rasters sampled into the network's map crops.
+        frame: The next frame to simulate.
+        ids, types, pace, goal, entry: per agent slot (id, type, m/s, (2,) m, frame).
+        status: 0 waiting to enter, 1 walking, 2 gone.
+        hist: (N, T_h, 2) last positions; hist_mask (N, T_h).
+        plan: (N, T_f, 2) the current segment; plan_out (N, T_f) raw point off-image;
+        plan_pos: next index into ``plan`` (T_f = a new segment is needed).
+        prev_state: last behaviour state (B = none yet).
+        rows: emitted (agent_id, type, frame, x, y) chunks.
+    """
+
+    scene: Scene
+    maps: SceneMaps
+    history: int
+    future: int
+    n_states: int
+    frame: int = 0
+    ids: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    types: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    pace: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0))
+    goal: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 2)))
+    start: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 2)))
+    entry: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    status: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    hist: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    hist_mask: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 0), bool))
+    plan: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    plan_out: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 0), bool))
+    plan_pos: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    prev_state: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    armed: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, bool))
+    best_remaining: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0))
+    last_progress: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    max_life: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    params: dict[int, AgentParams] = field(default_factory=dict)
+    rows: list[tuple[np.ndarray[Any, Any], ...]] = field(default_factory=list)
+
+    @property
+    def n_active(self) -> int:
+        """Agents walking now."""
+        return int((self.status == _ACTIVE).sum())
+
+    @property
+    def n_pending(self) -> int:
+        """Agents added but not entered yet."""
+        return int((self.status == _PENDING).sum())
+
+    def to_scenario(self, *, fps: float | None = None, rate: float = 5.0) -> CrowdScenario:
+        """The emitted tracks (world metres) at the simulation ``rate``, optionally resampled (linear)."""
+        if self.rows:
+            cols = [np.concatenate([r[i] for r in self.rows]) for i in range(5)]
+        else:
+            cols = [np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0)]
+        present = set(np.unique(cols[0]).tolist())
+        sc = CrowdScenario.from_arrays(
+            cols[0], cols[2], cols[3], cols[4], agent_type=cols[1], fps=rate, scene=self.scene.name,
+            params={k: v for k, v in self.params.items() if k in present},
+        )
+        return sc if fps is None else sc.resample(fps)
+
+
+class Simulator:
+    """The learned crowd simulator (orchestration around :class:`SimulatorNet`).
+
+    Args:
+        net: A trained :class:`SimulatorNet` (its config holds T_h, T_f, B,
+            the navigation horizon and fps; its buffers hold the state centres).
+        rules: :class:`RolloutRules` (sampling and life-cycle).
+    """
+
+    def __init__(self, net: SimulatorNet, *, rules: RolloutRules | None = None) -> None:
+        self.net = net.eval()
+        self.rules = rules or RolloutRules()
+        self.meta: dict[str, Any] = {}
+
+    # ------------------------------------------------------------ checkpoints
+    @property
+    def config(self) -> SimulatorNetConfig:
+        """The network / geometry configuration."""
+        return self.net.config
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.net.parameters()).device
+
+    @classmethod
+    def from_pretrained(
+        cls, directory: str | Path, *, device: str | torch.device = "cpu", rules: RolloutRules | None = None
+    ) -> Simulator:
+        """Load a checkpoint directory (``config.json`` + ``weights.pt``)."""
+        net, meta = SimulatorNet.from_pretrained(directory, map_location=device)
+        sim = cls(net, rules=rules)
+        sim.meta = meta
+        return sim
+
+    def save_pretrained(self, directory: str | Path, *, extra: dict[str, Any] | None = None) -> None:
+        """Write the checkpoint (``config.json`` with version and config, ``weights.pt``)."""
+        self.net.save_pretrained(directory, extra=extra)
+
+    def to(self, device: str | torch.device) -> Simulator:
+        """Move the network to ``device`` (returns self)."""
+        self.net.to(device)
+        return self
+
+    # ------------------------------------------------------------ rollout API
+    def init_state(self, scene: Scene, *, population: Any = None, start_frame: int = 0) -> SimulationState:
+        """An empty rollout for ``scene`` (which must carry a walkable mask)."""
+        c = self.config
+        th, tf = c.history, c.future
+        return SimulationState(
+            scene=scene, maps=scene_maps(scene, population=population), history=th, future=tf,
+            n_states=c.n_states, frame=int(start_frame),
+            hist=np.zeros((0, th, 2)), hist_mask=np.zeros((0, th), bool),
+            plan=np.zeros((0, tf, 2)), plan_out=np.zeros((0, tf), bool),
+        )
+
+    def add_agents(
+        self, state: SimulationState, agents: Sequence[AgentParams], navmesh: NavMeshLike
+    ) -> None:
+        """Queue agents; each enters at frame ``round(start_time x fps)`` (or now, if that has passed).
+
+        Agents without ``agent_id`` get fresh ids. Start points off the navmesh
+        are projected onto it.
+        """
+        if not agents:
+            return
+        fps = self.config.fps
+        used = set(state.ids.tolist())
+        nxt = (max(used) + 1) if used else 0
+        ids = []
+        for p in agents:
+            if not isinstance(p, AgentParams):
+                raise ValidationError(f"agents must be AgentParams, got {type(p).__name__}")
+            if p.agent_id is None:
+                while nxt in used:
+                    nxt += 1
+                aid = nxt
+            else:
+                aid = int(p.agent_id)
+                if aid in used:
+                    raise ValidationError(f"agent id {aid} is already in the simulation")
+            used.add(aid)
+            ids.append(aid)
+            state.params[aid] = p if p.agent_id == aid else p.model_copy(update={"agent_id": aid})
+        n = len(agents)
+        th, tf = state.history, state.future
+        start = np.array([p.start for p in agents], np.float64)
+        goal = np.array([p.end for p in agents], np.float64)
+        pace = np.array([p.pace for p in agents], np.float64)
+        inside = np.asarray(navmesh.contains(start), bool)
+        if (~inside).any():
+            start[~inside] = np.asarray(navmesh.nearest_walkable(start[~inside]), np.float64)
+        entry = np.maximum(np.rint(np.array([p.start_time for p in agents]) * fps).astype(np.int64), state.frame)
+        plen = np.asarray(navmesh.path_length(start, goal), np.float64)
+        plen_f = np.where(np.isfinite(plen), plen, np.linalg.norm(goal - start, axis=1))
+        r = self.rules
+        life_s = np.clip(r.lifetime_factor * plen_f / pace, r.min_lifetime_s, r.max_lifetime_s)
+
+        def cat(a: np.ndarray[Any, Any], b: Any) -> np.ndarray[Any, Any]:
+            return np.concatenate([a, np.asarray(b, dtype=a.dtype)])
+
+        state.ids = cat(state.ids, ids)
+        state.types = cat(state.types, [int(p.agent_type) for p in agents])
+        state.pace = cat(state.pace, pace)
+        state.goal = cat(state.goal, goal)
+        state.start = cat(state.start, start)
+        state.entry = cat(state.entry, entry)
+        state.status = cat(state.status, np.full(n, _PENDING))
+        state.hist = cat(state.hist, np.zeros((n, th, 2)))
+        state.hist_mask = cat(state.hist_mask, np.zeros((n, th), bool))
+        state.plan = cat(state.plan, np.zeros((n, tf, 2)))
+        state.plan_out = cat(state.plan_out, np.zeros((n, tf), bool))
+        state.plan_pos = cat(state.plan_pos, np.full(n, tf))
+        state.prev_state = cat(state.prev_state, np.full(n, state.n_states))
+        state.armed = cat(state.armed, np.linalg.norm(goal - start, axis=1) > r.goal_radius)
+        state.best_remaining = cat(state.best_remaining, plen_f)
+        state.last_progress = cat(state.last_progress, entry)
+        state.max_life = cat(state.max_life, np.ceil(life_s * fps).astype(np.int64))
+
+    def step(
+        self,
+        state: SimulationState,
+        navmesh: NavMeshLike,
+        *,
+        generator: torch.Generator | None = None,
+        n_frames: int | None = None,
+    ) -> None:
+        """Advance the rollout by ``n_frames`` frames (default T_f), batching network calls per frame."""
+        for _ in range(self.config.future if n_frames is None else int(n_frames)):
+            self._frame(state, navmesh, generator)
+
+    def simulate(
+        self,
+        agents: Sequence[AgentParams],
+        scene: Scene,
+        navmesh: NavMeshLike,
+        *,
+        n_frames: int,
+        generator: torch.Generator | None = None,
+        population: Any = None,
+        fps: float | None = None,
+    ) -> CrowdScenario:
+        """Roll ``agents`` out over frames ``0 .. n_frames - 1`` (at the simulator's fps).
+
+        Args:
+            agents: Agents with absolute ``start_time`` (seconds).
+            scene: Scene with a walkable mask (and optionally semantics).
+            navmesh: :class:`crowdes.navmesh.NavMesh` of the scene.
+            n_frames: Frames to simulate at ``self.config.fps``.
+            generator: torch RNG for the state sampling.
+            population: Optional (H, W) population map in [0, 1].
+            fps: Resample the result to this rate (linear); default: keep 5 fps.
+        """
+        st = self.init_state(scene, population=population)
+        self.add_agents(st, agents, navmesh)
+        self.step(st, navmesh, generator=generator, n_frames=n_frames)
+        return st.to_scenario(fps=fps, rate=self.config.fps)
+
+    # ------------------------------------------------------------ internals
+    def _frame(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None) -> None:
+        f = st.frame
+        r = self.rules
+        _th, tf = st.history, st.future
+        walking = np.flatnonzero(st.status == _ACTIVE)
+        # 1) agents in the middle of a segment take its next point
+        if walking.size:
+            k = st.plan_pos[walking]
+            pos = st.plan[walking, k]
+            out = st.plan_out[walking, k]
+            st.plan_pos[walking] = k + 1
+            st.hist[walking] = np.concatenate([st.hist[walking, 1:], pos[:, None]], axis=1)
+            st.hist_mask[walking] = np.concatenate([st.hist_mask[walking, 1:], np.ones((walking.size, 1), bool)], axis=1)
+            gone = walking[out]
+            st.status[gone] = _DONE  # left the image (not emitted)
+        # 2) new agents enter at their own frame
+        new = np.flatnonzero((st.status == _PENDING) & (st.entry <= f))
+        if new.size:
+            st.status[new] = _ACTIVE
+            st.hist[new] = st.start[new, None, :]
+            st.hist_mask[new] = False
+            st.hist_mask[new, -1] = True
+            st.plan_pos[new] = tf
+        act = np.flatnonzero(st.status == _ACTIVE)
+        if act.size:
+            p = st.hist[act, -1]
+            st.rows.append((st.ids[act].copy(), st.types[act].copy(), np.full(act.size, f, np.int64), p[:, 0].copy(), p[:, 1].copy()))
+            # 3) arrival, lifetime
+            dgoal = np.linalg.norm(st.goal[act] - p, axis=1)
+            arrived = st.armed[act] & (dgoal < r.goal_radius)
+            st.armed[act] |= dgoal > r.goal_radius
+            too_old = (f - st.entry[act]) >= st.max_life[act]
+            st.status[act[arrived | too_old]] = _DONE
+        # 4) new segments for agents that need one (one batch)
+        need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf))
+        if need.size:
+            rem = np.asarray(nav.path_length(st.hist[need, -1], st.goal[need]), np.float64)
+            better = rem < st.best_remaining[need] - r.stall_distance
+            st.best_remaining[need] = np.where(better, rem, st.best_remaining[need])
+            st.last_progress[need] = np.where(better, f, st.last_progress[need])
+            stalled = (f - st.last_progress[need]) > r.stall_s * self.config.fps
+            st.status[need[stalled]] = _DONE
+            need = need[~stalled]
+        if need.size:
+            self._plan(st, need, nav, gen)
+        st.frame = f + 1
+
+    @torch.no_grad()
+    def _plan(self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None) -> None:
+        c = self.config
+        r = self.rules
+        th, tf, b = c.history, c.future, c.n_states
+        pos = st.hist[idx, -1]
+        goal = st.goal[idx]
+        pace = st.pace[idx]
+        cnav = np.asarray(nav.control_points(pos, goal, pace * c.nav_horizon_s), np.float64)
+        hm = st.hist_mask[idx]
+        has_prev = hm[:, -2] if th >= 2 else np.zeros(idx.size, bool)
+        motion = np.where(has_prev[:, None], pos - st.hist[idx, -2 if th >= 2 else -1], goal - pos)
+        fr = agent_frames(pos, cnav, motion)
+        hist = to_local(st.hist[idx], fr)
+        goal_local = to_local(goal[:, None, :], fr)[:, 0]
+        agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
+        k = c.n_neighbours
+        nbr = np.zeros((idx.size, k, th, 2))
+        nmask = np.zeros((idx.size, k, th), bool)
+        act = np.flatnonzero(st.status == _ACTIVE)
+        if k > 0 and act.size:
+            nb = gather_neighbours(pos, st.ids[idx], st.hist[act, -1], st.ids[act], k=k, radius=c.neighbour_radius)
+            has = nb >= 0
+            sel = act[np.maximum(nb, 0)]  # (n, K)
+            npos = st.hist[sel]  # (n, K, T_h, 2)
+            nval = st.hist_mask[sel] & has[:, :, None]
+            loc = to_local(npos.reshape(idx.size, -1, 2), fr).reshape(npos.shape)
+            nbr = np.where(nval[..., None], loc, 0.0)
+            nmask = nval
+        maps = st.maps.crops(fr, grid=c.map_grid, extent=c.map_extent)
+        dev = self.device
+        batch = SimBatch.from_numpy(
+            {"hist": hist, "hist_mask": hm, "nbr": nbr, "nbr_mask": nmask, "agent": agent, "maps": maps,
+             "scale": fr.scale, "prev_state": st.prev_state[idx]}, dev,
+        )
+        ctx = self.net.encode(batch)
+        logits = self.net.transition_logits(ctx, batch.prev_state)
+        prob = torch.softmax(logits.double() / r.temperature, dim=-1)
+        prev = batch.prev_state
+        known = prev < b
+        if r.stickiness > 0 and bool(known.any()):
+            onehot = torch.nn.functional.one_hot(prev.clamp(max=b - 1), b).double()
+            mix = (1 - r.stickiness) * prob + r.stickiness * onehot
+            prob = torch.where(known[:, None], mix, prob)
+        # sample on the CPU so that one CPU generator drives any device
+        state = torch.multinomial(prob.cpu(), 1, generator=gen).squeeze(1).to(dev)
+        fut = self.net.decode(ctx, state, batch.scale).double().cpu().numpy()
+        world = to_world(fut, fr)  # (n, T_f, 2)
+        flat = world.reshape(-1, 2)
+        px = st.scene.world_to_pixels(flat)
+        out = (px[:, 0] < 0) | (px[:, 0] >= st.scene.width) | (px[:, 1] < 0) | (px[:, 1] >= st.scene.height)
+        inside = np.asarray(nav.contains(flat), bool)
+        if (~inside).any():
+            flat = flat.copy()
+            flat[~inside] = np.asarray(nav.nearest_walkable(flat[~inside]), np.float64)
+        st.plan[idx] = flat.reshape(world.shape)
+        st.plan_out[idx] = out.reshape(idx.size, tf)
+        st.plan_pos[idx] = 0
+        st.prev_state[idx] = state.cpu().numpy()
+

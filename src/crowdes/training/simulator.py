@@ -1,0 +1,317 @@
+"""Training the learned crowd simulator (``crowdes train simulator``).
+
+Pipeline: recordings at 5 fps -> samples (:mod:`crowdes.training._sim_data`)
+-> K-means behaviour states -> teacher-forced training of
+:class:`~crowdes.models.simulator_net.SimulatorNet` with
+``L1(future) + ce_weight * CE(state)`` -> a :class:`~crowdes.simulator.Simulator`
+checkpoint. Deterministic for a given ``seed`` (same machine, versions and
+thread count): every random choice draws from generators seeded from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+
+from crowdes.errors import ValidationError
+from crowdes.models._sim_geometry import SceneMaps, population_map
+from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
+from crowdes.scenario import CrowdScenario
+from crowdes.simulator import Simulator, scene_maps
+from crowdes.training._sim_data import Navigator, SampleSet, build_samples, fit_state_model
+
+__all__ = ["SimulatorTrainConfig", "TrainResult", "register_train", "train_simulator"]
+
+
+class SimulatorTrainConfig(BaseModel):
+    """Optimisation settings of :func:`train_simulator`."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    epochs: float = Field(default=6.0, gt=0, description="Passes over the training samples.")
+    max_steps: int | None = Field(default=None, ge=1, description="Cap on optimiser steps.")
+    batch_size: int = Field(default=512, ge=2)
+    lr: float = Field(default=2e-3, gt=0, description="AdamW peak learning rate (cosine decay).")
+    weight_decay: float = Field(default=1e-4, ge=0)
+    ce_weight: float = Field(default=0.5, ge=0, description="Weight of the state cross-entropy.")
+    val_fraction: float = Field(default=0.1, ge=0, lt=1, description="Agents held out for validation.")
+    time_reversal: bool = Field(default=True, description="Add time-reversed recordings.")
+    flip: bool = Field(default=True, description="Mirror the agent frame at random.")
+    semantic_dropout: float = Field(default=0.5, ge=0, le=1, description="P(drop semantic channels).")
+    population_dropout: float = Field(default=0.5, ge=0, le=1, description="P(drop population map).")
+    stride: int = Field(default=1, ge=1, description="Sample every stride-th frame.")
+    seed: int = 0
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train_simulator` returns."""
+
+    simulator: Simulator
+    history: list[dict[str, float]]
+    n_train: int
+    n_val: int
+    seconds: float
+
+
+def _batch(
+    ss: SampleSet,
+    idx: np.ndarray[Any, Any],
+    cfg: SimulatorNetConfig,
+    *,
+    flip: np.ndarray[Any, Any],
+    use_sem: np.ndarray[Any, Any],
+    use_pop: np.ndarray[Any, Any],
+    device: torch.device,
+) -> tuple[SimBatch, torch.Tensor, torch.Tensor]:
+    """Batch of samples ``idx`` with per-sample flip / dropout; returns (batch, future, state)."""
+    from crowdes.models._sim_geometry import AgentFrames
+
+    assert ss.state is not None and ss.state_flip is not None and ss.prev is not None and ss.prev_flip is not None
+    sign = np.where(flip, -1.0, 1.0).astype(np.float32)
+    hist = ss.hist[idx].copy()
+    hist[..., 1] *= sign[:, None]
+    nbr = ss.nbr[idx].copy()
+    nbr[..., 1] *= sign[:, None, None]
+    agent = ss.agent[idx].copy()
+    agent[:, 6] *= sign  # goal direction y
+    fut = ss.future[idx].copy()
+    fut[..., 1] *= sign[:, None]
+    maps = np.zeros((idx.size, 11, cfg.map_grid, cfg.map_grid), np.float32)
+    scn = ss.scene[idx]
+    for s in np.unique(scn):
+        m = scn == s
+        fr = AgentFrames(ss.origin[idx[m]], ss.rot[idx[m]], ss.scale[idx[m]].astype(np.float64))
+        maps[m] = ss.maps[int(s)].crops(
+            fr, grid=cfg.map_grid, extent=cfg.map_extent, flip=flip[m], use_semantics=use_sem[m],
+            use_population=use_pop[m],
+        )
+    state = np.where(flip, ss.state_flip[idx], ss.state[idx])
+    prev = np.where(flip, ss.prev_flip[idx], ss.prev[idx])
+    arrays = {
+        "hist": hist, "hist_mask": ss.hist_mask[idx], "nbr": nbr, "nbr_mask": ss.nbr_mask[idx],
+        "agent": agent, "maps": maps, "scale": ss.scale[idx], "prev_state": prev,
+    }
+    b = SimBatch.from_numpy(arrays, device)
+    return b, torch.as_tensor(fut, device=device), torch.as_tensor(state, device=device)
+
+
+@torch.no_grad()
+def evaluate_samples(
+    net: SimulatorNet, ss: SampleSet, *, device: torch.device, batch_size: int = 2048
+) -> dict[str, float]:
+    """Validation metrics with the ground-truth state (teacher forcing).
+
+    Returns ``l1`` (mean |error| per coordinate, metres), ``ade`` (mean
+    Euclidean error per point, metres), ``fde`` (at T_f), ``state_acc``
+    (argmax of the transition head == ground-truth state) and ``ce``.
+    """
+    net.eval()
+    n = len(ss)
+    tot = {"l1": 0.0, "ade": 0.0, "fde": 0.0, "state_acc": 0.0, "ce": 0.0}
+    for s in range(0, n, batch_size):
+        idx = np.arange(s, min(n, s + batch_size))
+        f = np.zeros(idx.size, bool)
+        t = np.ones(idx.size, bool)
+        b, fut, st = _batch(ss, idx, net.config, flip=f, use_sem=t, use_pop=t, device=device)
+        logits, pred = net(b, st)
+        err = (pred - fut).abs()
+        d = torch.linalg.norm(pred - fut, dim=-1)
+        tot["l1"] += float(err.mean(dim=(1, 2)).sum())
+        tot["ade"] += float(d.mean(dim=1).sum())
+        tot["fde"] += float(d[:, -1].sum())
+        tot["state_acc"] += float((logits.argmax(-1) == st).float().sum())
+        tot["ce"] += float(torch.nn.functional.cross_entropy(logits, st, reduction="sum"))
+    net.train()
+    return {k: v / max(n, 1) for k, v in tot.items()}
+
+
+def train_simulator(
+    recordings: Sequence[tuple[CrowdScenario, SceneMaps, Navigator]],
+    *,
+    net_config: SimulatorNetConfig | None = None,
+    train_config: SimulatorTrainConfig | None = None,
+    device: str | torch.device = "cpu",
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> TrainResult:
+    """Fit behaviour states and train the simulator network.
+
+    Args:
+        recordings: (tracks at ``net_config.fps`` in world metres, scene maps,
+            navmesh) for every training recording.
+        net_config: Architecture and geometry (T_h, T_f, B, horizon...).
+        train_config: Optimisation settings (epochs, batch, lr, seed...).
+        device: ``"cpu"`` / ``"cuda"``.
+        progress: Show a tqdm progress bar with the running loss.
+        log: Called with one line per validation (default: stderr).
+
+    Returns:
+        A :class:`TrainResult` with the trained :class:`Simulator`.
+    """
+    cfg = net_config or SimulatorNetConfig()
+    tc = train_config or SimulatorTrainConfig()
+    say = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    dev = torch.device(device)
+    t0 = time.perf_counter()
+    ss = build_samples(list(recordings), cfg, time_reversal=tc.time_reversal, stride=tc.stride)
+    rng = np.random.default_rng(tc.seed)
+    groups = np.unique(ss.group)
+    n_val_groups = round(tc.val_fraction * groups.size)
+    val_groups = rng.choice(groups, size=n_val_groups, replace=False) if n_val_groups else groups[:0]
+    is_val = np.isin(ss.group, val_groups)
+    if (~is_val).sum() < cfg.n_states:
+        raise ValidationError(f"only {(~is_val).sum()} training samples; need at least {cfg.n_states}")
+    centres, anchors = fit_state_model(ss, cfg, seed=int(rng.integers(2**31)))
+    train, val = ss.subset(np.flatnonzero(~is_val)), ss.subset(np.flatnonzero(is_val))
+    say(f"simulator: {len(train)} training / {len(val)} validation samples from {len(recordings)} recordings "
+        f"({time.perf_counter() - t0:.1f} s to build); state sizes {np.bincount(train.state, minlength=cfg.n_states).tolist()}")
+    gen = torch.Generator().manual_seed(tc.seed)
+    with torch.random.fork_rng(devices=[]):  # parameter init from the seed, global RNG restored
+        torch.manual_seed(tc.seed)
+        net = SimulatorNet(cfg, anchors=anchors, state_centres=centres).to(dev)
+    opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    steps_per_epoch = max(1, math.ceil(len(train) / tc.batch_size))
+    total = max(1, round(tc.epochs * steps_per_epoch))
+    if tc.max_steps is not None:
+        total = min(total, tc.max_steps)
+    warm = max(1, min(200, total // 20))
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: min(1.0, (s + 1) / warm) * 0.5 * (1 + math.cos(math.pi * min(s, total) / total))
+    )
+    history: list[dict[str, float]] = []
+    bar: Any = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="train simulator", unit="step", file=sys.stderr, dynamic_ncols=True)
+    step = 0
+    running = None
+    eval_every = max(1, total // 4)
+    net.train()
+    while step < total:
+        perm = torch.randperm(len(train), generator=gen).numpy()
+        for s in range(0, perm.size - tc.batch_size + 1 if perm.size >= tc.batch_size else 1, tc.batch_size):
+            if step >= total:
+                break
+            idx = perm[s : s + tc.batch_size]
+            r = torch.rand(3, idx.size, generator=gen).numpy()
+            flip = (r[0] < 0.5) if tc.flip else np.zeros(idx.size, bool)
+            b, fut, st = _batch(
+                train, idx, cfg, flip=flip, use_sem=r[1] >= tc.semantic_dropout,
+                use_pop=r[2] >= tc.population_dropout, device=dev,
+            )
+            logits, pred = net(b, st)
+            l1 = (pred - fut).abs().mean()
+            ce = torch.nn.functional.cross_entropy(logits, st)
+            loss = l1 + tc.ce_weight * ce
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            opt.step()
+            sched.step()
+            step += 1
+            lv = float(loss.detach())
+            running = lv if running is None else 0.95 * running + 0.05 * lv
+            rec = {"step": float(step), "loss": lv, "l1": float(l1.detach()), "ce": float(ce.detach())}
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{running:.4f}", l1=f"{rec['l1']:.3f}", ce=f"{rec['ce']:.3f}")
+            if (step % eval_every == 0 or step == total) and len(val):
+                v = evaluate_samples(net, val, device=dev)
+                rec.update({f"val_{k}": x for k, x in v.items()})
+                say(f"step {step}/{total}: loss {running:.4f} | val L1 {v['l1']:.3f} m, ADE {v['ade']:.3f} m, "
+                    f"FDE {v['fde']:.3f} m, state acc {100 * v['state_acc']:.1f} %")
+            history.append(rec)
+    if bar is not None:
+        bar.close()
+    net.eval()
+    sim = Simulator(net)
+    return TrainResult(simulator=sim, history=history, n_train=len(train), n_val=len(val), seconds=time.perf_counter() - t0)
+
+
+def split_recordings(
+    split: str, data_dir: str | Path | None, *, fps: float = 5.0
+) -> list[tuple[CrowdScenario, SceneMaps, Navigator]]:
+    """(tracks, maps, navmesh) of a benchmark split's training recordings at ``fps``."""
+    from crowdes.datasets import benchmark_split
+    from crowdes.navmesh import NavMesh
+
+    sp = benchmark_split(split, data_dir=data_dir)
+    out: list[tuple[CrowdScenario, SceneMaps, Navigator]] = []
+    for rec in sp.train:
+        r = rec.at_fps(fps)
+        scene = r.scene
+        if scene.walkable is None:
+            raise ValidationError(f"recording {r.name!r} has no walkable map")
+        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        px = scene.world_to_pixels(r.tracks.xy)
+        pop = population_map(px, scene.height, scene.width)
+        out.append((r.tracks, scene_maps(scene, population=pop), nav))
+    return out
+
+
+# ------------------------------------------------------------------ CLI
+def register_train(sub: Any) -> None:
+    """Add ``crowdes train simulator`` to the ``crowdes train`` sub-parsers."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "simulator", help="train the learned crowd simulator on a benchmark split"
+    )
+    p.add_argument("--split", required=True, help="benchmark split (eth, hotel, univ, zara1, zara2, ...)")
+    p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
+    p.add_argument("--out", required=True, help="output checkpoint directory")
+    p.add_argument("--epochs", type=float, default=SimulatorTrainConfig().epochs)
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--batch-size", type=int, default=512)
+    p.add_argument("--lr", type=float, default=SimulatorTrainConfig().lr)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--future", type=int, default=20, help="T_f frames per behaviour segment")
+    p.add_argument("--history", type=int, default=10, help="T_h history frames")
+    p.add_argument("--states", type=int, default=8, help="B behaviour states")
+    p.add_argument("--state-mode", choices=("segment", "endpoint"), default="segment")
+    p.add_argument("--nav-horizon", type=float, default=2.0, help="control point = pace x this (s)")
+    p.add_argument("--hidden", type=int, default=128)
+    p.add_argument("--stride", type=int, default=1, help="use every n-th frame as a sample")
+    p.add_argument("--no-time-reversal", action="store_true")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    torch.set_num_threads(args.threads)  # default 1: deterministic and fast on a shared CPU
+    if str(args.device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValidationError("--device cuda requested but CUDA is not available")
+    try:
+        net_cfg = SimulatorNetConfig(
+            future=args.future, history=args.history, n_states=args.states, state_mode=args.state_mode,
+            nav_horizon_s=args.nav_horizon, hidden=args.hidden,
+        )
+        tc = SimulatorTrainConfig(
+            epochs=args.epochs, max_steps=args.max_steps, batch_size=args.batch_size, lr=args.lr,
+            seed=args.seed, stride=args.stride, time_reversal=not args.no_time_reversal,
+        )
+    except Exception as exc:  # pydantic -> one line
+        raise ValidationError(str(exc).splitlines()[0] + ": " + " ".join(str(exc).splitlines()[1:3])) from None
+    t0 = time.perf_counter()
+    recs = split_recordings(args.split, args.data_dir, fps=net_cfg.fps)
+    res = train_simulator(recs, net_config=net_cfg, train_config=tc, device=args.device, progress=not args.no_progress)
+    last = next((h for h in reversed(res.history) if "val_l1" in h), None)
+    extra = {"split": args.split, "train_seconds": round(time.perf_counter() - t0, 1), "seed": args.seed}
+    if last is not None:
+        extra["val"] = {k[4:]: round(v, 5) for k, v in last.items() if k.startswith("val_")}
+    res.simulator.save_pretrained(args.out, extra=extra)
+    size = sum(f.stat().st_size for f in Path(args.out).iterdir())
+    print(f"saved simulator checkpoint to {args.out} ({size / 1e6:.2f} MB, {extra['train_seconds']} s)")
+    return 0

@@ -1,0 +1,259 @@
+"""Learned simulator: geometry, behaviour states, samples, training, rollout rules."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from crowdes import AgentParams, CrowdScenario
+from crowdes.errors import CheckpointError
+from crowdes.models._sim_geometry import (
+    agent_frames,
+    assign_states,
+    fit_states,
+    gather_neighbours,
+    to_local,
+    to_world,
+    track_pace,
+)
+from crowdes.models.simulator_net import SimulatorNetConfig
+from crowdes.navmesh import NavMesh
+from crowdes.scene import Scene
+from crowdes.simulator import RolloutRules, Simulator, agent_params_from_tracks, scene_maps
+from crowdes.training._sim_data import build_samples, fit_state_model
+from crowdes.training.simulator import SimulatorTrainConfig, train_simulator
+
+MPP = 0.1  # metres per pixel of the synthetic scene (20 m x 10 m, a 4 m x 2 m block in the middle)
+
+
+def _mask() -> np.ndarray:
+    m = np.ones((100, 200), bool)
+    m[40:60, 80:120] = False
+    return m
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    return Scene.from_walkable(_mask(), meters_per_pixel=MPP, fps=5.0, name="synthetic")
+
+
+@pytest.fixture(scope="module")
+def nav() -> NavMesh:
+    return NavMesh.from_mask(_mask(), meters_per_pixel=MPP)
+
+
+def _tracks(seed: int, n: int = 24, frames: int = 160) -> CrowdScenario:
+    """Agents crossing left <-> right in two lanes (above / below the block), 5 fps."""
+    rng = np.random.default_rng(seed)
+    ids, fr, xs, ys = [], [], [], []
+    for a in range(n):
+        lane = 2.0 if a % 2 else 8.0
+        y0 = lane + rng.uniform(-1, 1)
+        speed = rng.uniform(0.9, 1.5)
+        t0 = int(rng.integers(0, frames - 40))
+        length = int(18.0 / speed * 5)
+        t = np.arange(length)
+        x = 1.0 + t * speed / 5
+        if a % 4 >= 2:
+            x = 19.0 - t * speed / 5
+        y = y0 + 0.3 * np.sin(t / 7.0 + a)
+        keep = t0 + t < frames
+        ids += [a] * int(keep.sum())
+        fr += (t0 + t)[keep].tolist()
+        xs += x[keep].tolist()
+        ys += y[keep].tolist()
+    return CrowdScenario.from_arrays(ids, fr, xs, ys, fps=5.0)
+
+
+TINY = SimulatorNetConfig(history=4, future=5, n_states=4, hidden=16, state_embed=4, map_grid=8, map_extent=8.0)
+
+
+@pytest.fixture(scope="module")
+def trained(scene: Scene, nav: NavMesh):
+    recs = [(_tracks(0), scene_maps(scene), nav), (_tracks(1), scene_maps(scene), nav)]
+    tc = SimulatorTrainConfig(epochs=100, max_steps=40, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
+    return train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None)
+
+
+# ----------------------------------------------------------------- geometry
+def test_agent_frame_round_trip_and_axis() -> None:
+    rng = np.random.default_rng(0)
+    pos = rng.normal(size=(7, 2))
+    cnav = pos + rng.normal(size=(7, 2))
+    fr = agent_frames(pos, cnav)
+    loc = to_local(cnav[:, None, :], fr)[:, 0]
+    np.testing.assert_allclose(loc[:, 1], 0.0, atol=1e-12)  # c_nav on the +x axis
+    np.testing.assert_allclose(loc[:, 0], np.linalg.norm(cnav - pos, axis=1))
+    pts = rng.normal(size=(7, 5, 2))
+    np.testing.assert_allclose(to_world(to_local(pts, fr), fr), pts, atol=1e-12)
+    np.testing.assert_allclose(fr.scale, np.maximum(np.linalg.norm(cnav - pos, axis=1), 0.1))
+    # a control point on the agent falls back to the given direction
+    f2 = agent_frames(np.zeros((1, 2)), np.zeros((1, 2)), np.array([[0.0, 3.0]]))
+    np.testing.assert_allclose(f2.rot[0, :, 0], [0.0, 1.0])
+
+
+def test_kmeans_recovers_clusters_sorted_by_size_and_is_seeded() -> None:
+    rng = np.random.default_rng(1)
+    true = np.array([[0.0, 0.0], [5.0, 5.0], [-5.0, 5.0]])
+    sizes = [300, 200, 100]
+    x = np.concatenate([c + 0.1 * rng.normal(size=(s, 2)) for c, s in zip(true, sizes, strict=True)])
+    c1 = fit_states(x, 3, seed=7)
+    np.testing.assert_allclose(c1, true, atol=0.05)  # largest cluster first
+    np.testing.assert_array_equal(c1, fit_states(x, 3, seed=7))
+    lab = assign_states(x, c1)
+    assert np.bincount(lab).tolist() == sizes
+
+
+def test_gather_neighbours_radius_and_self() -> None:
+    ego = np.array([[0.0, 0.0]])
+    cand = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [10.0, 0.0]])
+    idx = gather_neighbours(ego, np.array([0]), cand, np.array([0, 1, 2, 3]), k=3, radius=4.0)
+    assert idx.tolist() == [[1, 2, -1]]
+
+
+def test_track_pace_ignores_standing_steps() -> None:
+    xy = np.array([[0, 0], [0, 0], [0.2, 0], [0.4, 0], [0.4, 0]], float)
+    assert track_pace(xy, 5.0) == pytest.approx(1.0)
+    assert track_pace(np.zeros((4, 2)), 5.0) == pytest.approx(0.1)
+
+
+# ----------------------------------------------------------------- samples
+def test_samples_use_only_the_neighbours_past(scene: Scene, nav: NavMesh) -> None:
+    """Changing where a neighbour goes AFTER frame t must not change sample t (no leakage)."""
+    cfg = SimulatorNetConfig(history=4, future=5, n_states=4, map_grid=8)
+    t_cut = 30
+    # two agents walking side by side (1 m apart) for 60 frames
+    sc = CrowdScenario.from_arrays(
+        np.r_[np.zeros(60), np.ones(60)], np.r_[np.arange(60), np.arange(60)],
+        np.r_[np.linspace(1, 13, 60), np.linspace(1, 13, 60)], np.r_[np.full(60, 2.0), np.full(60, 3.0)],
+        fps=5.0,
+    )
+    y2 = sc.y.copy()
+    later = (sc.agent_id == 1) & (sc.frame > t_cut)
+    y2[later] += np.linspace(0, 2, int(later.sum()))
+    sc2 = CrowdScenario.from_arrays(sc.agent_id, sc.frame, sc.x, y2, fps=5.0)
+    s1 = build_samples([(sc, scene_maps(scene), nav)], cfg, time_reversal=False)
+    s2 = build_samples([(sc2, scene_maps(scene), nav)], cfg, time_reversal=False)
+    # agent 0's samples come first, one per frame t = 0, 1, ...: those with t <= t_cut are unchanged
+    first_t = np.flatnonzero(s1.group == 0)[: t_cut + 1]
+    np.testing.assert_array_equal(s1.nbr[first_t], s2.nbr[first_t])
+    np.testing.assert_array_equal(s1.nbr_mask[first_t], s2.nbr_mask[first_t])
+    assert s1.nbr_mask[first_t][:, 0, -1].all()  # they are neighbours indeed
+    # ... and a later sample does see the changed past
+    later_t = np.flatnonzero(s1.group == 0)[t_cut + 5]
+    assert not np.array_equal(s1.nbr[later_t], s2.nbr[later_t])
+
+
+def test_samples_shapes_history_mask_and_prev_state(scene: Scene, nav: NavMesh) -> None:
+    cfg = SimulatorNetConfig(history=4, future=5, n_states=4, map_grid=8)
+    ss = build_samples([(_tracks(2), scene_maps(scene), nav)], cfg, time_reversal=True)
+    n = len(ss)
+    assert ss.hist.shape == (n, 4, 2) and ss.future.shape == (n, 5, 2) and ss.nbr.shape == (n, 4, 4, 2)
+    np.testing.assert_allclose(ss.hist[:, -1], 0.0, atol=1e-5)  # agent frame origin = current position
+    assert (ss.hist_mask[:, -1] == 1).all()
+    assert (ss.hist_mask[:, 0] == 0).any() and (ss.hist_mask[:, 0] == 1).any()  # new and old agents
+    c, a = fit_state_model(ss, cfg, seed=0)
+    assert c.shape == (4, 10) and a.shape == (4, 5, 2)
+    assert ss.prev is not None and set(np.unique(ss.prev)) <= set(range(5))
+    has = ss.prev_key >= 0
+    assert has.any() and (~has).any()
+    np.testing.assert_array_equal(ss.prev[has], ss.state[ss.prev_key[has]])
+    # the previous segment ends where the current one starts: its last future point is the origin
+    prev_fut_world = to_world(ss.future[ss.prev_key[has]].astype(float),
+                              type("F", (), {"origin": ss.origin[ss.prev_key[has]], "rot": ss.rot[ss.prev_key[has]]})())
+    np.testing.assert_allclose(prev_fut_world[:, -1], ss.origin[has], atol=1e-4)
+
+
+# ----------------------------------------------------------------- training
+def test_training_reduces_loss_and_is_deterministic(trained, scene: Scene, nav: NavMesh) -> None:
+    h = trained.history
+    first = np.mean([r["loss"] for r in h[:5]])
+    last = np.mean([r["loss"] for r in h[-5:]])
+    assert last < 0.9 * first
+    assert "val_l1" in h[-1] and "val_state_acc" in h[-1]
+    recs = [(_tracks(0), scene_maps(scene), nav), (_tracks(1), scene_maps(scene), nav)]
+    tc = SimulatorTrainConfig(epochs=100, max_steps=40, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
+    again = train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None)
+    for (k, v), (_, w) in zip(trained.simulator.net.state_dict().items(), again.simulator.net.state_dict().items(), strict=True):
+        assert torch.equal(v, w), k
+
+
+def test_save_load_identical_rollout(trained, scene: Scene, nav: NavMesh, tmp_path) -> None:
+    sim = trained.simulator
+    agents = list(agent_params_from_tracks(_tracks(9, n=10, frames=100)).values())
+    out1 = sim.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(1))
+    sim.save_pretrained(tmp_path / "ck")
+    cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
+    assert cfg["kind"] == "crowdes.simulator" and cfg["config"]["version"] == 1
+    sim2 = Simulator.from_pretrained(tmp_path / "ck")
+    torch.testing.assert_close(sim2.net.anchors, sim.net.anchors, rtol=0, atol=0)
+    out2 = sim2.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(1))
+    np.testing.assert_array_equal(out1.x, out2.x)
+    np.testing.assert_array_equal(out1.agent_id, out2.agent_id)
+    out3 = sim2.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(2))
+    assert out3.n_rows != out1.n_rows or not np.array_equal(out3.x, out1.x)  # the seed matters
+
+
+def test_checkpoint_errors(tmp_path, trained) -> None:
+    with pytest.raises(CheckpointError, match="config"):
+        Simulator.from_pretrained(tmp_path / "nope")
+    trained.simulator.save_pretrained(tmp_path / "ck")
+    meta = json.loads((tmp_path / "ck" / "config.json").read_text())
+    meta["config"]["version"] = 99
+    (tmp_path / "ck" / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="version 99"):
+        Simulator.from_pretrained(tmp_path / "ck")
+
+
+def test_default_checkpoint_size_under_limit(tmp_path) -> None:
+    from crowdes.models.simulator_net import SimulatorNet
+
+    SimulatorNet(SimulatorNetConfig()).save_pretrained(tmp_path / "ck")
+    size = sum(p.stat().st_size for p in (tmp_path / "ck").iterdir())
+    assert size <= 2.5e6
+
+
+# ----------------------------------------------------------------- rollout
+def test_rollout_rules(trained, scene: Scene, nav: NavMesh) -> None:
+    sim = Simulator(trained.simulator.net, rules=RolloutRules(stall_s=4.0, min_lifetime_s=10.0))
+    agents = [
+        # a normal crossing
+        AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0),
+        # enters later, mid-segment phase of the others
+        AgentParams(pace=1.0, start_time=1.4, start=(19.0, 8.0), end=(1.0, 8.0), agent_id=1),
+        # starts inside the block: projected onto the walkable area
+        AgentParams(pace=1.0, start_time=0.0, start=(10.0, 5.0), end=(1.0, 1.0), agent_id=2),
+        # goal = start: stands, must be removed by the stall / lifetime rules
+        AgentParams(pace=0.5, start_time=0.0, start=(5.0, 5.0), end=(5.0, 5.0), agent_id=3),
+    ]
+    out = sim.simulate(agents, scene, nav, n_frames=400, generator=torch.Generator().manual_seed(0))
+    assert nav.contains(out.xy).all()
+    frames = {t.agent_id: t.frames for t in out.agents()}
+    assert frames[1][0] == 7  # 1.4 s x 5 fps: enters at its own frame
+    assert frames[0][0] == 0
+    assert set(frames) == {0, 1, 2, 3}
+    for aid, fr in frames.items():
+        assert fr[-1] < 399, f"agent {aid} never left"  # nobody lives forever
+        np.testing.assert_array_equal(np.diff(fr), 1)
+    assert frames[3].size <= 10.0 * 5 + 5
+    # resampling to another rate keeps the time span
+    r = sim.simulate(agents[:1], scene, nav, n_frames=50, generator=torch.Generator().manual_seed(0), fps=25.0)
+    assert r.fps == 25.0
+
+
+def test_step_api_streams(trained, scene: Scene, nav: NavMesh) -> None:
+    sim = trained.simulator
+    st = sim.init_state(scene)
+    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0))], nav)
+    g = torch.Generator().manual_seed(0)
+    sim.step(st, nav, generator=g)
+    assert st.frame == TINY.future and st.n_active == 1
+    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(19.0, 8.0), end=(1.0, 8.0))], nav)
+    sim.step(st, nav, generator=g)
+    sc = st.to_scenario()
+    assert sc.n_agents == 2
+    late = next(t for t in sc.agents() if t.agent_id == 1)
+    assert late.frames[0] == TINY.future  # a past start time enters at the current frame
