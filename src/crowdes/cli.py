@@ -21,6 +21,8 @@ __all__ = ["main"]
 # module path -> each must define ``register(subparsers: argparse._SubParsersAction) -> None``
 _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes.metrics._cli",
+    "crowdes.training._cli",
+    "crowdes._benchmark_cli",
 )
 
 
