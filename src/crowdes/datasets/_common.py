@@ -170,6 +170,47 @@ def densify(
     return out
 
 
+def densify_pieces(
+    frames: IntArray, xy: FloatArray, starts: IntArray, ends: IntArray
+) -> tuple[IntArray, IntArray, FloatArray]:
+    """Vectorised :func:`densify` of many integer-frame pieces at once.
+
+    Args:
+        frames: (R,) int annotation frames, strictly increasing within each piece.
+        xy: (R, 2) positions.
+        starts: (P,) first row of each piece; ``ends``: (P,) one past its last row.
+
+    Returns:
+        (piece index (M,), frames (M,), xy (M, 2)): every integer frame of each
+        piece's span, linearly interpolated, pieces in order.
+    """
+    n = frames.size
+    last = np.zeros(n, dtype=bool)
+    last[ends - 1] = True
+    nxt = np.minimum(np.arange(n) + 1, n - 1)
+    seg_len = np.where(last, 1, frames[nxt] - frames).astype(np.int64)
+    dxy = np.where(last[:, None], 0.0, xy[nxt] - xy)
+    piece_of_row = np.repeat(np.arange(starts.size), ends - starts)
+    total = int(seg_len.sum())
+    out_piece = np.empty(total, dtype=np.int64)
+    out_frame = np.empty(total, dtype=np.int64)
+    out_xy = np.empty((total, 2), dtype=np.float64)
+    # in chunks of annotation rows, to bound the temporaries on big datasets
+    pos = 0
+    for a in range(0, n, 1 << 16):
+        b = min(a + (1 << 16), n)
+        ln = seg_len[a:b]
+        rep = np.repeat(np.arange(a, b), ln)
+        k = np.arange(rep.size) - np.repeat(np.cumsum(ln) - ln, ln)
+        alpha = k / seg_len[rep]
+        sl = slice(pos, pos + rep.size)
+        out_piece[sl] = piece_of_row[rep]
+        out_frame[sl] = frames[rep] + k
+        out_xy[sl] = xy[rep] + alpha[:, None] * dxy[rep]
+        pos += rep.size
+    return out_piece, out_frame, out_xy
+
+
 @functools.lru_cache(maxsize=64)
 def _read_image_cached(path: str, mode: str) -> np.ndarray[Any, np.dtype[np.uint8]]:
     from PIL import Image, UnidentifiedImageError
@@ -207,8 +248,9 @@ class Recording(BaseModel):
         tracks: :class:`~crowdes.scenario.CrowdScenario` in world metres at
             ``native_fps``; frame 0 is the first annotated frame.
         native_fps: Frame rate of ``tracks`` (frames per second).
-        frame_offset: Raw frame number (of the source files) of frame 0,
-            in native frames.
+        frame_offset: Frame 0's number on the source's own native-rate
+            timeline (raw video frame for ETH/UCY/SDD/GCS; for Edinburgh,
+            10 fps frames since capture index 0).
         sources: The files read.
         image_path: The reference video frame, if any (see :attr:`image`).
         map_source: Which map the scene's maps come from, in words.
@@ -270,10 +312,11 @@ class Recording(BaseModel):
         f0 = math.ceil(start_s * fps - 1e-9)
         f1 = math.ceil(stop_s * fps - 1e-9)
         part = self.tracks.slice_frames(f0, f1)
-        shifted = CrowdScenario.from_arrays(
-            part.agent_id, part.frame - f0, part.x, part.y, agent_type=part.agent_type,
-            fps=fps, scene=name or self.name,
-        ) if part.n_rows else part
+        # rows stay sorted by (agent, frame): shift frames without re-sorting
+        shifted = CrowdScenario(
+            agent_id=part.agent_id, agent_type=part.agent_type, frame=part.frame - f0,
+            x=part.x, y=part.y, fps=fps, scene=name or self.name,
+        )
         n = max(f1 - f0, 0)
         if self.scene.length is not None:
             n = max(min(f1, self.scene.length) - f0, 0)
@@ -300,22 +343,59 @@ def build_scenario(
 ) -> tuple[CrowdScenario, int]:
     """(agent_id, agent_type, frames, xy) pieces -> a scenario whose first frame is 0.
 
-    Returns the scenario and the frame offset that was subtracted.
+    Pieces may come in any order but each must have strictly increasing frames
+    and a distinct agent id. Returns the scenario and the frame offset that was
+    subtracted (the raw frame number of frame 0).
     """
-    ids, types, frs, xs, ys = [], [], [], [], []
-    for aid, atype, fr, xy in pieces:
-        ids.append(np.full(fr.size, aid, dtype=np.int64))
-        types.append(np.full(fr.size, atype, dtype=np.int64))
-        frs.append(fr)
-        xs.append(xy[:, 0])
-        ys.append(xy[:, 1])
-    if not ids:
+    plist = sorted(pieces, key=lambda p: p[0])
+    if not plist:
         raise DatasetError(f"{name}: no tracks could be read")
-    frame = np.concatenate(frs)
+    ids = np.asarray([p[0] for p in plist], dtype=np.int64)
+    if ids.size > 1 and not (np.diff(ids) > 0).all():
+        j = int(np.flatnonzero(np.diff(ids) <= 0)[0])
+        raise DatasetError(f"{name}: agent id {ids[j]} is used by two tracks")
+    lens = np.asarray([p[2].size for p in plist], dtype=np.int64)
+    frame = np.concatenate([p[2] for p in plist]).astype(np.int64)
+    xy = np.concatenate([p[3] for p in plist]).astype(np.float64)
+    if not np.isfinite(xy).all():
+        raise DatasetError(f"{name}: non-finite coordinates after conversion")
     offset = int(frame.min())
-    sc = CrowdScenario.from_arrays(
-        np.concatenate(ids), frame - offset, np.concatenate(xs), np.concatenate(ys),
-        agent_type=np.concatenate(types), fps=fps, scene=name,
+    frame -= offset
+    # already sorted by (agent, frame) and validated: build the table directly
+    # (CrowdScenario.from_arrays would re-sort millions of GCS rows)
+    inner = np.ones(frame.size, dtype=bool)
+    inner[np.cumsum(lens)[:-1]] = False
+    inner[0] = False
+    if not (np.diff(frame)[inner[1:]] > 0).all():
+        raise DatasetError(f"{name}: frames do not increase within a track")
+    sc = CrowdScenario(
+        agent_id=np.repeat(ids, lens),
+        agent_type=np.repeat(np.asarray([p[1] for p in plist], dtype=np.int64), lens),
+        frame=frame, x=np.ascontiguousarray(xy[:, 0]), y=np.ascontiguousarray(xy[:, 1]),
+        fps=fps, scene=name,
+    )
+    return sc, offset
+
+
+def build_scenario_columns(
+    agent_id: IntArray, agent_type: IntArray, frame: IntArray, xy: FloatArray, *, fps: float,
+    name: str,
+) -> tuple[CrowdScenario, int]:
+    """Like :func:`build_scenario` from columns already grouped by agent (frames increasing)."""
+    if agent_id.size == 0:
+        raise DatasetError(f"{name}: no tracks could be read")
+    order = np.argsort(agent_id, kind="stable")
+    if not (np.diff(order) == 1).all():
+        agent_id, agent_type, frame, xy = agent_id[order], agent_type[order], frame[order], xy[order]
+    same = np.diff(agent_id) == 0
+    if not (np.diff(frame)[same] > 0).all():
+        raise DatasetError(f"{name}: frames do not increase within a track")
+    offset = int(frame.min())
+    sc = CrowdScenario(
+        agent_id=np.ascontiguousarray(agent_id, dtype=np.int64),
+        agent_type=np.ascontiguousarray(agent_type, dtype=np.int64),
+        frame=np.asarray(frame - offset, dtype=np.int64),
+        x=np.ascontiguousarray(xy[:, 0]), y=np.ascontiguousarray(xy[:, 1]), fps=fps, scene=name,
     )
     return sc, offset
 

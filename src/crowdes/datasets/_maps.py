@@ -93,3 +93,45 @@ def ethucy_scene(
     how = f"{choice.path} ({'black' if choice.kind == 'luna' else '1'} = walkable"
     how += f", top-left {choice.crop[1]}x{choice.crop[0]} crop)" if choice.crop else ")"
     return scene, how
+
+
+def walkable_from_tracks(
+    pixels: FloatArray, shape: tuple[int, int], *, radius: int, close: int | None = None
+) -> BoolArray:
+    """A walkable mask from where people were seen (for scenes without a map).
+
+    The rule (documented in docs/datasets.md): pixels within ``radius`` of an
+    observed position, then a morphological closing with a disk of ``close``
+    pixels (default ``2 * radius``) to bridge gaps between nearby paths, then
+    holes of at most ``(4 radius)^2`` pixels filled.
+
+    Args:
+        pixels: (N, 2) observed pixel ``(col, row)`` positions.
+        shape: (height, width) of the frame.
+        radius: Dilation radius in pixels.
+        close: Closing radius in pixels.
+    """
+    from scipy import ndimage
+
+    h, w = shape
+    occ = np.zeros(shape, dtype=bool)
+    col = np.rint(pixels[:, 0]).astype(np.int64)
+    row = np.rint(pixels[:, 1]).astype(np.int64)
+    ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    occ[row[ok], col[ok]] = True
+    c = 2 * radius if close is None else close
+    # dilation by radius + c, then erosion by c (= closing of the radius
+    # dilation), both as exact Euclidean disks via distance transforms; the
+    # frame border does not erode (edt measures distance to False pixels only)
+    grown = np.asarray(ndimage.distance_transform_edt(~occ) <= radius + c)
+    closed = np.asarray(ndimage.distance_transform_edt(grown) > c) if c > 0 else grown
+    # fill small holes only (noise between paths), keep real obstacles such
+    # as GCS's information booth
+    holes = np.asarray(ndimage.binary_fill_holes(closed)) & ~closed
+    lab, n = ndimage.label(holes)
+    if n:
+        area = np.bincount(lab.ravel())
+        small = area <= (4 * radius) ** 2
+        small[0] = False
+        closed = closed | small[lab]
+    return closed

@@ -8,40 +8,40 @@ from collections.abc import Callable
 from pathlib import Path
 
 from crowdes.datasets._common import Recording, resolve_data_dir
+from crowdes.datasets._edinburgh import edin_days, load_edinburgh
 from crowdes.datasets._ethucy import ETH_RECORDINGS, ETH_UCY, UCY_RECORDINGS, load_eth, load_ucy
+from crowdes.datasets._gcs import load_gcs
+from crowdes.datasets._sdd import load_sdd, sdd_present
 from crowdes.errors import DatasetError
 
-__all__ = ["available", "known_names", "load"]
+__all__ = ["available", "load"]
 
 _FIXED: dict[str, Callable[[str, Path], Recording]] = {
     **{n: load_eth for n in ETH_RECORDINGS},
     **{n: load_ucy for n in UCY_RECORDINGS},
+    "gcs": load_gcs,
 }
 
-_DYNAMIC: list[tuple[re.Pattern[str], Callable[[str, Path], Recording], str]] = []
+_DYNAMIC: list[tuple[re.Pattern[str], Callable[[str, Path], Recording], str]] = [
+    (re.compile(r"edin_[A-Za-z0-9]+"), load_edinburgh, "edin_<day> (e.g. edin_01Jul)"),
+    (re.compile(r"(bookstore|coupa|deathCircle|gates|hyang|little|nexus|quad)_\d+"), load_sdd,
+     "<sdd scene>_<video> (e.g. hyang_8)"),
+]
 
 
-def register_pattern(pattern: str, loader: Callable[[str, Path], Recording], example: str) -> None:
-    """Register a reader for every name matching ``pattern`` (SDD videos, Edinburgh days)."""
-    _DYNAMIC.append((re.compile(pattern), loader, example))
 
 
-_DISCOVER: list[Callable[[Path], list[str]]] = []
+_DISCOVER: list[Callable[[Path], list[str]]] = [
+    sdd_present,
+    lambda root: ["gcs"] if (root / "gcs" / "Annotation").is_dir() else [],
+    edin_days,
+]
 
 
-def register_discovery(fn: Callable[[Path], list[str]]) -> None:
-    """Register a function listing the recordings of a dataset present under a root."""
-    _DISCOVER.append(fn)
 
 
-def known_names() -> tuple[str, ...]:
-    """Fixed recording names (ETH/UCY and single-recording datasets)."""
-    return tuple(_FIXED)
 
 
-def register_fixed(name: str, loader: Callable[[str, Path], Recording]) -> None:
-    """Register a reader for one fixed recording name."""
-    _FIXED[name] = loader
 
 
 def _loader_for(name: str) -> Callable[[str, Path], Recording]:
@@ -50,7 +50,7 @@ def _loader_for(name: str) -> Callable[[str, Path], Recording]:
     for pat, loader, _ in _DYNAMIC:
         if pat.fullmatch(name):
             return loader
-    examples = ", ".join([*ETH_UCY, *(ex for _, _, ex in _DYNAMIC), *(n for n in _FIXED if n not in ETH_UCY)])
+    examples = ", ".join([*ETH_UCY, *(n for n in _FIXED if n not in ETH_UCY), *(ex for _, _, ex in _DYNAMIC)])
     raise DatasetError(f"unknown recording {name!r}; known: {examples}")
 
 
@@ -78,8 +78,7 @@ def load(name: str, data_dir: str | Path | None = None) -> Recording:
             expected path and where to download the dataset).
         DataFormatError: a malformed file (names the file and line).
     """
-    loader = _loader_for(name)
-    del loader
+    _loader_for(name)  # unknown names fail before the data dir is checked
     root = resolve_data_dir(data_dir)
     return _load_cached(name, str(root))
 

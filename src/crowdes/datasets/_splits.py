@@ -7,8 +7,10 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict
 
 from crowdes.datasets._common import Recording, resolve_data_dir
+from crowdes.datasets._edinburgh import edin_days
 from crowdes.datasets._ethucy import ETH_UCY
 from crowdes.datasets._registry import available, load
+from crowdes.datasets._sdd import SDD_TEST, sdd_present, sdd_videos
 from crowdes.errors import DatasetError
 
 __all__ = ["BENCHMARKS", "ETH_UCY_TEST", "Split", "benchmark_split"]
@@ -57,9 +59,6 @@ class Split(BaseModel):
         return tuple(r.name for r in self.test)
 
 
-_SPLITTERS: dict[str, object] = {}
-
-
 def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
     """The train/test split of a benchmark, as in the paper, from the data present.
 
@@ -88,12 +87,67 @@ def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
         train = tuple(load(n, root) for n in ETH_UCY if n not in test_names and n in present)
         return Split(name=key, train=train, test=test, missing=missing,
                      notes="ETH/UCY leave-one-out (whole recordings)")
-    splitter = _SPLITTERS.get(key)
-    if splitter is None:
-        raise DatasetError(f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}")
-    return splitter(root)  # type: ignore[operator,no-any-return]
+    if key == "sdd":
+        return _sdd_split(root)
+    if key == "gcs":
+        return _time_split("gcs", load("gcs", root), 0.8, notes="GCS: first 80 % of time train, last 20 % test")
+    if key == "edin":
+        return _edin_split(root)
+    raise DatasetError(f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}")
 
 
-def register_splitter(name: str, fn: object) -> None:
-    """Register the split builder of a non-ETH/UCY benchmark."""
-    _SPLITTERS[name] = fn
+def _sdd_split(root: Path) -> Split:
+    present = set(sdd_present(root))
+    every = sdd_videos(root) or tuple(sorted(present | set(SDD_TEST)))
+    test = tuple(load(n, root) for n in SDD_TEST if n in present)
+    if not test:
+        raise DatasetError(f"benchmark 'sdd': none of the 17 test videos has annotations under {root / 'sdd'}")
+    train = tuple(load(n, root) for n in every if n in present and n not in SDD_TEST)
+    missing = tuple(
+        [f"test:{n}" for n in SDD_TEST if n not in present]
+        + [f"train:{n}" for n in every if n not in present and n not in SDD_TEST]
+    )
+    return Split(
+        name="sdd", train=train, test=test, missing=missing,
+        notes=f"SDD: {len(test)} of the paper's 17 test videos have raw annotations here; "
+        "every other annotated video trains",
+    )
+
+
+def _time_split(name: str, rec: Recording, frac: float, *, notes: str) -> Split:
+    dur = rec.scene.length / rec.tracks.fps if rec.scene.length else rec.tracks.duration
+    cut = frac * dur
+    train = rec.slice_time(0.0, cut, name=f"{rec.name}_train")
+    test = rec.slice_time(cut, dur + 1.0, name=f"{rec.name}_test")
+    return Split(name=name, train=(train,), test=(test,), notes=notes)
+
+
+def _edin_split(root: Path) -> Split:
+    days = edin_days(root)
+    if not days:
+        raise DatasetError(
+            f"benchmark 'edin': no edinburgh/annotations/tracks.<day>.txt under {root}"
+        )
+    missing = ("test:December days of the paper (not in the data; the latest day present tests)",)
+    if len(days) == 1:
+        s = _time_split("edin", load(days[0], root), 0.8,
+                        notes=f"EDIN: only {days[0]} is present: its first 80 % of time train, last 20 % test")
+        return s.model_copy(update={"missing": missing})
+    order = sorted(days, key=_day_key)
+    return Split(
+        name="edin", train=tuple(load(d, root) for d in order[:-1]), test=(load(order[-1], root),),
+        missing=missing, notes="EDIN: test = the latest day present, train = the other days",
+    )
+
+
+_MONTHS = {m: i for i, m in enumerate(
+    ("jan", "feb", "mar", "apr", "may", "jun", "jul", "aug", "sep", "oct", "nov", "dec"), start=1)}
+
+
+def _day_key(name: str) -> tuple[int, int, str]:
+    """Sort key of ``edin_01Jul``-style names: (month, day); unknown forms last."""
+    tag = name[len("edin_"):]
+    day, mon = tag[:2], tag[2:5].lower()
+    if day.isdigit() and mon in _MONTHS:
+        return (_MONTHS[mon], int(day), tag)
+    return (99, 0, tag)
