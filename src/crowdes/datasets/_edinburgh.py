@@ -120,7 +120,7 @@ def resample_track(
     >>> f, p = resample_track(np.array([0.0, 0.1, 0.1, 0.4]), np.array([[0., 0], [1, 0], [3, 0], [4, 0]]),
     ...                       fps=5, t0=0.0, max_gap=1.0)[0]
     >>> f.tolist(), p[:, 0].round(6).tolist()
-    [0, 1, 2], [0.0, 2.333333, 3.333333]
+    ([0, 1, 2], [0.0, 2.666667, 4.0])
     """
     uniq, inv = np.unique(times, return_inverse=True)
     cnt = np.bincount(inv).astype(np.float64)
