@@ -1,0 +1,75 @@
+"""``crowdes evaluate``: the eight metrics of a generated CSV against a reference CSV."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    p: argparse.ArgumentParser = sub.add_parser(
+        "evaluate",
+        help="compute the 8 crowd-realism metrics of generated tracks against a reference",
+        description=(
+            "Compute Dens., Freq., Cov., Pop., Kinem., DTW, Div. and Col. of GENERATED against "
+            "REFERENCE (benchmark CSVs: scene, agent_id, agent_type, frame, x, y)."
+        ),
+    )
+    p.add_argument("generated", type=Path, help="generated tracks CSV (.csv or .csv.gz)")
+    p.add_argument("reference", type=Path, help="reference (ground-truth) tracks CSV")
+    p.add_argument("--scene", type=Path, required=True, help="scene.json (size, fps, length, homography)")
+    p.add_argument("--json", type=Path, default=None, help="write the flat metric dict here")
+    p.add_argument(
+        "--coords", choices=("pixel", "world"), default="pixel",
+        help="coordinates of both CSVs (default pixel)",
+    )
+    p.add_argument(
+        "--generated-fps", type=float, default=None,
+        help="frame rate of GENERATED if not the scene's (resampled linearly to the scene's fps)",
+    )
+    p.add_argument("--grid", type=int, default=10, help="quadrats per side (default 10)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from crowdes.errors import ValidationError
+    from crowdes.metrics import evaluate
+    from crowdes.scenario import CrowdScenario
+    from crowdes.scene import Scene
+
+    scene = Scene.from_json(args.scene)
+    if args.generated_fps is not None and not args.generated_fps > 0:
+        raise ValidationError(f"--generated-fps must be positive, got {args.generated_fps}")
+    gen_fps = args.generated_fps or scene.fps
+    gen = CrowdScenario.from_csv(args.generated, fps=gen_fps, coords=args.coords)
+    if gen.fps != scene.fps:
+        gen = gen.resample(scene.fps)
+    ref = CrowdScenario.from_csv(args.reference, fps=scene.fps, coords=args.coords)
+    length = scene.length if scene.length else ref.n_frames
+
+    bar = None
+    progress = None
+    if not args.no_progress and sys.stderr.isatty() and gen.n_agents * ref.n_agents > 2000:
+        from tqdm import tqdm
+
+        bar = tqdm(total=gen.n_agents + ref.n_agents, desc="DTW", unit="track", leave=False)
+
+        def progress(done: int, total: int) -> None:
+            assert bar is not None
+            bar.update(done - bar.n)
+
+    try:
+        report = evaluate(gen, ref, scene=scene, length=length, grid=args.grid, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(report)
+    if args.json is not None:
+        args.json.write_text(json.dumps(report.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return 0

@@ -1,0 +1,1 @@
+"""Training loops, datasets of windows and losses (``crowdes train``)."""
