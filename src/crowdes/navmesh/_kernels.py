@@ -530,19 +530,16 @@ def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray
                 vis[nvis] = b
                 vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
                 nvis += 1
-        for a in range(R):
-            if ncomp[a] != gcomp[u]:
-                continue
-            best = _INF
-            arg = -1
-            for k in range(nvis):
-                b = vis[k]
-                c = D[a, b] + vd[k]
-                if c < best:
-                    best = c
-                    arg = b
-            dg[u, a] = best
-            last[u, a] = arg
+        # D is symmetric: row b holds D[a, b] for all a (contiguous, vectorises).
+        # Other islands are at D = inf and never win.
+        for k in range(nvis):
+            b = vis[k]
+            w = vd[k]
+            for a in range(R):
+                c = D[b, a] + w
+                if c < dg[u, a]:
+                    dg[u, a] = c
+                    last[u, a] = b
     return dg, last
 
 
@@ -580,14 +577,21 @@ def first_hops(S: np.ndarray, TS: np.ndarray, scomp: np.ndarray, gidx: np.ndarra
             nc += 1
         if nc == 0:
             continue
-        order = np.argsort(keys[:nc])
-        for k in range(nc):
-            a = cand[order[k]]
+        # cheapest candidate first; usually the first one or two are visible
+        for _ in range(nc):
+            kb = 0
+            for k in range(1, nc):
+                if keys[k] < keys[kb]:
+                    kb = k
+            if keys[kb] == _INF:
+                break
+            a = cand[kb]
             if _walk(sx, sy, TS[n], NP[a, 0], NP[a, 1], nv[a], -1, V, T, N):
                 A[n] = a
                 B[n] = last[u, a]
-                L[n] = keys[order[k]]
+                L[n] = keys[kb]
                 break
+            keys[kb] = _INF
     return A, B, L
 
 
