@@ -381,45 +381,54 @@ def nearest_on_boundary(P: np.ndarray, V: np.ndarray, bedges: np.ndarray, btri: 
 
 # ------------------------------------------------------------------ visibility
 @njit(cache=True)
-def _walk(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: int,
-          V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
+def _walk_code(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: int,
+               V: np.ndarray, T: np.ndarray, N: np.ndarray) -> int:
     """Straight walk from triangle ``t`` along the line p->q.
 
-    Stops with True on reaching the triangle ``tq`` (point target, ``qv < 0``)
-    or any triangle incident to vertex ``qv``; False when the segment leaves
-    the domain. Vertices exactly on the line count as left of it (a consistent
-    symbolic perturbation), so the walk never cycles.
+    Returns -1 on reaching the triangle ``tq`` (point target, ``qv < 0``) or
+    any triangle incident to vertex ``qv``; else the border edge the segment
+    leaves the domain through, coded ``3 * triangle + slot`` (-2 if the walk
+    degenerated). Vertices exactly on the line count as left of it (a
+    consistent symbolic perturbation), so the walk never cycles.
     """
     F = T.shape[0]
     for _ in range(F + 1):
         if qv >= 0:
             if T[t, 0] == qv or T[t, 1] == qv or T[t, 2] == qv:
-                return True
+                return -1
         elif t == tq:
-            return True
+            return -1
         s0 = _orient(px, py, qx, qy, V[T[t, 0], 0], V[T[t, 0], 1]) >= 0.0
         s1 = _orient(px, py, qx, qy, V[T[t, 1], 0], V[T[t, 1], 1]) >= 0.0
         s2 = _orient(px, py, qx, qy, V[T[t, 2], 0], V[T[t, 2], 1]) >= 0.0
         # forward exit edge: from a vertex right of the line to one left of it
         if (not s0) and s1:
-            nb = N[t, 2]
+            slot = 2
         elif (not s1) and s2:
-            nb = N[t, 0]
+            slot = 0
         elif (not s2) and s0:
-            nb = N[t, 1]
+            slot = 1
         else:
-            return False
+            return -2
+        nb = N[t, slot]
         if nb < 0:
-            return False
+            return 3 * t + slot
         t = nb
-    return False
+    return -2
 
 
 @njit(cache=True)
-def visible_from_vertex(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int,
-                        qx: float, qy: float, qv: int, tq: int,
-                        V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
-    """Whether the segment from wedge corner ``v`` to q stays in the domain."""
+def _walk(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: int,
+          V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
+    return _walk_code(px, py, t, qx, qy, qv, tq, V, T, N) == -1
+
+
+@njit(cache=True)
+def _from_vertex_code(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int,
+                      qx: float, qy: float, qv: int, tq: int,
+                      V: np.ndarray, T: np.ndarray, N: np.ndarray) -> int:
+    """Walk from wedge corner ``v`` to q: -1 visible, -3 q lies outside the
+    wedge at v (blocked at v itself), else the blocking code of :func:`_walk_code`."""
     px = V[v, 0]
     py = V[v, 1]
     for k in range(fan_start[wedge], fan_start[wedge + 1]):
@@ -431,13 +440,104 @@ def visible_from_vertex(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: i
         b = T[t, (iv + 1) % 3]
         c = T[t, (iv + 2) % 3]
         if b == qv or c == qv or (qv < 0 and t == tq):
-            return True
+            return -1
         if _orient(px, py, qx, qy, V[b, 0], V[b, 1]) < 0.0 and _orient(px, py, qx, qy, V[c, 0], V[c, 1]) >= 0.0:
             nb = N[t, iv]
             if nb < 0:
-                return False
-            return _walk(px, py, nb, qx, qy, qv, tq, V, T, N)
-    return False
+                return 3 * t + iv
+            return _walk_code(px, py, nb, qx, qy, qv, tq, V, T, N)
+    return -3
+
+
+@njit(cache=True)
+def visible_from_vertex(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int,
+                        qx: float, qy: float, qv: int, tq: int,
+                        V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
+    """Whether the segment from wedge corner ``v`` to q stays in the domain."""
+    return _from_vertex_code(v, fan_start, fan, wedge, qx, qy, qv, tq, V, T, N) == -1
+
+
+@njit(cache=True, inline="always")
+def _in_tri_pts(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
+                px: float, py: float, tol: float) -> bool:
+    o = _orient(ax, ay, bx, by, cx, cy)
+    if o < 0.0:
+        bx, by, cx, cy = cx, cy, bx, by
+    return (
+        _orient(ax, ay, bx, by, px, py) >= -tol
+        and _orient(bx, by, cx, cy, px, py) >= -tol
+        and _orient(cx, cy, ax, ay, px, py) >= -tol
+    )
+
+
+@njit(cache=True)
+def corner_state(t: int, k: int, nv: np.ndarray, fan_start: np.ndarray, fan: np.ndarray,
+                 wedge_of: np.ndarray, bverts: np.ndarray, V: np.ndarray, T: np.ndarray,
+                 N: np.ndarray) -> np.int8:
+    """Visibility of corner ``k`` from the interior of triangle ``t``:
+    0 = from no interior point, 1 = from every interior point, 2 = mixed.
+
+    0: the rays to the three triangle corners leave the domain through the
+    same border edge (or the corner's own exterior wedge); that edge's
+    shadow is convex, so it holds the whole triangle. 1: the three rays are
+    clear and no border vertex lies in the hull of the corner and the
+    triangle (so no hole can hide inside it).
+    """
+    v = nv[k]
+    codes = np.empty(3, np.int64)
+    for i in range(3):
+        c = T[t, i]
+        if c == v:
+            codes[i] = -1
+        else:
+            codes[i] = _from_vertex_code(v, fan_start, fan, wedge_of[k], V[c, 0], V[c, 1], c, -1, V, T, N)
+    if codes[0] >= -3 and codes[0] != -1 and codes[0] != -2 and codes[0] == codes[1] and codes[0] == codes[2]:
+        return np.int8(0)
+    if codes[0] != -1 or codes[1] != -1 or codes[2] != -1:
+        return np.int8(2)
+    a0, a1, a2 = T[t, 0], T[t, 1], T[t, 2]
+    vx, vy = V[v, 0], V[v, 1]
+    xs = (V[a0, 0], V[a1, 0], V[a2, 0])
+    ys = (V[a0, 1], V[a1, 1], V[a2, 1])
+    xmin = min(vx, xs[0], xs[1], xs[2])
+    xmax = max(vx, xs[0], xs[1], xs[2])
+    ymin = min(vy, ys[0], ys[1], ys[2])
+    ymax = max(vy, ys[0], ys[1], ys[2])
+    sc = max(xmax - xmin, ymax - ymin)
+    tol = 1e-9 * sc * sc
+    for j in range(bverts.shape[0]):
+        q = bverts[j]
+        if q == v or q == a0 or q == a1 or q == a2:
+            continue
+        px, py = V[q, 0], V[q, 1]
+        if px < xmin - 1e-9 * sc or px > xmax + 1e-9 * sc or py < ymin - 1e-9 * sc or py > ymax + 1e-9 * sc:
+            continue
+        if (
+            _in_tri_pts(vx, vy, xs[0], ys[0], xs[1], ys[1], px, py, tol)
+            or _in_tri_pts(vx, vy, xs[1], ys[1], xs[2], ys[2], px, py, tol)
+            or _in_tri_pts(vx, vy, xs[2], ys[2], xs[0], ys[0], px, py, tol)
+        ):
+            return np.int8(2)
+    return np.int8(1)
+
+
+@njit(cache=True)
+def _sees(px: float, py: float, t: int, k: int, state: np.ndarray, use_state: bool,
+          nv: np.ndarray, NP: np.ndarray, fan_start: np.ndarray, fan: np.ndarray,
+          wedge_of: np.ndarray, bverts: np.ndarray, V: np.ndarray, T: np.ndarray,
+          N: np.ndarray) -> bool:
+    """Whether a point strictly inside triangle t sees corner k (lazily cached
+    per-triangle classification, straight walk only when it is mixed)."""
+    if use_state:
+        st = state[t, k]
+        if st < 0:
+            st = corner_state(t, k, nv, fan_start, fan, wedge_of, bverts, V, T, N)
+            state[t, k] = st
+        if st == 0:
+            return False
+        if st == 1:
+            return True
+    return _walk_code(px, py, t, NP[k, 0], NP[k, 1], nv[k], -1, V, T, N) == -1
 
 
 @njit(cache=True, inline="always")
@@ -507,6 +607,8 @@ def direct_visible(S: np.ndarray, TS: np.ndarray, G: np.ndarray, TG: np.ndarray,
 @njit(cache=True)
 def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray, NP: np.ndarray,
                 NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray, D: np.ndarray,
+                state: np.ndarray, use_state: bool, fan_start: np.ndarray, fan: np.ndarray,
+                wedge_of: np.ndarray, bverts: np.ndarray,
                 V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
     """Per goal u and node a: ``dg[u, a]`` = shortest length a -> goal through a
     node b that sees the goal, and ``last[u, a]`` = that b (-1 if none)."""
@@ -525,8 +627,9 @@ def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray
                 continue
             if not _tangent(gx, gy, b, NP, NPrev, NNext):
                 continue
-            # walk from the goal (strictly inside its triangle) to the corner
-            if _walk(gx, gy, TG[u], NP[b, 0], NP[b, 1], nv[b], -1, V, T, N):
+            # the goal is strictly inside its triangle
+            if _sees(gx, gy, TG[u], b, state, use_state, nv, NP, fan_start, fan, wedge_of,
+                     bverts, V, T, N):
                 vis[nvis] = b
                 vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
                 nvis += 1
@@ -547,6 +650,8 @@ def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray
 def first_hops(S: np.ndarray, TS: np.ndarray, scomp: np.ndarray, gidx: np.ndarray,
                dg: np.ndarray, last: np.ndarray, nv: np.ndarray, NP: np.ndarray,
                NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray,
+               state: np.ndarray, use_state: bool, fan_start: np.ndarray, fan: np.ndarray,
+               wedge_of: np.ndarray, bverts: np.ndarray,
                V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
     """For starts that do not see their goal: best first corner ``a`` (visible
     from s, minimising |s-a| + dg[a]), last corner ``b`` and total length."""
@@ -586,7 +691,8 @@ def first_hops(S: np.ndarray, TS: np.ndarray, scomp: np.ndarray, gidx: np.ndarra
             if keys[kb] == _INF:
                 break
             a = cand[kb]
-            if _walk(sx, sy, TS[n], NP[a, 0], NP[a, 1], nv[a], -1, V, T, N):
+            if _sees(sx, sy, TS[n], a, state, use_state, nv, NP, fan_start, fan, wedge_of,
+                     bverts, V, T, N):
                 A[n] = a
                 B[n] = last[u, a]
                 L[n] = keys[kb]

@@ -253,6 +253,10 @@ class NavMesh:
             self._D = np.zeros((0, 0))
             self._nxt = np.zeros((0, 0), np.int64)
             self._n_graph_edges = 0
+        # lazily filled (triangle, corner) visibility classes (-1 = not yet known)
+        self._bverts = np.ascontiguousarray(np.unique(self._bedges).astype(np.int64))
+        self._use_state = F * max(R, 1) <= 64_000_000
+        self._cstate = np.full((F, R) if self._use_state else (1, 1), -1, dtype=np.int8)
         self._goal_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
         self._goal_cache_max = max(64, int(2**23 // max(R, 1)))
         self._pixel_member: np.ndarray | None = None
@@ -467,8 +471,7 @@ class NavMesh:
             gcomp = self.triangle_components[TG_u[mi]]
             dg, last = K.goal_tables(
                 np.ascontiguousarray(G_u[mi]), np.ascontiguousarray(TG_u[mi]), gcomp, self._nv,
-                self._np, self._nprev, self._nnext, self._ncomp, self._D,
-                self.vertices, self.triangles, self.neighbors,
+                self._np, self._nprev, self._nnext, self._ncomp, self._D, *self._vis_args(),
             )
             rows_dg[mi] = dg
             rows_last[mi] = last
@@ -479,9 +482,15 @@ class NavMesh:
         scomp = self.triangle_components[TS]
         A, B, L = K.first_hops(
             S, TS, scomp, inv.astype(np.int64), rows_dg, rows_last, self._nv, self._np,
-            self._nprev, self._nnext, self._ncomp, self.vertices, self.triangles, self.neighbors,
+            self._nprev, self._nnext, self._ncomp, *self._vis_args(),
         )
         return A, B, L
+
+    def _vis_args(self) -> tuple[Any, ...]:
+        return (
+            self._cstate, self._use_state, self._fan_start, self._fan, self._wedge_of, self._bverts,
+            self.vertices, self.triangles, self.neighbors,
+        )
 
     def path_length(self, starts: FloatArray, goals: FloatArray, *, snap: bool = False) -> FloatArray:
         """(N,) exact shortest walkable path length from each start to its goal.
