@@ -52,7 +52,8 @@ def test_zara01_reproduces_obsmat(data_dir: Path) -> None:
     key = {(a, f): i for i, (a, f) in enumerate(zip(rec.tracks.agent_id.tolist(),
                                                     rec.tracks.frame.tolist(), strict=True))}
     # obsmat frame = vsp frame + 1; our frame 0 = vsp frame rec.frame_offset
-    rows = [key[(int(a), int(f) - 1 - rec.frame_offset)] for a, f in zip(ids, frame, strict=True)]
+    # obsmat ids are 1-based spline numbers, ours 0-based
+    rows = [key[(int(a) - 1, int(f) - 1 - rec.frame_offset)] for a, f in zip(ids, frame, strict=True)]
     ours = rec.tracks.xy[rows]
     assert len(rows) == 5024
     assert np.abs(ours - xy).max() < 1e-5
@@ -65,7 +66,7 @@ def test_zara02_matches_obsmat_up_to_its_documented_shift(data_dir: Path) -> Non
     key = {(a, f): i for i, (a, f) in enumerate(zip(rec.tracks.agent_id.tolist(),
                                                     (rec.tracks.frame + rec.frame_offset).tolist(),
                                                     strict=True))}
-    rows = [key[(int(a), int(f) - 1)] for a, f in zip(ids, frame, strict=True)]
+    rows = [key[(int(a) - 1, int(f) - 1)] for a, f in zip(ids, frame, strict=True)]
     diff = rec.tracks.xy[rows] - xy
     h = read_homography_txt(data_dir / "eth_ucy/UCY/zara02/H.txt")
     # obsmat used (row + 50, col - 720): the remaining difference is H's column-720 term only
@@ -145,7 +146,7 @@ def test_tracks_to_pixels_round_trip(data_dir: Path) -> None:
     # pixel coordinates are the vsp pixels: col = x + 360, row = 288 - y
     frames, colrow = read_vsp(data_dir / "eth_ucy/UCY/zara01/annotation.vsp")[0]
     first = px.slice_frames(int(frames[0]), int(frames[0]) + 1)
-    np.testing.assert_allclose(first.xy[first.agent_id == 1][0], colrow[0], atol=1e-6)
+    np.testing.assert_allclose(first.xy[first.agent_id == 0][0], colrow[0], atol=1e-6)
 
 
 def test_at_fps_resamples_and_keeps_scene(data_dir: Path) -> None:
@@ -155,8 +156,8 @@ def test_at_fps_resamples_and_keeps_scene(data_dir: Path) -> None:
     assert r5.tracks.n_agents == rec.tracks.n_agents
     assert r5.scene.length == (rec.scene.length - 1) // 5 + 1
     # frame k at 5 fps is native frame 5k
-    a = r5.tracks.agent_id == 1
-    b = (rec.tracks.agent_id == 1) & (rec.tracks.frame % 5 == 0)
+    a = r5.tracks.agent_id == 0
+    b = (rec.tracks.agent_id == 0) & (rec.tracks.frame % 5 == 0)
     np.testing.assert_allclose(r5.tracks.xy[a], rec.tracks.xy[b])
     assert rec.at_fps(25) is rec
     eth5 = load("seq_eth", data_dir).at_fps(5)  # 15 fps -> every 3rd frame

@@ -23,6 +23,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes.metrics._cli",
     "crowdes.training._cli",
     "crowdes._benchmark_cli",
+    "crowdes.datasets._cli",
 )
 
 

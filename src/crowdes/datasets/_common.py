@@ -306,24 +306,35 @@ class Recording(BaseModel):
     def slice_time(self, start_s: float, stop_s: float, *, name: str | None = None) -> Recording:
         """The part ``start_s <= t < stop_s`` (seconds from frame 0), renumbered from frame 0.
 
-        Tracks crossing a boundary are cut there. Used for the GCS / EDIN time splits.
+        Tracks crossing a boundary are cut there. See :meth:`slice_frames`.
         """
         fps = self.tracks.fps
-        f0 = math.ceil(start_s * fps - 1e-9)
-        f1 = math.ceil(stop_s * fps - 1e-9)
+        return self.slice_frames(
+            math.ceil(start_s * fps - 1e-9), math.ceil(stop_s * fps - 1e-9), name=name
+        )
+
+    def slice_frames(self, start: int, stop: int, *, name: str | None = None) -> Recording:
+        """Frames ``start <= frame < stop``, renumbered so that ``start`` becomes frame 0.
+
+        The scene's ``length`` becomes the number of frames kept; ``frame_offset``
+        moves with the cut. Used for the GCS / EDIN time splits.
+        """
+        fps = self.tracks.fps
+        f0 = max(int(start), 0)
+        f1 = int(stop)
+        if self.scene.length is not None:
+            f1 = min(f1, self.scene.length)
         part = self.tracks.slice_frames(f0, f1)
+        new_name = name or self.name
         # rows stay sorted by (agent, frame): shift frames without re-sorting
         shifted = CrowdScenario(
             agent_id=part.agent_id, agent_type=part.agent_type, frame=part.frame - f0,
-            x=part.x, y=part.y, fps=fps, scene=name or self.name,
+            x=part.x, y=part.y, fps=fps, scene=new_name,
         )
-        n = max(f1 - f0, 0)
-        if self.scene.length is not None:
-            n = max(min(f1, self.scene.length) - f0, 0)
-        scene = self.scene.replace(length=n, name=name or self.name)
+        scene = self.scene.replace(length=max(f1 - f0, 0), name=new_name)
         step = self.native_fps / fps
         return self.model_copy(update={
-            "name": name or self.name, "tracks": shifted, "scene": scene,
+            "name": new_name, "tracks": shifted, "scene": scene,
             "frame_offset": self.frame_offset + round(f0 * step),
         })
 

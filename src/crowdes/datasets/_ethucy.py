@@ -256,14 +256,15 @@ def ucy_pixel_tracks(name: str, root: Path) -> tuple[Path, list[tuple[int, IntAr
     """UCY splines of ``name`` densified to every 25 fps frame, pixel (col, row).
 
     Returns the vsp path and ``(agent_id, frames, colrow)`` per spline;
-    agent ids are the 1-based spline indices (as in the ETH-group obsmat files).
+    agent ids are the 0-based spline indices (the CrowdES authors' convention;
+    the ETH-group obsmat files number them from 1).
     The :data:`UCY_ROW_SHIFT` correction is applied.
     """
     folder = UCY_RECORDINGS[name][0]
     vsp = require(root / "eth_ucy" / "UCY" / folder / "annotation.vsp", "ucy")
     shift = np.array([0.0, UCY_ROW_SHIFT.get(name, 0.0)])
     out = []
-    for k, (frames, colrow) in enumerate(read_vsp(vsp), start=1):
+    for k, (frames, colrow) in enumerate(read_vsp(vsp)):
         for fr, p in densify(frames, colrow + shift):
             out.append((k, fr, p))
     return vsp, out

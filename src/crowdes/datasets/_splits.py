@@ -115,10 +115,10 @@ def _sdd_split(root: Path) -> Split:
 
 
 def _time_split(name: str, rec: Recording, frac: float, *, notes: str) -> Split:
-    dur = rec.scene.length / rec.tracks.fps if rec.scene.length else rec.tracks.duration
-    cut = frac * dur
-    train = rec.slice_time(0.0, cut, name=f"{rec.name}_train")
-    test = rec.slice_time(cut, dur + 1.0, name=f"{rec.name}_test")
+    length = rec.scene.length if rec.scene.length is not None else rec.tracks.n_frames
+    cut = int(frac * length)  # train: frames [0, cut), test: [cut, length)
+    train = rec.slice_frames(0, cut, name=f"{rec.name}_train")
+    test = rec.slice_frames(cut, length, name=f"{rec.name}_test")
     return Split(name=name, train=(train,), test=(test,), notes=notes)
 
 

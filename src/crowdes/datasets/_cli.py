@@ -1,0 +1,86 @@
+"""``crowdes data info`` and ``crowdes data export``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from crowdes.datasets._registry import available, load
+from crowdes.datasets._stats import recording_info
+from crowdes.errors import ValidationError
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    """Add ``crowdes data {info,export}`` to the CLI's sub-parsers."""
+    p = sub.add_parser("data", help="inspect and export the real datasets (ETH/UCY, SDD, GCS, EDIN)")
+    dsub = p.add_subparsers(dest="data_command", metavar="DATA_COMMAND", parser_class=type(p))
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    info = dsub.add_parser("info", help="per-recording statistics")
+    info.add_argument("names", nargs="*", metavar="NAME",
+                      help="recordings (default: every recording present)")
+    info.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
+    info.add_argument("--json", dest="json_out", default=None, metavar="OUT.json",
+                      help="also write {name: {agents, frames, ...}} here")
+    info.add_argument("--fps", type=float, default=None,
+                      help="compute the statistics after resampling to this rate")
+    info.set_defaults(func=_run_info)
+
+    ex = dsub.add_parser("export", help="write a recording as benchmark CSV (pixels) + scene.json")
+    ex.add_argument("name", metavar="NAME", help="recording name, e.g. crowds_zara01 or hyang_8")
+    ex.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
+    ex.add_argument("--out", required=True, metavar="GT.csv",
+                    help="benchmark CSV in pixel coordinates (.gz compresses)")
+    ex.add_argument("--scene-out", required=True, metavar="SCENE.json", help="scene.json path")
+    ex.add_argument("--fps", type=float, default=None,
+                    help="resample to this rate first (default: native)")
+    ex.add_argument("--map-out", default=None, metavar="MAP.png",
+                    help="also write the colour-coded semantic map")
+    ex.set_defaults(func=_run_export)
+
+
+def _check_fps(fps: float | None) -> None:
+    if fps is not None and not (math.isfinite(fps) and fps > 0):
+        raise ValidationError(f"--fps must be a positive number, got {fps!r}")
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    _check_fps(args.fps)
+    names = args.names or list(available(args.data_dir))
+    rows: dict[str, dict[str, Any]] = {}
+    head = (f"{'recording':<16}{'agents':>7}{'frames':>8}{'fps':>5}{'duration_s':>11}"
+            f"{'med_speed':>10}{'max_sim':>8}{'walkable':>9}  types (ped/rider/veh)")
+    print(head)
+    for n in names:
+        rec = load(n, args.data_dir)
+        if args.fps is not None:
+            rec = rec.at_fps(args.fps)
+        info = recording_info(rec)
+        rows[n] = info
+        t = info["agent_types"]
+        print(f"{n:<16}{info['agents']:>7}{info['frames']:>8}{info['native_fps']:>5g}"
+              f"{info['duration_s']:>11.1f}{info['median_speed_mps']:>10.3f}"
+              f"{info['max_simultaneous']:>8}{info['walkable_fraction']:>9.4f}  "
+              f"{t['pedestrian']}/{t['rider']}/{t['vehicle']}", flush=True)
+    if args.json_out:
+        Path(args.json_out).write_text(json.dumps(rows, indent=1), encoding="utf-8")
+    return 0
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    _check_fps(args.fps)
+    rec = load(args.name, args.data_dir)
+    if args.fps is not None:
+        rec = rec.at_fps(args.fps)
+    rec.tracks_to_pixels().to_csv(args.out, scene=rec.name)
+    rec.scene.to_json(args.scene_out)
+    if args.map_out:
+        rec.scene.save_semantic_image(args.map_out)
+    print(f"wrote {args.out} ({rec.tracks.n_agents} agents, {rec.tracks.n_rows} rows, "
+          f"{rec.tracks.fps:g} fps, pixel coordinates) and {args.scene_out}")
+    return 0
