@@ -1,0 +1,138 @@
+"""Emitter benchmark: diffusion emitter vs the ``--no-diffusion`` ablation, layout net vs prior.
+
+For each ETH/UCY split, on the held-out recording(s):
+
+* layout: held-out BCE of M_A / M_P and EMD of the population-count
+  distribution P, learned vs a non-learned prior (appearance along the
+  walkable image border, population map = walkable area, P ~ Poisson with
+  mean proportional to the walkable area);
+* emission: over ``--seeds`` seeds, exact EMDs (POT) between generated and
+  real agents -- joint (start, end) in metres (4-D), start points, paces
+  (m/s), inter-arrival times (s) and per-second population counts -- for the
+  diffusion emitter and for the ablation (starts/ends from M_A, types/paces
+  from training statistics, uniform appearance times);
+* quality vs DDIM steps (50, 20, 10, 5): joint EMD and milliseconds per window.
+
+Generation is emitter-only: agents walk their navmesh shortest path at their
+pace (an ideal walker instead of the simulator), so this measures what the
+emitter decides. Checkpoints come from
+``crowdes train emitter --split S --data-dir D --out CKPT/S/emitter``.
+
+Usage::
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_emitter.py --checkpoints CKPT --data-dir ../shared/data \
+        [--splits eth hotel univ zara1 zara2] [--seeds 20] [--steps-seeds 3] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crowdes.datasets import benchmark_split
+from crowdes.emitter import Emitter
+from crowdes.training._emit_eval import (
+    agent_set_from_tracks,
+    emitter_emds,
+    evaluate_layout,
+    rollout,
+)
+
+KEYS = ("joint", "start", "pace", "interarrival", "population")
+
+
+def _real(rec, fps):  # type: ignore[no-untyped-def]
+    tr = rec.tracks.resample(fps) if rec.tracks.fps != fps else rec.tracks
+    n_frames = tr.n_frames
+    if rec.scene.length is not None:
+        n_frames = max(math.floor((rec.scene.length - 1) * fps / rec.tracks.fps + 1e-9) + 1, n_frames)
+    return agent_set_from_tracks(tr, n_frames=n_frames), n_frames
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--checkpoints", required=True, help="folder with <split>/emitter checkpoints")
+    ap.add_argument("--data-dir", required=True)
+    ap.add_argument("--splits", nargs="+", default=["eth", "hotel", "univ", "zara1", "zara2"])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--steps-seeds", type=int, default=3, help="seeds per DDIM step count (0 = skip)")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--json", default=None, help="write all numbers here")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    results: dict[str, dict[str, object]] = {}
+    wins = {"joint": 0, "population": 0}
+    for split in args.splits:
+        t0 = time.perf_counter()
+        ck = Path(args.checkpoints) / split / "emitter"
+        em = Emitter.from_pretrained(ck)
+        fps = em.config.fps
+        sp = benchmark_split(split, data_dir=args.data_dir)
+        lay_rows = [evaluate_layout(em, rec) for rec in sp.test]
+        lay = {k: float(np.mean([r[k] for r in lay_rows])) for k in lay_rows[0]}
+        per: dict[str, list[dict[str, float]]] = {"diffusion": [], "no_diffusion": []}
+        ms: dict[str, list[float]] = {"diffusion": [], "no_diffusion": []}
+        for rec in sp.test:
+            real, n_frames = _real(rec, fps)
+            for seed in range(args.seeds):
+                for mode, flag in (("diffusion", True), ("no_diffusion", False)):
+                    gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=seed, diffusion=flag)
+                    per[mode].append(emitter_emds(gen, real))
+                    ms[mode].append(timing["emit_ms_per_window"])
+        summ = {m: {k: float(np.nanmean([r[k] for r in rows])) for k in KEYS} for m, rows in per.items()}
+        steps_rows = {}
+        if args.steps_seeds > 0:
+            rec = sp.test[0]
+            real, n_frames = _real(rec, fps)
+            for steps in (50, 20, 10, 5):
+                vals, tms = [], []
+                for seed in range(args.steps_seeds):
+                    gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=100 + seed,
+                                          num_inference_steps=steps)
+                    vals.append(emitter_emds(gen, real))
+                    tms.append(timing["emit_ms_per_window"])
+                steps_rows[steps] = {
+                    "joint": float(np.nanmean([v["joint"] for v in vals])),
+                    "population": float(np.nanmean([v["population"] for v in vals])),
+                    "ms_per_window": float(np.mean(tms)),
+                }
+        for k in wins:
+            wins[k] += int(summ["diffusion"][k] < summ["no_diffusion"][k])
+        results[split] = {"layout": lay, "emds": summ, "ms_per_window": {m: float(np.mean(v)) for m, v in ms.items()},
+                          "ddim_steps": steps_rows, "seconds": time.perf_counter() - t0,
+                          "training": em.training_info.get("seconds")}
+        print(f"\n== {split} (held-out {', '.join(r.name for r in sp.test)}; {args.seeds} seeds; "
+              f"{time.perf_counter() - t0:.0f} s)")
+        print(f"layout  BCE M_A {lay['bce_a']:.4f} (prior {lay['prior_bce_a']:.4f}, 7-class input "
+              f"{lay['bce_a_7class']:.4f})  BCE M_P {lay['bce_p']:.4f} (prior {lay['prior_bce_p']:.4f}, "
+              f"7-class {lay['bce_p_7class']:.4f})")
+        print(f"        population EMD {lay['pop_emd']:.2f} agents (prior {lay['prior_pop_emd']:.2f}); "
+              f"mean pred {lay['pop_mean_pred']:.1f} / prior {lay['prior_pop_mean']:.1f} / true "
+              f"{lay['pop_mean_true']:.1f}")
+        print(f"{'EMD':14s}" + "".join(f"{k:>14s}" for k in KEYS) + f"{'ms/window':>12s}")
+        for m in ("diffusion", "no_diffusion"):
+            print(f"{m:14s}" + "".join(f"{summ[m][k]:14.3f}" for k in KEYS) + f"{np.mean(ms[m]):12.1f}")
+        ratio = {k: summ["no_diffusion"][k] / summ["diffusion"][k] if summ["diffusion"][k] > 0 else float("nan")
+                 for k in KEYS}
+        print(f"{'ratio abl/diff':14s}" + "".join(f"{ratio[k]:14.2f}" for k in KEYS))
+        if steps_rows:
+            print("DDIM steps: " + "  ".join(
+                f"{s}: joint {r['joint']:.3f} pop {r['population']:.2f} ({r['ms_per_window']:.1f} ms/win)"
+                for s, r in steps_rows.items()))
+    n = len(args.splits)
+    print(f"\ndiffusion better than no-diffusion: joint (start, end) EMD on {wins['joint']}/{n} splits, "
+          f"population EMD on {wins['population']}/{n} splits (target >= 4/5)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

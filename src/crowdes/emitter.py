@@ -1,0 +1,578 @@
+"""The crowd emitter: who enters the scene, when, where from, where to, how fast.
+
+:class:`Emitter` bundles the three learned/derived pieces of the paper's crowd
+emitter (section 3.2):
+
+* the spatial layout (:meth:`Emitter.layout`): from the scene's walkable and
+  semantic maps the :class:`~crowdes.models.layout.LayoutNet` predicts an
+  appearance map M_A, a population density map M_P and the population
+  distribution P over 0..K-1 agents (cached per scene);
+* population sampling: each window ``N_P ~ Categorical(P)`` and
+  ``max(N_P - N_current, 0)`` new agents (half in the warm-up window);
+* the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`
+  + :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
+  agents' type, appearance time, pace, start and end *jointly*, conditioned on
+  the maps and on where the current agents are. Its starts and ends are used
+  (projected onto the walkable area, start and end in the same walkable
+  island) -- never replaced by samples from M_A, unless the ``diffusion=False``
+  ablation is asked for.
+
+Coordinates: the networks see positions normalised to the image,
+``(u, v) = (col / width, row / height)``; everything returned is in world
+metres. Times: ``window_start`` / ``window_frames`` are frames at the emitter's
+``fps`` (5 by default); :attr:`AgentParams.start_time` is seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import weakref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from pydantic import BaseModel, ConfigDict, Field
+from scipy import ndimage
+
+from crowdes._types import FloatArray
+from crowdes.errors import CheckpointError, SceneError, ValidationError
+from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
+from crowdes.models.layout import LayoutNet, LayoutNetConfig
+from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.params import AgentParams, AgentType
+from crowdes.scene import Scene, SemanticClass
+
+if TYPE_CHECKING:
+    from crowdes.navmesh import NavMesh
+
+__all__ = [
+    "AGENT_FIELDS",
+    "CHECKPOINT_VERSION",
+    "Emitter",
+    "EmitterConfig",
+    "EmitterStats",
+    "Layout",
+    "cell_areas",
+    "global_condition",
+    "positions_map",
+    "scene_input_maps",
+]
+
+CHECKPOINT_VERSION = 1
+AGENT_FIELDS = ("agent_type", "time", "pace", "start_u", "start_v", "end_u", "end_v")
+"""The 7 numbers per agent the diffusion model generates (before z-scoring):
+type id, appearance time in the window (0..1), pace (m/s), start and end in
+image-normalised coordinates (0..1)."""
+
+_N_SEM = len(SemanticClass)
+_WEIGHTS = "emitter.pt"
+_CONFIG = "config.json"
+_DEFAULT_PACE_RANGE = {0: (0.05, 3.5), 1: (0.5, 10.0), 2: (0.5, 20.0)}
+
+
+class EmitterConfig(BaseModel):
+    """Emission settings (stored in ``config.json``).
+
+    Attributes:
+        fps: Frame rate of the emitter's windows (frames per second).
+        window_frames: Default T_w, frames per window.
+        max_agents: Padding size: most agents emitted in one window.
+        num_inference_steps: Default DDIM steps.
+        eta: Default DDIM stochasticity (0 = deterministic DDIM).
+        map_blur_cells: Gaussian sigma (cells) of the M_A / M_P labels.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    fps: float = Field(default=5.0, gt=0.0)
+    window_frames: int = Field(default=50, ge=1)
+    max_agents: int = Field(default=64, ge=1)
+    num_inference_steps: int = Field(default=10, ge=1)
+    eta: float = Field(default=0.0, ge=0.0, le=1.0)
+    map_blur_cells: float = Field(default=1.0, ge=0.0)
+
+
+class EmitterStats(BaseModel):
+    """Training statistics the emitter needs at run time (stored in ``config.json``).
+
+    Attributes:
+        mean: (7,) mean of the agent vector (:data:`AGENT_FIELDS`).
+        std: (7,) standard deviation (floored, so constant fields stay finite).
+        type_probs: (3,) share of each :class:`AgentType` among training agents.
+        pace_quantiles: Per type id (as text): 101 pace quantiles (m/s), empty if unseen.
+        pace_range: Per type id: (low, high) pace clip range in m/s.
+        density_per_m2: Mean agents per walkable square metre in training (prior).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    type_probs: tuple[float, float, float]
+    pace_quantiles: dict[str, tuple[float, ...]]
+    pace_range: dict[str, tuple[float, float]]
+    density_per_m2: float = Field(gt=0.0)
+
+
+# ---------------------------------------------------------------------------- maps
+
+
+def cell_areas(scene: Scene, resolution: int) -> FloatArray:
+    """(R, R) world area in m^2 of each cell of the R x R grid over the image."""
+    r = resolution
+    cols = np.linspace(0.0, scene.width, r + 1)
+    rows = np.linspace(0.0, scene.height, r + 1)
+    gc, gr = np.meshgrid(cols, rows)
+    w = scene.pixels_to_world(np.stack([gc.ravel(), gr.ravel()], axis=1)).reshape(r + 1, r + 1, 2)
+    a, b, c, d = w[:-1, :-1], w[:-1, 1:], w[1:, 1:], w[1:, :-1]
+    x = np.stack([a[..., 0], b[..., 0], c[..., 0], d[..., 0]])
+    y = np.stack([a[..., 1], b[..., 1], c[..., 1], d[..., 1]])
+    area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=0) - np.roll(x, -1, axis=0) * y, axis=0))
+    return area
+
+
+def scene_input_maps(scene: Scene, resolution: int) -> FloatArray:
+    """(9, R, R) network input M_S: walkable fraction, 7 class fractions, known flag.
+
+    The class channels are zero when ``scene.semantics_known`` is False (a bare
+    walkable mask says nothing about classes).
+
+    Raises:
+        SceneError: the scene has no walkable/semantic map.
+    """
+    if scene.walkable is None or scene.semantic is None:
+        raise SceneError(
+            f"scene {scene.name or ''!s}: the emitter needs a walkable or semantic map "
+            "(build the scene with Scene.from_semantic / from_walkable / from_image)"
+        )
+    walk = torch.from_numpy(np.ascontiguousarray(scene.walkable, dtype=np.float32))[None, None]
+    chans = [F.adaptive_avg_pool2d(walk, resolution)[0, 0]]
+    if scene.semantics_known:
+        sem = torch.from_numpy(np.asarray(scene.semantic, dtype=np.int64))
+        onehot = F.one_hot(sem, _N_SEM).permute(2, 0, 1).to(torch.float32)[None]
+        chans.extend(F.adaptive_avg_pool2d(onehot, resolution)[0])
+        flag = 1.0
+    else:
+        chans.extend(torch.zeros(_N_SEM, resolution, resolution))
+        flag = 0.0
+    chans.append(torch.full((resolution, resolution), flag))
+    return torch.stack(chans).numpy().astype(np.float64)
+
+
+def positions_map(uv: FloatArray, resolution: int) -> FloatArray:
+    """(R, R) binary map M_D of the cells holding at least one of the (N, 2) normalised points."""
+    m = np.zeros((resolution, resolution), dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    ok = np.all((uv >= 0.0) & (uv < 1.0), axis=1)
+    if ok.any():
+        ij = np.floor(uv[ok] * resolution).astype(np.int64)
+        m[ij[:, 1], ij[:, 0]] = 1.0
+    return m
+
+
+def global_condition(width_m: float, height_m: float, n_new: int, n_current: int) -> FloatArray:
+    """(4,) scene-level scalars of the denoiser: log scene size (m), log set sizes."""
+    return np.array(
+        [math.log(max(width_m, 1e-3)) / 3.0, math.log(max(height_m, 1e-3)) / 3.0,
+         math.log1p(n_new) / 3.0, math.log1p(n_current) / 3.0],
+        dtype=np.float64,
+    )
+
+
+def scene_extent_m(scene: Scene) -> tuple[float, float]:
+    """Mean world length (m) of the image's horizontal and vertical edges."""
+    w, h = scene.width, scene.height
+    c = scene.pixels_to_world(np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]))
+    width_m = 0.5 * (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3]))
+    height_m = 0.5 * (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1]))
+    return float(width_m), float(height_m)
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """The spatial layout of one scene (maps on an R x R grid over the image).
+
+    Attributes:
+        scene_maps: (9, R, R) M_S input (walkable, 7 class fractions, known flag).
+        appearance: (R, R) M_A in [0, 1]: where agents appear / leave.
+        population_map: (R, R) M_P in [0, 1]: where agents are.
+        population_probs: (K,) P: probability of 0..K-1 agents in the scene.
+        cell_area_m2: (R, R) world area of each cell, m^2.
+        navmesh: The scene's walkable navigation mesh (world metres).
+        extent_m: (width, height) of the image in metres.
+    """
+
+    scene_maps: FloatArray
+    appearance: FloatArray
+    population_map: FloatArray
+    population_probs: FloatArray
+    cell_area_m2: FloatArray
+    navmesh: NavMesh
+    extent_m: tuple[float, float]
+    _centroids: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def resolution(self) -> int:
+        """R."""
+        return int(self.appearance.shape[0])
+
+    @property
+    def expected_population(self) -> float:
+        """Mean of P (agents)."""
+        return float(np.dot(np.arange(self.population_probs.size), self.population_probs))
+
+    def condition_maps(self, current_uv: FloatArray) -> FloatArray:
+        """(12, R, R) C_e = {M_S, M_A, M_P, M_D} for current agents at (N, 2) normalised positions."""
+        r = self.resolution
+        return np.concatenate(
+            [self.scene_maps, self.appearance[None], self.population_map[None],
+             positions_map(current_uv, r)[None]]
+        )
+
+    def with_probs(self, probs: Any) -> Layout:
+        """A copy with another population distribution P (e.g. a user's)."""
+        p = np.asarray(probs, dtype=np.float64).reshape(-1)
+        if p.size < 1 or not np.all(np.isfinite(p)) or (p < 0).any() or p.sum() <= 0:
+            raise ValidationError(f"population probabilities must be finite, >= 0 and not all 0, got {p[:8]}")
+        return Layout(self.scene_maps, self.appearance, self.population_map, p / p.sum(),
+                      self.cell_area_m2, self.navmesh, self.extent_m)
+
+
+# ---------------------------------------------------------------------------- emitter
+
+
+class Emitter:
+    """Crowd emitter: layout prediction, population sampling and diffusion emission.
+
+    Args:
+        layout_net: The spatial layout network.
+        denoiser: The agent denoiser.
+        scheduler: The noise schedule (``num_train_timesteps`` must match training).
+        stats: Training statistics (z-scoring, pace ranges, ablation samplers).
+        config: Emission settings.
+    """
+
+    def __init__(
+        self,
+        layout_net: LayoutNet,
+        denoiser: AgentDenoiser,
+        scheduler: DDIMScheduler,
+        stats: EmitterStats,
+        config: EmitterConfig | None = None,
+        *,
+        training_info: dict[str, Any] | None = None,
+    ) -> None:
+        self.layout_net = layout_net.eval()
+        self.denoiser = denoiser.eval()
+        self.scheduler = scheduler
+        self.pipeline = AgentDiffusionPipeline(self.denoiser, self.scheduler)
+        self.stats = stats
+        self.config = config or EmitterConfig()
+        self.training_info = dict(training_info or {})
+        self.device = torch.device("cpu")
+        self._mean = np.asarray(stats.mean, dtype=np.float64)
+        self._std = np.asarray(stats.std, dtype=np.float64)
+        self._layouts: weakref.WeakKeyDictionary[Scene, Layout] = weakref.WeakKeyDictionary()
+
+    # -------------------------------------------------------------- persistence
+    def to(self, device: str | torch.device) -> Emitter:
+        """Move the networks to ``device`` (``"cpu"``, ``"cuda"``...); returns self."""
+        dev = torch.device(device)
+        self.layout_net.to(dev)
+        self.denoiser.to(dev)
+        self.device = dev
+        return self
+
+    def save_pretrained(self, path: str | Path) -> None:
+        """Write ``config.json`` (versioned) and ``emitter.pt`` (weights) into directory ``path``."""
+        d = Path(path)
+        d.mkdir(parents=True, exist_ok=True)
+        cfg = {
+            "format": "crowdes-emitter",
+            "version": CHECKPOINT_VERSION,
+            "emitter": self.config.model_dump(),
+            "layout_net": self.layout_net.config.model_dump(),
+            "denoiser": self.denoiser.config.model_dump(),
+            "scheduler": self.scheduler.config.model_dump(),
+            "stats": self.stats.model_dump(),
+            "training": self.training_info,
+        }
+        (d / _CONFIG).write_text(json.dumps(cfg, indent=1), encoding="utf-8")
+        state = {
+            "layout_net": {k: v.detach().cpu() for k, v in self.layout_net.state_dict().items()},
+            "denoiser": {k: v.detach().cpu() for k, v in self.denoiser.state_dict().items()},
+        }
+        torch.save(state, d / _WEIGHTS)
+
+    @classmethod
+    def from_pretrained(cls, path: str | Path, *, device: str | torch.device | None = None) -> Emitter:
+        """Load a checkpoint directory written by :meth:`save_pretrained`.
+
+        Raises:
+            CheckpointError: missing files, unknown format/version, inconsistent weights.
+        """
+        d = Path(path)
+        cfg_path = d / _CONFIG
+        if not cfg_path.is_file() or not (d / _WEIGHTS).is_file():
+            raise CheckpointError(f"{d}: not an emitter checkpoint (need {_CONFIG} and {_WEIGHTS})")
+        try:
+            cfg = json.loads(cfg_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise CheckpointError(f"{cfg_path}: unreadable config: {exc}") from None
+        if not isinstance(cfg, dict) or cfg.get("format") != "crowdes-emitter":
+            raise CheckpointError(f"{cfg_path}: not a crowdes emitter config (format {cfg.get('format')!r})")
+        if cfg.get("version") != CHECKPOINT_VERSION:
+            raise CheckpointError(
+                f"{cfg_path}: checkpoint version {cfg.get('version')!r} is not supported "
+                f"(this crowdes reads version {CHECKPOINT_VERSION})"
+            )
+        try:
+            layout_net = LayoutNet(LayoutNetConfig(**cfg["layout_net"]))
+            denoiser = AgentDenoiser(DenoiserConfig(**cfg["denoiser"]))
+            scheduler = DDIMScheduler(SchedulerConfig(**cfg["scheduler"]))
+            stats = EmitterStats(**cfg["stats"])
+            config = EmitterConfig(**cfg["emitter"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{cfg_path}: invalid config: {exc}") from None
+        try:
+            state = torch.load(d / _WEIGHTS, map_location="cpu", weights_only=True)
+            layout_net.load_state_dict(state["layout_net"])
+            denoiser.load_state_dict(state["denoiser"])
+        except (OSError, RuntimeError, KeyError, EOFError) as exc:
+            raise CheckpointError(f"{d / _WEIGHTS}: weights do not match the config: {exc}") from None
+        em = cls(layout_net, denoiser, scheduler, stats, config, training_info=cfg.get("training"))
+        if device is not None:
+            em.to(device)
+        return em
+
+    # ------------------------------------------------------------------ layout
+    def layout(self, scene: Scene, *, navmesh: NavMesh | None = None) -> Layout:
+        """Predict (and cache, per scene object) the spatial layout of ``scene``.
+
+        Args:
+            scene: A scene with a walkable or semantic map.
+            navmesh: The scene's navmesh if already built (else built from
+                ``scene.walkable`` with the scene's homography).
+        """
+        cached = self._layouts.get(scene)
+        if cached is not None:
+            return cached
+        r = self.layout_net.config.resolution
+        maps_in = scene_input_maps(scene, r)
+        areas = cell_areas(scene, r)
+        walk_m2 = float((areas * maps_in[0]).sum())
+        if walk_m2 <= 0:
+            raise SceneError(f"scene {scene.name or ''!s} has no walkable area")
+        scal = LayoutNet.scene_scalars(walk_m2, float(areas.sum()))[None].to(self.device)
+        x = torch.from_numpy(maps_in.astype(np.float32))[None].to(self.device)
+        with torch.no_grad():
+            maps, logp = self.layout_net(x, scal)
+        m = torch.sigmoid(maps[0]).cpu().numpy().astype(np.float64)
+        probs = logp[0].exp().cpu().numpy().astype(np.float64)
+        if navmesh is None:
+            from crowdes.navmesh import NavMesh
+
+            navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        lay = Layout(
+            scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
+            cell_area_m2=areas, navmesh=navmesh, extent_m=scene_extent_m(scene),
+        )
+        self._layouts[scene] = lay
+        return lay
+
+    # ---------------------------------------------------------------- emission
+    def sample_population(
+        self, layout: Layout, n_current: int, *, generator: torch.Generator | None = None,
+        warmup: bool = False,
+    ) -> int:
+        """Number of agents to emit in a window: ``max(N_P - N_current, 0)`` with
+        ``N_P ~ Categorical(P)``; half (rounded up) in the warm-up window; at most
+        ``config.max_agents``."""
+        probs = torch.as_tensor(layout.population_probs, dtype=torch.float64)
+        n_p = int(torch.multinomial(probs, 1, generator=generator).item())
+        n = max(n_p - int(n_current), 0)
+        if warmup:
+            n = (n + 1) // 2
+        return min(n, self.config.max_agents)
+
+    def emit(
+        self,
+        scene: Scene,
+        layout: Layout,
+        current_positions: Any,
+        window_start: int,
+        window_frames: int | None = None,
+        controls: Any = None,
+        generator: torch.Generator | None = None,
+        *,
+        warmup: bool = False,
+        n_agents: int | None = None,
+        diffusion: bool = True,
+        num_inference_steps: int | None = None,
+        eta: float | None = None,
+    ) -> list[AgentParams]:
+        """Emit the agents entering during one window.
+
+        Args:
+            scene: The scene (for the pixel <-> world mapping).
+            layout: ``self.layout(scene)`` (or a modified copy).
+            current_positions: (N, 2) world positions of the agents in the scene now.
+            window_start: First frame of the window (at ``config.fps``, from frame 0).
+            window_frames: Frames in the window (default ``config.window_frames``).
+            controls: Reserved for user controls (the facade's ``Controls``); must be None.
+            generator: CPU ``torch.Generator``: all randomness comes from it.
+            warmup: Warm-up window (emit half the population; the caller discards it).
+            n_agents: Emit exactly this many agents instead of sampling the population.
+            diffusion: False = ablation: starts/ends from M_A, types/paces from
+                training statistics, uniform appearance times.
+            num_inference_steps: DDIM steps (default ``config.num_inference_steps``).
+            eta: DDIM stochasticity (default ``config.eta``).
+
+        Returns:
+            Validated :class:`AgentParams`, world metres, ``start_time`` in seconds,
+            every appearance frame inside ``[window_start, window_start + window_frames)``.
+        """
+        if controls is not None:
+            raise ValidationError("Emitter.emit: controls are not supported yet; pass controls=None")
+        w = self.config.window_frames if window_frames is None else window_frames
+        if isinstance(w, bool) or int(w) != w or int(w) < 1:
+            raise ValidationError(f"window_frames must be a positive integer, got {window_frames!r}")
+        w = int(w)
+        if isinstance(window_start, bool) or int(window_start) != window_start:
+            raise ValidationError(f"window_start must be an integer frame, got {window_start!r}")
+        cur = np.asarray(current_positions, dtype=np.float64)
+        if cur.size == 0:
+            cur = np.zeros((0, 2))
+        if cur.ndim != 2 or cur.shape[1] != 2 or not np.all(np.isfinite(cur)):
+            raise ValidationError(
+                f"current_positions must be a finite (N, 2) array of world metres, got shape {cur.shape}"
+            )
+        if n_agents is None:
+            n = self.sample_population(layout, cur.shape[0], generator=generator, warmup=warmup)
+        else:
+            if isinstance(n_agents, bool) or int(n_agents) != n_agents or n_agents < 0:
+                raise ValidationError(f"n_agents must be a non-negative integer, got {n_agents!r}")
+            n = min(int(n_agents), self.config.max_agents)
+        if n == 0:
+            return []
+        cur_uv = self._world_to_uv(scene, cur)
+        if diffusion:
+            raw = self._sample_diffusion(layout, cur_uv, n, generator,
+                                         num_inference_steps or self.config.num_inference_steps,
+                                         self.config.eta if eta is None else float(eta))
+        else:
+            raw = self._sample_ablation(layout, n, generator)
+        return self._postprocess(scene, layout, raw, int(window_start), w, generator)
+
+    # --------------------------------------------------------------- internals
+    @staticmethod
+    def _world_to_uv(scene: Scene, xy: FloatArray) -> FloatArray:
+        if xy.shape[0] == 0:
+            return np.zeros((0, 2))
+        px = scene.world_to_pixels(xy)
+        return px / np.array([scene.width, scene.height], dtype=np.float64)
+
+    @staticmethod
+    def _uv_to_world(scene: Scene, uv: FloatArray) -> FloatArray:
+        return scene.pixels_to_world(uv * np.array([scene.width, scene.height], dtype=np.float64))
+
+    def _sample_diffusion(
+        self, layout: Layout, cur_uv: FloatArray, n: int, generator: torch.Generator | None,
+        steps: int, eta: float,
+    ) -> FloatArray:
+        cond = torch.from_numpy(layout.condition_maps(cur_uv).astype(np.float32))[None].to(self.device)
+        g = global_condition(layout.extent_m[0], layout.extent_m[1], n, cur_uv.shape[0])
+        gc = torch.from_numpy(g.astype(np.float32))[None].to(self.device)
+        mask = torch.ones((1, n), dtype=torch.bool, device=self.device)
+        z = self.pipeline(cond, gc, mask, num_inference_steps=steps, eta=eta, generator=generator)
+        return z[0].cpu().numpy().astype(np.float64) * self._std + self._mean
+
+    def _sample_cells(self, weights: FloatArray, n: int, generator: torch.Generator | None) -> FloatArray:
+        r = weights.shape[0]
+        p = torch.as_tensor(weights.reshape(-1), dtype=torch.float64)
+        idx = torch.multinomial(p, n, replacement=True, generator=generator).numpy()
+        jitter = torch.rand((n, 2), generator=generator, dtype=torch.float64).numpy()
+        return (np.stack([idx % r, idx // r], axis=1) + jitter) / r
+
+    def _sample_ablation(self, layout: Layout, n: int, generator: torch.Generator | None) -> FloatArray:
+        st = self.stats
+        wts = layout.appearance * (layout.scene_maps[0] > 0)
+        if wts.sum() <= 0:
+            wts = layout.scene_maps[0].copy()
+        starts = self._sample_cells(wts, n, generator)
+        ends = self._sample_cells(wts, n, generator)
+        tp = torch.as_tensor(st.type_probs, dtype=torch.float64)
+        types = torch.multinomial(tp, n, replacement=True, generator=generator).numpy()
+        u = torch.rand(n, generator=generator, dtype=torch.float64).numpy()
+        paces = np.empty(n)
+        for i, (t, q) in enumerate(zip(types.tolist(), u.tolist(), strict=True)):
+            qs = np.asarray(st.pace_quantiles.get(str(t), ()), dtype=np.float64)
+            paces[i] = np.interp(q, np.linspace(0, 1, qs.size), qs) if qs.size else 1.2
+        times = torch.rand(n, generator=generator, dtype=torch.float64).numpy()
+        return np.column_stack([types, times, paces, starts, ends])
+
+    def _island_fix(self, layout: Layout, starts: FloatArray, ends: FloatArray) -> FloatArray:
+        """Move ends that lie in another walkable island than their start into the start's island."""
+        nm = layout.navmesh
+        cs, ce = nm.component(starts), nm.component(ends)
+        bad = np.flatnonzero((cs != ce) & (cs >= 0))
+        if bad.size == 0:
+            return ends
+        cache = layout._centroids
+        if "xy" not in cache:
+            tri = np.asarray(nm.vertices)[np.asarray(nm.triangles)]
+            cen = tri.mean(axis=1)
+            cache["xy"] = cen
+            cache["comp"] = nm.component(cen)
+        cen, comp = cache["xy"], cache["comp"]
+        ends = ends.copy()
+        for i in bad.tolist():
+            cand = cen[comp == cs[i]]
+            if cand.shape[0] == 0:
+                ends[i] = starts[i]
+                continue
+            ends[i] = cand[np.argmin(np.sum((cand - ends[i]) ** 2, axis=1))]
+        return ends
+
+    def _postprocess(
+        self, scene: Scene, layout: Layout, raw: FloatArray, window_start: int, w: int,
+        generator: torch.Generator | None,
+    ) -> list[AgentParams]:
+        st = self.stats
+        seen = [t for t in range(3) if st.type_probs[t] > 0] or [0]
+        types = np.clip(np.rint(raw[:, 0]), 0, 2).astype(np.int64)
+        types = np.array([t if t in seen else min(seen, key=lambda s, t=t: abs(s - t)) for t in types.tolist()])
+        paces = raw[:, 2].copy()
+        for t in range(3):
+            lo, hi = st.pace_range.get(str(t), _DEFAULT_PACE_RANGE[t])
+            sel = types == t
+            paces[sel] = np.clip(np.nan_to_num(paces[sel], nan=lo), lo, hi)
+        # appearance frame in [0, w-1]: nothing falls off the window's end
+        frames = np.clip(np.floor(np.nan_to_num(raw[:, 1], nan=0.5) * w), 0, w - 1).astype(np.int64)
+        uv_s = np.nan_to_num(raw[:, 3:5], nan=0.5)
+        uv_e = np.nan_to_num(raw[:, 5:7], nan=0.5)
+        nm = layout.navmesh
+        starts = nm.nearest_walkable(self._uv_to_world(scene, uv_s))
+        ends = nm.nearest_walkable(self._uv_to_world(scene, uv_e))
+        ends = self._island_fix(layout, starts, ends)
+        fps = self.config.fps
+        out = []
+        for i in range(raw.shape[0]):
+            out.append(AgentParams(
+                agent_type=AgentType(int(types[i])), pace=float(paces[i]),
+                start_time=(window_start + int(frames[i])) / fps,
+                start=(float(starts[i, 0]), float(starts[i, 1])),
+                end=(float(ends[i, 0]), float(ends[i, 1])),
+            ))
+        return out
+
+
+def blur_normalise(counts: FloatArray, sigma: float) -> FloatArray:
+    """Gaussian blur (sigma in cells) then divide by the maximum (all-zero stays zero)."""
+    b = ndimage.gaussian_filter(np.asarray(counts, dtype=np.float64), sigma, mode="constant") if sigma > 0 else counts
+    mx = float(b.max())
+    return b / mx if mx > 0 else b

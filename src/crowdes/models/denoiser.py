@@ -1,0 +1,185 @@
+"""The emitter's denoising network: a transformer over the agents of one window.
+
+Each agent is a D = 7 vector (type, appearance time in the window, pace, start
+x, y, end x, y; z-scored). Per block the agents
+
+1. attend to each other (self-attention with a key-padding mask, so groups can
+   be generated jointly and padded slots can never influence real agents),
+2. attend to tokens of the encoded condition maps C_e = {M_S, M_A, M_P, M_D}
+   (a small CNN turns the (C, R, R) maps into (R/4)^2 tokens with 2-D position
+   features), and
+3. go through an MLP modulated (scale/shift) by the timestep embedding and the
+   scene-level scalars (scene size in metres, set size, current population).
+
+The condition tokens are computed once per window (:meth:`AgentDenoiser.encode_condition`)
+and reused for every diffusion step, which keeps sampling cheap.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from pydantic import BaseModel, ConfigDict, Field
+from torch import nn
+
+__all__ = ["AgentDenoiser", "DenoiserConfig", "timestep_embedding"]
+
+
+class DenoiserConfig(BaseModel):
+    """Architecture of :class:`AgentDenoiser` (stored in ``config.json``).
+
+    Attributes:
+        agent_dim: D, numbers per agent.
+        cond_channels: C, channels of the condition maps.
+        global_dim: G, scene-level scalars.
+        d_model: Token width.
+        n_heads: Attention heads.
+        n_layers: Transformer blocks.
+        ff_mult: MLP width multiplier.
+        n_fourier: Fourier frequencies per input number (spatial precision).
+        num_train_timesteps: M (for the timestep embedding's scale).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    agent_dim: int = Field(default=7, ge=1)
+    cond_channels: int = Field(default=12, ge=1)
+    global_dim: int = Field(default=4, ge=0)
+    d_model: int = Field(default=64, ge=8)
+    n_heads: int = Field(default=4, ge=1)
+    n_layers: int = Field(default=3, ge=1)
+    ff_mult: int = Field(default=2, ge=1)
+    n_fourier: int = Field(default=4, ge=0)
+    num_train_timesteps: int = Field(default=50, ge=2)
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
+    """Sinusoidal embedding of (B,) timesteps -> (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=t.device) / half)
+    args = t.to(torch.float32)[:, None] * freqs[None]
+    emb = torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
+    if dim % 2:
+        emb = F.pad(emb, (0, 1))
+    return emb
+
+
+def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Tensor:
+    """(h*w, 4*n_freq) sin/cos features of the normalised cell centres."""
+    ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
+    xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
+    gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+    pts = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
+    f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
+    a = pts[..., None] * f
+    return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
+
+
+class _Block(nn.Module):
+    def __init__(self, d: int, heads: int, ff_mult: int) -> None:
+        super().__init__()
+        self.n1 = nn.LayerNorm(d)
+        self.self_attn = nn.MultiheadAttention(d, heads, batch_first=True)
+        self.n2 = nn.LayerNorm(d)
+        self.cross_attn = nn.MultiheadAttention(d, heads, batch_first=True)
+        self.n3 = nn.LayerNorm(d, elementwise_affine=False)
+        self.mod = nn.Linear(d, 2 * d)
+        self.ff = nn.Sequential(nn.Linear(d, ff_mult * d), nn.GELU(), nn.Linear(ff_mult * d, d))
+
+    def forward(self, h: torch.Tensor, pad: torch.Tensor, tokens: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        q = self.n1(h)
+        h = h + self.self_attn(q, q, q, key_padding_mask=pad, need_weights=False)[0]
+        h = h + self.cross_attn(self.n2(h), tokens, tokens, need_weights=False)[0]
+        scale, shift = self.mod(c).unsqueeze(1).chunk(2, dim=-1)
+        return h + self.ff(self.n3(h) * (1.0 + scale) + shift)
+
+
+class AgentDenoiser(nn.Module):
+    """Noise-prediction network eps(x_t, t, mask, C_e, g).
+
+    Args:
+        config: Architecture.
+
+    Example:
+        >>> net = AgentDenoiser(DenoiserConfig(d_model=16, n_layers=1))
+        >>> tok = net.encode_condition(torch.zeros(2, 12, 32, 32))
+        >>> eps = net(torch.zeros(2, 5, 7), torch.tensor([3, 7]), torch.ones(2, 5, dtype=torch.bool),
+        ...           tok, torch.zeros(2, 4))
+        >>> tuple(eps.shape)
+        (2, 5, 7)
+    """
+
+    def __init__(self, config: DenoiserConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or DenoiserConfig()
+        self.config = cfg
+        d = cfg.d_model
+        self.map_encoder = nn.Sequential(
+            nn.Conv2d(cfg.cond_channels, 32, 3, stride=2, padding=1), nn.GELU(),
+            nn.Conv2d(32, d, 3, stride=2, padding=1), nn.GELU(),
+            nn.Conv2d(d, d, 3, padding=1),
+        )
+        self.token_pos = nn.Linear(16, d)  # 4 frequencies x (sin, cos) x (x, y)
+        self.token_norm = nn.LayerNorm(d)
+        in_feats = cfg.agent_dim * (1 + 2 * cfg.n_fourier)
+        self.in_proj = nn.Sequential(nn.Linear(in_feats, d), nn.GELU(), nn.Linear(d, d))
+        self.cond_mlp = nn.Sequential(nn.Linear(d + cfg.global_dim, d), nn.GELU(), nn.Linear(d, d))
+        self.blocks = nn.ModuleList(_Block(d, cfg.n_heads, cfg.ff_mult) for _ in range(cfg.n_layers))
+        self.out_norm = nn.LayerNorm(d)
+        self.out = nn.Linear(d, cfg.agent_dim)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def encode_condition(self, cond_maps: torch.Tensor) -> torch.Tensor:
+        """(B, C, R, R) condition maps -> (B, (R/4)^2, d_model) tokens."""
+        f = self.map_encoder(cond_maps)
+        h, w = f.shape[-2:]
+        tok = f.flatten(2).transpose(1, 2)
+        pos = self.token_pos(_grid_features(h, w, 4, cond_maps.device))
+        return self.token_norm(tok + pos.unsqueeze(0))
+
+    def _fourier(self, x: torch.Tensor) -> torch.Tensor:
+        n = self.config.n_fourier
+        if n == 0:
+            return x
+        f = (2.0 ** torch.arange(n, dtype=x.dtype, device=x.device)) * (math.pi / 4)
+        a = x[..., None] * f
+        return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        t: torch.Tensor,
+        mask: torch.Tensor,
+        tokens: torch.Tensor,
+        global_cond: torch.Tensor,
+    ) -> torch.Tensor:
+        """Predict the noise.
+
+        Args:
+            x: (B, N, D) noisy agent vectors x_t.
+            t: (B,) int timesteps.
+            mask: (B, N) bool, True = real agent.
+            tokens: (B, T, d_model) from :meth:`encode_condition`.
+            global_cond: (B, G) scene-level scalars.
+
+        Returns:
+            (B, N, D) predicted noise; padded rows are exactly zero.
+        """
+        real = mask.to(torch.bool)
+        fm = real.to(x.dtype).unsqueeze(-1)
+        # a window with no real agent would make every attention key masked (NaN): unmask slot 0
+        none = ~real.any(dim=1)
+        pad = ~real
+        if bool(none.any()):
+            pad = pad.clone()
+            pad[none, 0] = False
+        x = x * fm  # padded values are never read
+        temb = timestep_embedding(t, self.config.d_model, max_period=10.0 * self.config.num_train_timesteps)
+        c = self.cond_mlp(torch.cat([temb, global_cond.to(x.dtype)], dim=-1))
+        h = self.in_proj(self._fourier(x)) + c.unsqueeze(1)
+        for blk in self.blocks:
+            h = blk(h, pad, tokens, c) * fm
+        return self.out(self.out_norm(h)) * fm

@@ -1,0 +1,241 @@
+"""Training material of the emitter: layout labels, agent windows, augmentation.
+
+Everything here works on one recording at the emitter's frame rate (5 fps):
+
+* :func:`layout_labels` -- the paper's labels: M_A from the start and end
+  points of the agents that truly appear / leave (agents present at the first
+  or last frame are excluded), M_P from log-counted trajectory occupancy, both
+  blurred and max-normalised; P from the per-frame agent counts.
+* :func:`agent_windows` -- for each window of ``T_w`` frames, the new agents'
+  7-vectors (:data:`~crowdes.emitter.AGENT_FIELDS`) and the positions of the
+  agents present just before the window (for M_D).
+* :func:`dihedral_maps` / :func:`dihedral_points` -- the 8 flip/transpose
+  augmentations, applied consistently to maps and normalised points.
+* :func:`relabel_semantics` -- random plausible 7-class maps from a binary
+  walkable map, so that the networks also see ``semantics_known`` inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from crowdes._types import FloatArray
+from crowdes.emitter import blur_normalise, cell_areas, scene_extent_m, scene_input_maps
+from crowdes.scenario import CrowdScenario
+from crowdes.scene import Scene, SemanticClass
+
+__all__ = [
+    "AgentWindow",
+    "RecordingData",
+    "agent_windows",
+    "dihedral_maps",
+    "dihedral_points",
+    "layout_labels",
+    "prepare_recording",
+    "relabel_semantics",
+]
+
+
+@dataclass(frozen=True)
+class AgentWindow:
+    """One training window.
+
+    Attributes:
+        agents: (n, 7) raw agent vectors of the agents appearing in the window.
+        current_uv: (m, 2) normalised positions of the agents present at the
+            frame before the window.
+    """
+
+    agents: FloatArray
+    current_uv: FloatArray
+
+
+@dataclass(frozen=True)
+class RecordingData:
+    """Everything the emitter trainer needs from one recording."""
+
+    name: str
+    scene_maps: FloatArray  # (9, R, R)
+    appearance: FloatArray  # (R, R) label
+    population_map: FloatArray  # (R, R) label
+    population_hist: FloatArray  # (K,) label
+    walkable_m2: float
+    image_m2: float
+    extent_m: tuple[float, float]
+    windows: tuple[AgentWindow, ...]
+    agents: FloatArray  # (N, 7) all truly appearing agents (statistics)
+    mean_count: float
+
+
+def _normalised(tracks: CrowdScenario, scene: Scene) -> FloatArray:
+    px = scene.world_to_pixels(tracks.xy)
+    return px / np.array([scene.width, scene.height], dtype=np.float64)
+
+
+def layout_labels(
+    tracks: CrowdScenario, scene: Scene, *, resolution: int, max_population: int,
+    blur_cells: float = 1.0, n_frames: int | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The paper's layout labels for one recording.
+
+    Args:
+        tracks: World-metre tracks (any fps; counts are per frame of this fps).
+        scene: The recording's scene.
+        resolution: R.
+        max_population: K.
+        blur_cells: Gaussian sigma of the maps, in cells.
+        n_frames: Frames of the recording (default ``tracks.n_frames``).
+
+    Returns:
+        (M_A (R, R), M_P (R, R), P histogram (K,) summing to 1).
+    """
+    r = resolution
+    uv = _normalised(tracks, scene)
+    inside = np.all((uv >= 0) & (uv < 1), axis=1)
+    ij = np.floor(np.clip(uv, 0, 1 - 1e-9) * r).astype(np.int64)
+    first, last = 0, (n_frames if n_frames is not None else tracks.n_frames) - 1
+    starts, ends = tracks.agent_bounds
+    a = np.zeros((r, r))
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        if tracks.frame[s] > first and inside[s]:
+            a[ij[s, 1], ij[s, 0]] = 1.0
+        if tracks.frame[e - 1] < last and inside[e - 1]:
+            a[ij[e - 1, 1], ij[e - 1, 0]] = 1.0
+    occ = np.zeros((r, r))
+    np.add.at(occ, (ij[inside, 1], ij[inside, 0]), 1.0)
+    m_a = blur_normalise(a, blur_cells)
+    m_p = blur_normalise(np.log1p(occ), blur_cells)
+    counts = np.bincount(tracks.frame, minlength=last + 1)[: last + 1]
+    hist = np.bincount(np.minimum(counts, max_population - 1), minlength=max_population).astype(np.float64)
+    return m_a, m_p, hist / hist.sum()
+
+
+def _pace(xy: FloatArray, n_frames: int, fps: float) -> float:
+    if n_frames < 2:
+        return float("nan")
+    length = float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+    return length / ((n_frames - 1) / fps)
+
+
+def agent_windows(
+    tracks: CrowdScenario, scene: Scene, *, window_frames: int, stride: int, n_frames: int | None = None,
+) -> tuple[tuple[AgentWindow, ...], FloatArray]:
+    """Training windows of one recording (tracks at the emitter's fps).
+
+    Agents present at the recording's first frame did not *appear* and are not
+    emitted (they are current agents of the first windows); windows holding an
+    agent still present at the last frame are skipped (its end is unknown);
+    windows with no new agent are skipped (nothing to denoise).
+
+    Returns:
+        (windows, all_agents): the windows and the (N, 7) vectors of every
+        truly appearing, fully observed agent.
+    """
+    fps = tracks.fps
+    last = (n_frames if n_frames is not None else tracks.n_frames) - 1
+    uv = _normalised(tracks, scene)
+    starts, ends = tracks.agent_bounds
+    f0 = tracks.frame[starts]
+    f1 = tracks.frame[ends - 1]
+    vec = np.full((starts.size, 7), np.nan)
+    for k, (s, e) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
+        vec[k, 0] = tracks.agent_type[s]
+        vec[k, 2] = _pace(tracks.xy[s:e], int(tracks.frame[e - 1] - tracks.frame[s] + 1), fps)
+        vec[k, 3:5] = uv[s]
+        vec[k, 5:7] = uv[e - 1]
+    appearing = f0 > 0
+    truncated = f1 >= last
+    usable = appearing & ~truncated & np.isfinite(vec[:, 2])
+    windows = []
+    for t0 in range(1, last - window_frames + 2, stride):
+        new = np.flatnonzero(appearing & (f0 >= t0) & (f0 < t0 + window_frames))
+        if new.size == 0 or truncated[new].any():
+            continue
+        new = new[usable[new]]
+        if new.size == 0:
+            continue
+        v = vec[new].copy()
+        v[:, 1] = (f0[new] - t0 + 0.5) / window_frames
+        rows = np.flatnonzero(tracks.frame == t0 - 1)
+        windows.append(AgentWindow(agents=v, current_uv=uv[rows]))
+    allv = vec[usable].copy()
+    allv[:, 1] = np.nan
+    return tuple(windows), allv
+
+
+def dihedral_maps(maps: FloatArray, k: int) -> FloatArray:
+    """Apply augmentation ``k`` in 0..7 to (..., R, R) maps (bit 0 h-flip, bit 1 v-flip, bit 2 transpose)."""
+    m = maps
+    if k & 4:
+        m = np.swapaxes(m, -1, -2)
+    if k & 1:
+        m = m[..., :, ::-1]
+    if k & 2:
+        m = m[..., ::-1, :]
+    return np.ascontiguousarray(m)
+
+
+def dihedral_points(uv: FloatArray, k: int) -> FloatArray:
+    """The same augmentation on (..., 2) normalised ``(u, v)`` points."""
+    p = np.asarray(uv, dtype=np.float64).copy()
+    if k & 4:
+        p = p[..., ::-1].copy()
+    if k & 1:
+        p[..., 0] = 1.0 - p[..., 0]
+    if k & 2:
+        p[..., 1] = 1.0 - p[..., 1]
+    return p
+
+
+_WALK_CLASSES = (SemanticClass.SIDEWALK, SemanticClass.ROAD, SemanticClass.GRASS, SemanticClass.TREE)
+_BLOCK_CLASSES = (SemanticClass.BUILDING, SemanticClass.STRUCTURE, SemanticClass.BUSH)
+
+
+def relabel_semantics(scene_maps: FloatArray, rng: np.random.Generator) -> FloatArray:
+    """A random plausible 7-class version of a (9, R, R) map input.
+
+    Walkable area is split into sidewalk / road / grass / tree regions and the
+    rest into building / structure / bush regions (smooth random fields, so the
+    regions are blobs, not noise); the known flag is set. The walkable channel
+    is unchanged, so the labels stay valid.
+    """
+    r = scene_maps.shape[-1]
+    walk = scene_maps[0]
+    out = scene_maps.copy()
+    out[1:8] = 0.0
+
+    def split(classes: tuple[SemanticClass, ...], bias: FloatArray) -> FloatArray:
+        fields = ndimage.gaussian_filter(rng.standard_normal((len(classes), r, r)), (0, r / 10, r / 10))
+        fields = fields / (fields.std() + 1e-9) + bias[:, None, None]
+        return np.eye(len(classes))[np.argmax(fields, axis=0)].transpose(2, 0, 1)
+
+    wk = split(_WALK_CLASSES, np.array([1.0, 0.0, -0.5, -1.0]))
+    bk = split(_BLOCK_CLASSES, np.array([0.5, 0.0, -0.5]))
+    for i, c in enumerate(_WALK_CLASSES):
+        out[1 + int(c)] += wk[i] * walk
+    for i, c in enumerate(_BLOCK_CLASSES):
+        out[1 + int(c)] += bk[i] * (1.0 - walk)
+    out[8] = 1.0
+    return out
+
+
+def prepare_recording(
+    name: str, tracks: CrowdScenario, scene: Scene, *, resolution: int, max_population: int,
+    window_frames: int, stride: int, blur_cells: float = 1.0, n_frames: int | None = None,
+) -> RecordingData:
+    """Labels, windows and statistics of one recording (tracks at the emitter's fps)."""
+    maps_in = scene_input_maps(scene, resolution)
+    areas = cell_areas(scene, resolution)
+    m_a, m_p, hist = layout_labels(tracks, scene, resolution=resolution, max_population=max_population,
+                                   blur_cells=blur_cells, n_frames=n_frames)
+    windows, allv = agent_windows(tracks, scene, window_frames=window_frames, stride=stride, n_frames=n_frames)
+    nf = n_frames if n_frames is not None else tracks.n_frames
+    counts = np.bincount(tracks.frame, minlength=nf)[:nf]
+    return RecordingData(
+        name=name, scene_maps=maps_in, appearance=m_a, population_map=m_p, population_hist=hist,
+        walkable_m2=float((areas * maps_in[0]).sum()), image_m2=float(areas.sum()),
+        extent_m=scene_extent_m(scene), windows=windows, agents=allv, mean_count=float(counts.mean()),
+    )

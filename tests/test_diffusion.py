@@ -1,0 +1,164 @@
+"""Noise schedule, sampling loop and denoiser network of the emitter."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from crowdes.errors import ValidationError
+from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
+from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+
+SMALL = DenoiserConfig(d_model=32, n_heads=4, n_layers=2, cond_channels=12)
+
+
+def _net(seed: int = 0) -> AgentDenoiser:
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        net = AgentDenoiser(SMALL)
+        # the output layer starts at zero: randomise it so that outputs depend on the inputs
+        torch.nn.init.normal_(net.out.weight, std=0.5)
+    return net.eval()
+
+
+def _inputs(b: int = 2, n: int = 6, seed: int = 0) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(seed)
+    cond = torch.rand((b, 12, 32, 32), generator=g)
+    x = torch.randn((b, n, 7), generator=g)
+    t = torch.randint(0, 50, (b,), generator=g)
+    glob = torch.randn((b, 4), generator=g)
+    return cond, x, t, glob
+
+
+def test_schedule_properties() -> None:
+    s = DDIMScheduler()
+    ab = s.alphas_cumprod
+    assert ab.shape == (50,)
+    assert torch.all(ab[1:] < ab[:-1])
+    assert ab[0] > 0.99 and ab[-1] < 1e-3
+    assert s.set_timesteps(50).tolist() == list(range(49, -1, -1))
+    assert s.set_timesteps(10).tolist() == [49, 44, 39, 34, 29, 24, 19, 14, 9, 4]
+    lin = DDIMScheduler(SchedulerConfig(beta_schedule="linear"))
+    assert torch.all(lin.betas[1:] > lin.betas[:-1])
+    for bad in (0, 51, 2.5, True):
+        with pytest.raises(ValidationError):
+            s.set_timesteps(bad)  # type: ignore[arg-type]
+
+
+def test_add_noise_matches_forward_process() -> None:
+    s = DDIMScheduler()
+    x0 = torch.randn(4, 3, 7, dtype=torch.float64)
+    noise = torch.randn(4, 3, 7, dtype=torch.float64)
+    t = torch.tensor([0, 10, 30, 49])
+    xt = s.add_noise(x0, noise, t)
+    for i, ti in enumerate(t.tolist()):
+        ab = s.alphas_cumprod[ti]
+        assert torch.allclose(xt[i], ab.sqrt() * x0[i] + (1 - ab).sqrt() * noise[i])
+
+
+class _Oracle(torch.nn.Module):
+    """Predicts the exact noise for a known clean sample x0: DDIM must then return x0."""
+
+    def __init__(self, x0: torch.Tensor, sched: DDIMScheduler) -> None:
+        super().__init__()
+        self.x0, self.sched = x0, sched
+        self.config = DenoiserConfig()
+
+    def encode_condition(self, cond: torch.Tensor) -> torch.Tensor:
+        return cond
+
+    def forward(self, x, t, mask, tokens, glob):  # type: ignore[no-untyped-def]
+        ab = self.sched.alphas_cumprod[t].to(x.dtype).view(-1, 1, 1)
+        return (x - ab.sqrt() * self.x0) / (1 - ab).sqrt()
+
+
+@pytest.mark.parametrize("steps", [50, 20, 10, 5, 1])
+def test_ddim_loop_recovers_clean_sample_with_oracle(steps: int) -> None:
+    sched = DDIMScheduler(SchedulerConfig(clip_sample=None))
+    x0 = torch.randn(2, 5, 7)
+    mask = torch.ones(2, 5, dtype=torch.bool)
+    pipe = AgentDiffusionPipeline(_Oracle(x0, sched), sched)
+    out = pipe(torch.zeros(2, 1), torch.zeros(2, 4), mask, num_inference_steps=steps,
+               generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(out, x0, atol=1e-3)
+
+
+def test_ddpm_ancestral_sampling_with_oracle_is_close() -> None:
+    sched = DDIMScheduler(SchedulerConfig(clip_sample=None))
+    x0 = torch.randn(1, 4, 7)
+    pipe = AgentDiffusionPipeline(_Oracle(x0, sched), sched)
+    out = pipe(torch.zeros(1, 1), torch.zeros(1, 4), torch.ones(1, 4, dtype=torch.bool),
+               num_inference_steps=50, eta=1.0, generator=torch.Generator().manual_seed(1))
+    assert torch.allclose(out, x0, atol=1e-3)
+
+
+def test_denoiser_shapes_and_padding_zero() -> None:
+    net = _net()
+    cond, x, t, glob = _inputs()
+    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    with torch.no_grad():
+        tok = net.encode_condition(cond)
+        eps = net(x, t, mask, tok, glob)
+    assert tok.shape == (2, 64, 32)  # (32 / 4)^2 tokens
+    assert eps.shape == x.shape
+    assert torch.all(eps[0, 3:] == 0)
+    assert torch.isfinite(eps).all()
+    assert eps[0, :3].abs().sum() > 0
+
+
+def test_padded_agents_cannot_influence_real_ones() -> None:
+    net = _net()
+    cond, x, t, glob = _inputs()
+    mask = torch.tensor([[1, 1, 0, 0, 0, 0], [1, 1, 1, 1, 0, 0]], dtype=torch.bool)
+    with torch.no_grad():
+        tok = net.encode_condition(cond)
+        a = net(x, t, mask, tok, glob)
+        x2 = x.clone()
+        x2[~mask] = torch.randn(int((~mask).sum()), 7) * 100.0
+        b = net(x2, t, mask, tok, glob)
+        # a real agent does influence the others (self-attention is active)
+        x3 = x.clone()
+        x3[0, 1] += 3.0
+        c = net(x3, t, mask, tok, glob)
+    assert torch.equal(a[mask], b[mask])
+    assert not torch.allclose(a[0, 0], c[0, 0])
+    # the same holds when the padded set is evaluated alone (batch of one, no padding)
+    with torch.no_grad():
+        alone = net(x[:1, :2], t[:1], mask[:1, :2], tok[:1], glob[:1])
+    assert torch.allclose(alone[0], a[0, :2], atol=1e-5)
+
+
+def test_denoiser_is_permutation_equivariant_and_conditioned() -> None:
+    net = _net()
+    cond, x, t, glob = _inputs(b=1, n=5)
+    mask = torch.ones(1, 5, dtype=torch.bool)
+    perm = torch.tensor([3, 0, 4, 1, 2])
+    with torch.no_grad():
+        tok = net.encode_condition(cond)
+        a = net(x, t, mask, tok, glob)
+        b = net(x[:, perm], t, mask, tok, glob)
+        c = net(x, t, mask, net.encode_condition(torch.rand_like(cond)), glob)
+        d = net(x, (t + 20) % 50, mask, tok, glob)
+    assert torch.allclose(a[:, perm], b, atol=1e-5)
+    assert not torch.allclose(a, c, atol=1e-4)
+    assert not torch.allclose(a, d, atol=1e-4)
+
+
+def test_all_padded_window_is_finite() -> None:
+    net = _net()
+    cond, x, t, glob = _inputs(b=1, n=3)
+    with torch.no_grad():
+        out = net(x, t, torch.zeros(1, 3, dtype=torch.bool), net.encode_condition(cond), glob)
+    assert torch.equal(out, torch.zeros_like(out))
+
+
+def test_pipeline_determinism_with_generator() -> None:
+    net = _net()
+    pipe = AgentDiffusionPipeline(net, DDIMScheduler())
+    cond, _, _, glob = _inputs(b=1)
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    a = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(3))
+    b = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(3))
+    c = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(4))
+    assert torch.equal(a, b)
+    assert not torch.allclose(a, c)

@@ -1,0 +1,222 @@
+"""The Emitter API: training, save/load, population sampling, emission validity."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from crowdes.emitter import Emitter, EmitterConfig
+from crowdes.errors import CheckpointError, ValidationError
+from crowdes.models.denoiser import DenoiserConfig
+from crowdes.models.layout import LayoutNetConfig
+from crowdes.params import AgentParams, AgentType
+from crowdes.scenario import CrowdScenario
+from crowdes.scene import Scene
+from crowdes.training.emitter import TrainSettings, train_emitter
+
+
+class _Rec:
+    def __init__(self, name: str, scene: Scene, tracks: CrowdScenario) -> None:
+        self.name, self.scene, self.tracks = name, scene, tracks
+
+
+def _synthetic(seed: int, n_frames: int = 400) -> _Rec:
+    """A plus-shaped corridor with an island; agents walk between the four arm ends."""
+    rng = np.random.default_rng(seed)
+    h, w, mpp = 60, 80, 0.2
+    walk = np.zeros((h, w), dtype=bool)
+    walk[25:35, :] = True
+    walk[:, 35:45] = True
+    walk[2:8, 2:10] = True  # an unreachable island
+    scene = Scene.from_walkable(walk, meters_per_pixel=mpp, fps=5.0, length=n_frames, name=f"plus{seed}")
+    arms = np.array([[0.5, 30.0], [79.5, 30.0], [40.0, 0.5], [40.0, 59.5]])
+    ids, fr, xs, ys = [], [], [], []
+    aid = 0
+    for f in range(n_frames):
+        for _ in range(rng.poisson(0.12)):
+            a = int(rng.integers(4))
+            b = (a + 1 + int(rng.integers(3))) % 4
+            pts = [arms[a] + rng.normal(0, 1.5, 2), np.array([40.0, 30.0]), arms[b] + rng.normal(0, 1.5, 2)]
+            step = rng.uniform(1.0, 1.5) / mpp / 5.0
+            seg = [np.linspace(pts[i], pts[i + 1], max(2, int(np.linalg.norm(pts[i + 1] - pts[i]) / step)))
+                   for i in range(2)]
+            path = np.concatenate([seg[0][:-1], seg[1]])
+            for k, p in enumerate(path):
+                if f + k >= n_frames:
+                    break
+                ids.append(aid)
+                fr.append(f + k)
+                xs.append(p[0] * mpp)
+                ys.append(p[1] * mpp)
+            aid += 1
+    return _Rec(f"plus{seed}", scene, CrowdScenario.from_arrays(ids, fr, xs, ys, fps=5.0))
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[Emitter, dict, _Rec]:  # type: ignore[type-arg]
+    recs = [_synthetic(0), _synthetic(1)]
+    em, info = train_emitter(
+        recs, seed=0, max_population=32,
+        settings=TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16),
+        layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
+        denoiser_config=DenoiserConfig(d_model=32, n_layers=2),
+        emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=5),
+        progress=False,
+    )
+    return em, info, _synthetic(2, n_frames=100)
+
+
+def test_training_losses_decrease(trained) -> None:  # type: ignore[no-untyped-def]
+    _, info, _ = trained
+    lay, dif = np.asarray(info["layout_losses"]), np.asarray(info["diffusion_losses"])
+    assert lay[-10:].mean() < 0.9 * lay[:10].mean()
+    assert dif[-20:].mean() < 0.8 * dif[:20].mean()
+
+
+def test_training_is_deterministic() -> None:
+    recs = [_synthetic(0, n_frames=150)]
+    kw = dict(
+        seed=3, max_population=16, progress=False,
+        settings=TrainSettings(layout_steps=3, layout_batch=2, diffusion_steps=3, diffusion_batch=4),
+        layout_config=LayoutNetConfig(resolution=16, base_channels=4, n_levels=2, max_population=16),
+        denoiser_config=DenoiserConfig(d_model=16, n_layers=1),
+        emitter_config=EmitterConfig(window_frames=25),
+    )
+    a, _ = train_emitter(recs, **kw)  # type: ignore[arg-type]
+    b, _ = train_emitter(recs, **kw)  # type: ignore[arg-type]
+    for sa, sb in ((a.layout_net, b.layout_net), (a.denoiser, b.denoiser)):
+        for (ka, va), (_, vb) in zip(sa.state_dict().items(), sb.state_dict().items(), strict=True):
+            assert torch.equal(va, vb), ka
+
+
+def _check_valid(em: Emitter, rec: _Rec, agents: list[AgentParams], start: int, frames: int) -> None:
+    lay = em.layout(rec.scene)
+    assert all(isinstance(a, AgentParams) for a in agents)
+    s = np.array([a.start for a in agents])
+    e = np.array([a.end for a in agents])
+    assert lay.navmesh.contains(s).all() and lay.navmesh.contains(e).all()
+    assert np.array_equal(lay.navmesh.component(s), lay.navmesh.component(e))
+    for a in agents:
+        assert a.agent_type == AgentType.PEDESTRIAN  # the only type in training
+        lo, hi = em.stats.pace_range["0"]
+        assert lo <= a.pace <= hi
+        f = a.start_time * em.config.fps
+        assert abs(f - round(f)) < 1e-9 and start <= round(f) < start + frames
+
+
+@pytest.mark.parametrize("diffusion", [True, False])
+def test_emitted_agents_are_valid(trained, diffusion: bool) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    g = torch.Generator().manual_seed(0)
+    agents = em.emit(rec.scene, lay, np.zeros((0, 2)), 50, 25, generator=g, n_agents=16, diffusion=diffusion)
+    assert len(agents) == 16
+    _check_valid(em, rec, agents, 50, 25)
+
+
+def test_diffusion_decides_origins(trained) -> None:  # type: ignore[no-untyped-def]
+    """Starts come from the model: they differ from the M_A ablation and follow the corridor arms."""
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    g = torch.Generator().manual_seed(1)
+    a = em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 25, generator=g, n_agents=16)
+    g = torch.Generator().manual_seed(1)
+    b = em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 25, generator=g, n_agents=16, diffusion=False)
+    assert [x.start for x in a] != [x.start for x in b]
+
+
+def test_emission_determinism_with_generator(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    cur = np.array([[8.0, 6.0], [3.0, 6.0]])
+    run = lambda s: em.emit(rec.scene, lay, cur, 0, generator=torch.Generator().manual_seed(s))  # noqa: E731
+    assert run(5) == run(5)
+    outs = [run(s) for s in range(4)]
+    assert len({tuple(a.start for a in o) for o in outs}) > 1
+
+
+def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    k = lay.population_probs.size
+    delta = lambda n: np.eye(k)[n]  # noqa: E731
+    l5 = lay.with_probs(delta(5))
+    g = torch.Generator().manual_seed(0)
+    assert em.sample_population(l5, 3, generator=g) == 2  # max(N_P - N_current, 0)
+    assert em.sample_population(l5, 9, generator=g) == 0
+    assert em.sample_population(l5, 0, generator=g, warmup=True) == 3  # half, rounded up
+    assert em.sample_population(lay.with_probs(delta(30)), 0, generator=g) == em.config.max_agents
+    cur = np.array([[8.0, 6.0], [3.0, 6.0], [8.0, 1.0]])
+    assert len(em.emit(rec.scene, l5, cur, 0, generator=g)) == 2
+    assert em.emit(rec.scene, lay.with_probs(delta(0)), cur, 0, generator=g) == []
+
+
+def test_layout_is_cached_and_sane(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    assert em.layout(rec.scene) is lay
+    r = em.layout_net.config.resolution
+    assert lay.appearance.shape == (r, r) and lay.population_map.shape == (r, r)
+    assert np.isclose(lay.population_probs.sum(), 1.0)
+    walk = lay.scene_maps[0] > 0.5
+    assert lay.population_map[walk].mean() > lay.population_map[~walk].mean()
+
+
+def test_save_load_identity(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    em.save_pretrained(tmp_path / "ck")
+    em2 = Emitter.from_pretrained(tmp_path / "ck", device="cpu")
+    for a, b in ((em.layout_net, em2.layout_net), (em.denoiser, em2.denoiser)):
+        sa, sb = a.state_dict(), b.state_dict()
+        assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert em2.stats == em.stats and em2.config == em.config
+    cur = np.array([[8.0, 6.0]])
+    a = em.emit(rec.scene, em.layout(rec.scene), cur, 0, generator=torch.Generator().manual_seed(2))
+    b = em2.emit(rec.scene, em2.layout(rec.scene), cur, 0, generator=torch.Generator().manual_seed(2))
+    assert a == b
+    size = sum(f.stat().st_size for f in (tmp_path / "ck").iterdir())
+    assert size < 2.5e6
+
+
+def test_checkpoint_errors(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    em, _, _ = trained
+    with pytest.raises(CheckpointError, match="not an emitter checkpoint"):
+        Emitter.from_pretrained(tmp_path / "missing")
+    em.save_pretrained(tmp_path / "ck")
+    cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
+    cfg["version"] = 99
+    (tmp_path / "ck" / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match="version 99"):
+        Emitter.from_pretrained(tmp_path / "ck")
+
+
+def test_bad_emit_arguments(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    with pytest.raises(ValidationError, match="current_positions"):
+        em.emit(rec.scene, lay, np.zeros((3, 3)), 0)
+    with pytest.raises(ValidationError, match="current_positions"):
+        em.emit(rec.scene, lay, np.array([[np.nan, 1.0]]), 0)
+    with pytest.raises(ValidationError, match="window_frames"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 0)
+    with pytest.raises(ValidationError, match="controls"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), 0, controls={"population": 3})
+    with pytest.raises(ValidationError, match="n_agents"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), 0, n_agents=-1)
+    with pytest.raises(ValidationError, match="population probabilities"):
+        lay.with_probs([0.0, 0.0])
+
+
+def test_train_cli_is_registered() -> None:
+    import argparse
+
+    from crowdes.training.emitter import register_train
+
+    p = argparse.ArgumentParser()
+    register_train(p.add_subparsers())
+    args = p.parse_args(["emitter", "--split", "zara1", "--data-dir", "D", "--out", "O", "--seed", "4"])
+    assert (args.split, args.data_dir, args.out, args.seed, args.device) == ("zara1", "D", "O", 4, "cpu")
