@@ -225,3 +225,14 @@ def test_malformed_vsp_line_is_reported(tmp_path: Path) -> None:
 def test_datasets_import_without_torch() -> None:
     code = "import sys, crowdes.datasets, crowdes.scene; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_malformed_homography_file(tmp_path: Path) -> None:
+    p = tmp_path / "H.txt"
+    p.write_text("1 0 0\n0 1 0\n", encoding="utf-8")
+    with pytest.raises(DataFormatError, match="3x3"):
+        read_homography_txt(p)
+    p.write_text("1 0 0\n0 1 0\n0 0 one\n", encoding="utf-8")
+    with pytest.raises(DataFormatError) as ei:
+        read_homography_txt(p)
+    assert (ei.value.line, ei.value.value) == (3, "one")
