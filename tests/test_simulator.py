@@ -257,3 +257,29 @@ def test_step_api_streams(trained, scene: Scene, nav: NavMesh) -> None:
     assert sc.n_agents == 2
     late = next(t for t in sc.agents() if t.agent_id == 1)
     assert late.frames[0] == TINY.future  # a past start time enters at the current frame
+
+
+def test_min_separation_and_smoothing(trained, scene: Scene, nav: NavMesh) -> None:
+    agents = [  # two agents entering at the same spot, walking the same way
+        AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0),
+        AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.1), agent_id=1),
+    ]
+    g = torch.Generator().manual_seed(0)
+    sim = Simulator(trained.simulator.net, rules=RolloutRules(min_separation=0.4, smoothing_s=0.0))
+    out = sim.simulate(agents, scene, nav, n_frames=60, generator=g)
+    a, b = out.agents()
+    common = np.intersect1d(a.frames, b.frames)
+    d = np.linalg.norm(a.xy[np.isin(a.frames, common)] - b.xy[np.isin(b.frames, common)], axis=1)
+    assert d.min() > 0.3
+    off = Simulator(trained.simulator.net, rules=RolloutRules(min_separation=0.0, smoothing_s=0.0))
+    out0 = off.simulate(agents, scene, nav, n_frames=60, generator=torch.Generator().manual_seed(0))
+    a0, b0 = out0.agents()
+    assert np.linalg.norm(a0.xy[0] - b0.xy[0]) == 0.0  # without the rule they overlap
+    # smoothing keeps rows and reduces the second differences
+    st = sim.init_state(scene)
+    sim.add_agents(st, agents[:1], nav)
+    sim.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=60)
+    raw, smooth = st.to_scenario(), st.to_scenario(smoothing_s=0.4)
+    assert raw.n_rows == smooth.n_rows
+    acc = lambda s: np.abs(np.diff(s.xy, 2, axis=0)).mean()  # noqa: E731
+    assert acc(smooth) < acc(raw)

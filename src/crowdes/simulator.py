@@ -17,7 +17,8 @@ step boundary): each agent has its own phase, so one :meth:`Simulator.step`
 (``T_f`` frames) may run the network on a few batches.
 
 Rules (:class:`RolloutRules`): positions are projected onto the navmesh
-(``nearest_walkable``, no pixel snapping); an agent leaves when it comes within
+(``nearest_walkable``, no pixel snapping) after pushing apart agents closer
+than ``min_separation`` (0.3 m); an agent leaves when it comes within
 ``goal_radius`` of its goal (after having been farther than that), or when its
 raw predicted position leaves the scene image; it is removed when it made less
 than ``stall_distance`` metres of progress along its path during ``stall_s``
@@ -84,6 +85,12 @@ class RolloutRules(BaseModel):
     lifetime_factor: float = Field(default=3.0, gt=0, description="Lifetime cap / expected travel time.")
     min_lifetime_s: float = Field(default=30.0, gt=0, description="Lifetime cap floor (s).")
     max_lifetime_s: float = Field(default=600.0, gt=0, description="Absolute lifetime cap (s).")
+    smoothing_s: float = Field(
+        default=0.2, ge=0, description="Gaussian smoothing (sigma, s) of each output track (0: off)."
+    )
+    min_separation: float = Field(
+        default=0.3, ge=0, description="Agents closer than this (m) are pushed apart each frame (0: off)."
+    )
 
 
 def scene_maps(scene: Scene, *, population: Any = None) -> SceneMaps:
@@ -171,8 +178,26 @@ class SimulationState:
         """Agents added but not entered yet."""
         return int((self.status == _PENDING).sum())
 
-    def to_scenario(self, *, fps: float | None = None, rate: float = 5.0) -> CrowdScenario:
-        """The emitted tracks (world metres) at the simulation ``rate``, optionally resampled (linear)."""
+    def to_scenario(
+        self,
+        *,
+        fps: float | None = None,
+        rate: float = 5.0,
+        smoothing_s: float = 0.0,
+        navmesh: NavMeshLike | None = None,
+    ) -> CrowdScenario:
+        """The emitted tracks (world metres) at the simulation ``rate``.
+
+        Args:
+            fps: Resample (linearly) to this rate; default: keep ``rate``.
+            rate: The simulation rate (frames per second).
+            smoothing_s: Gaussian smoothing of every track along time (sigma in
+                seconds, at the simulation rate; the published code smooths
+                with a Kalman smoother instead). It removes the jitter of
+                segment joins and separation pushes.
+            navmesh: Project smoothed points that fall off the walkable area
+                back onto it.
+        """
         if self.rows:
             cols = [np.concatenate([r[i] for r in self.rows]) for i in range(5)]
         else:
@@ -182,6 +207,25 @@ class SimulationState:
             cols[0], cols[2], cols[3], cols[4], agent_type=cols[1], fps=rate, scene=self.scene.name,
             params={k: v for k, v in self.params.items() if k in present},
         )
+        if smoothing_s > 0 and sc.n_rows:
+            from scipy.ndimage import gaussian_filter1d
+
+            sig = smoothing_s * rate
+            x, y = sc.x.copy(), sc.y.copy()
+            for a, b in zip(*sc.agent_bounds, strict=True):
+                if b - a > 2:
+                    x[a:b] = gaussian_filter1d(sc.x[a:b], sig, mode="nearest")
+                    y[a:b] = gaussian_filter1d(sc.y[a:b], sig, mode="nearest")
+            if navmesh is not None:
+                pts = np.stack([x, y], axis=1)
+                off = ~np.asarray(navmesh.contains(pts), bool)
+                if off.any():
+                    q = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
+                    x[off], y[off] = q[:, 0], q[:, 1]
+            sc = CrowdScenario.from_arrays(
+                sc.agent_id, sc.frame, x, y, agent_type=sc.agent_type, fps=rate, scene=sc.scene,
+                params=dict(sc.params),
+            )
         return sc if fps is None else sc.resample(fps)
 
 
@@ -340,7 +384,7 @@ class Simulator:
         st = self.init_state(scene, population=population)
         self.add_agents(st, agents, navmesh)
         self.step(st, navmesh, generator=generator, n_frames=n_frames)
-        return st.to_scenario(fps=fps, rate=self.config.fps)
+        return st.to_scenario(fps=fps, rate=self.config.fps, smoothing_s=self.rules.smoothing_s, navmesh=navmesh)
 
     # ------------------------------------------------------------ internals
     def _frame(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None) -> None:
@@ -368,6 +412,7 @@ class Simulator:
             st.plan_pos[new] = tf
         act = np.flatnonzero(st.status == _ACTIVE)
         if act.size:
+            self._settle(st, act, nav)
             p = st.hist[act, -1]
             st.rows.append((st.ids[act].copy(), st.types[act].copy(), np.full(act.size, f, np.int64), p[:, 0].copy(), p[:, 1].copy()))
             # 3) arrival, lifetime
@@ -389,6 +434,41 @@ class Simulator:
         if need.size:
             self._plan(st, need, nav, gen)
         st.frame = f + 1
+
+    def _settle(self, st: SimulationState, act: np.ndarray[Any, Any], nav: NavMeshLike) -> None:
+        """Minimum separation + projection onto the navmesh of this frame's positions.
+
+        Pairs closer than ``min_separation`` are pushed apart symmetrically
+        (a few Jacobi iterations), then points off the walkable area are
+        projected with ``nearest_walkable``. The displacement is carried over
+        to the rest of each agent's segment so that the motion stays smooth.
+        """
+        p0 = st.hist[act, -1]
+        p = p0.copy()
+        sep = self.rules.min_separation
+        if sep > 0 and act.size > 1:
+            for _ in range(3):
+                d = p[:, None, :] - p[None, :, :]
+                dist = np.linalg.norm(d, axis=-1)
+                np.fill_diagonal(dist, np.inf)
+                close = dist < sep
+                if not close.any():
+                    break
+                i, j = np.nonzero(close)
+                u = d[i, j] / np.maximum(dist[i, j], 1e-9)[:, None]
+                same = dist[i, j] < 1e-9  # coincident: split along a fixed, order-dependent axis
+                u[same] = np.where((i[same] < j[same])[:, None], [[1.0, 0.0]], [[-1.0, 0.0]])
+                push = np.zeros_like(p)
+                np.add.at(push, i, u * (0.5 * (sep - np.minimum(dist[i, j], sep)))[:, None])
+                p = p + push
+        inside = np.asarray(nav.contains(p), bool)
+        if (~inside).any():
+            p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
+        delta = p - p0
+        moved = np.abs(delta).sum(axis=1) > 0
+        if moved.any():
+            st.hist[act[moved], -1] = p[moved]
+            st.plan[act[moved]] += delta[moved, None, :]
 
     @torch.no_grad()
     def _plan(self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None) -> None:
@@ -441,11 +521,7 @@ class Simulator:
         flat = world.reshape(-1, 2)
         px = st.scene.world_to_pixels(flat)
         out = (px[:, 0] < 0) | (px[:, 0] >= st.scene.width) | (px[:, 1] < 0) | (px[:, 1] >= st.scene.height)
-        inside = np.asarray(nav.contains(flat), bool)
-        if (~inside).any():
-            flat = flat.copy()
-            flat[~inside] = np.asarray(nav.nearest_walkable(flat[~inside]), np.float64)
-        st.plan[idx] = flat.reshape(world.shape)
+        st.plan[idx] = world  # projected onto the navmesh frame by frame (_settle)
         st.plan_out[idx] = out.reshape(idx.size, tf)
         st.plan_pos[idx] = 0
         st.prev_state[idx] = state.cpu().numpy()
