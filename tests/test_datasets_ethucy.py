@@ -174,6 +174,9 @@ def test_eth_ucy_leave_one_out(data_dir: Path, bench: str, test: tuple[str, ...]
     assert set(s.train_names) == set(ETH_UCY) - set(test)
     assert "crowds_zara03" in s.train_names and "uni_examples" in s.train_names
     assert s.missing == ()
+    s5 = s.at_fps(5)
+    assert {r.tracks.fps for r in (*s5.train, *s5.test)} == {5.0}
+    assert s5.test_names == s.test_names
 
 
 def test_load_is_cached_and_unknown_names_fail(data_dir: Path) -> None:

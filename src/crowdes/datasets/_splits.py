@@ -58,6 +58,13 @@ class Split(BaseModel):
         """Names of the test recordings."""
         return tuple(r.name for r in self.test)
 
+    def at_fps(self, fps: float) -> Split:
+        """The same split with every recording resampled (:meth:`Recording.at_fps`)."""
+        return self.model_copy(update={
+            "train": tuple(r.at_fps(fps) for r in self.train),
+            "test": tuple(r.at_fps(fps) for r in self.test),
+        })
+
 
 def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
     """The train/test split of a benchmark, as in the paper, from the data present.
