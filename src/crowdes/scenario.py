@@ -414,7 +414,7 @@ class CrowdScenario:
 
     # ------------------------------------------------------- transformations
     def _replace(self, **kw: Any) -> CrowdScenario:
-        base = {
+        base: dict[str, Any] = {
             "agent_id": self.agent_id, "agent_type": self.agent_type, "frame": self.frame,
             "x": self.x, "y": self.y, "fps": self.fps, "scene": self.scene,
             "coords": self.coords, "params": self.params,

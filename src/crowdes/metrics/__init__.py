@@ -47,6 +47,7 @@ __all__ = [
     "AgentKinematics",
     "MetricReport",
     "MinDTW",
+    "QuadratSeries",
     "agent_kinematics",
     "colliding_rows",
     "collision_rate",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdes._types import FloatArray
+from crowdes._types import FloatArray, IntArray
 from crowdes.errors import MetricError
 from crowdes.metrics._collision import colliding_rows
 from crowdes.metrics._dtw import MinDTW, min_pairwise_dtw
@@ -310,7 +310,7 @@ def kinematics(
     return float(np.mean(list(_kin_components(p, scene).values())))
 
 
-def _tracks(s: CrowdScenario) -> tuple[FloatArray, np.ndarray]:  # type: ignore[type-arg]
+def _tracks(s: CrowdScenario) -> tuple[FloatArray, IntArray]:
     starts, ends = s.agent_bounds
     offs = np.concatenate([starts, ends[-1:]]).astype(np.int64)
     return np.ascontiguousarray(s.xy), offs

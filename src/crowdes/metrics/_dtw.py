@@ -38,7 +38,8 @@ _INF = np.inf
 # relative slack for comparing a lower bound with a computed DTW value, so that
 # floating-point rounding in a bound can never prune a pair that ties
 _SLACK = 1e-9
-_CHUNK = 8  # points per box of the box lower bounds
+_CHUNK = 8  # points per box of the fine box lower bound
+_COARSE_CHUNK = 32  # points per box of the intermediate one
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -47,47 +48,127 @@ def _dtw_sq(  # pragma: no cover - jitted
 ) -> float:
     """Squared DTW cost of track a (rows) against track b (columns).
 
-    Returns inf as soon as the cost must exceed ``thr_sq``: after row i, every
-    full path costs at least ``min_j D[i, j] + suffix[i + 1]``, where
-    ``suffix[k]`` lower-bounds the cost of rows k.. (``suffix[n] == 0``).
+    Returns inf as soon as the cost must exceed ``thr_sq``. ``suffix[k]``
+    lower-bounds what rows k.. cost on any path, with ``suffix[k] - suffix[k+1]``
+    at most every cell cost of row k (``suffix[n] == 0``). A cell whose prefix
+    cost plus ``suffix[i + 1]`` exceeds ``thr_sq`` is dead: no path through it
+    stays below the threshold, so each row is computed only over the column
+    range its live predecessors reach. Live cells keep their exact values (a
+    dead predecessor can only be the minimum of a cell that is dead as well),
+    so a result at or below ``thr_sq`` is the exact DTW cost.
     """
     n = ax.size
     m = bx.size
+    if thr_sq == _INF:
+        return _dtw_sq_full(ax, ay, bx, by)
     prev = np.empty(m)
     cur = np.empty(m)
-    cost = np.empty(m)
     x = ax[0]
     y = ay[0]
+    lim = thr_sq - suffix[1]
     acc = 0.0
+    hi = -1
     for j in range(m):
         dx = x - bx[j]
         dy = y - by[j]
         acc += dx * dx + dy * dy
+        if acc > lim:
+            break
         prev[j] = acc
-    if prev[0] + suffix[1] > thr_sq:  # the first row is cumulative: its minimum is prev[0]
+        hi = j
+    if hi < 0:
         return _INF
+    lo = 0
     for i in range(1, n):
         x = ax[i]
         y = ay[i]
-        for j in range(m):
+        lim = thr_sq - suffix[i + 1]
+        new_lo = -1
+        new_hi = -1
+        # column lo: only the vertical predecessor (left neighbour is dead)
+        dx = x - bx[lo]
+        dy = y - by[lo]
+        v = prev[lo] + (dx * dx + dy * dy)
+        if v > lim:
+            v = _INF
+        else:
+            new_lo = lo
+            new_hi = lo
+        cur[lo] = v
+        left = v
+        for j in range(lo + 1, hi + 1):  # inside the previous live range
+            p = prev[j - 1]
+            q = prev[j]
+            d = p if p < q else q
+            if left < d:
+                d = left
             dx = x - bx[j]
             dy = y - by[j]
-            cost[j] = dx * dx + dy * dy
-        # min(p, q) + c == min(p + c, q + c) exactly (rounding is monotone)
-        v = prev[0] + cost[0]
-        cur[0] = v
-        row_min = v
+            v = d + (dx * dx + dy * dy)
+            if v > lim:
+                v = _INF
+            else:
+                if new_lo < 0:
+                    new_lo = j
+                new_hi = j
+            cur[j] = v
+            left = v
+        # beyond it: the diagonal from prev[hi] once, then only the horizontal chain
+        j = hi + 1
+        if j < m:
+            d = prev[hi] if prev[hi] < left else left
+            while j < m and d != _INF:
+                dx = x - bx[j]
+                dy = y - by[j]
+                v = d + (dx * dx + dy * dy)
+                if v > lim:
+                    break
+                if new_lo < 0:
+                    new_lo = j
+                new_hi = j
+                cur[j] = v
+                d = v
+                j += 1
+        if new_lo < 0:
+            return _INF
+        lo = new_lo
+        hi = new_hi
+        prev, cur = cur, prev
+    if hi != m - 1:
+        return _INF
+    return prev[m - 1]
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _dtw_sq_full(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray) -> float:  # pragma: no cover
+    """Plain squared DTW (no threshold), same arithmetic as the pruned DP."""
+    n = ax.size
+    m = bx.size
+    prev = np.empty(m)
+    cur = np.empty(m)
+    acc = 0.0
+    for j in range(m):
+        dx = ax[0] - bx[j]
+        dy = ay[0] - by[j]
+        acc += dx * dx + dy * dy
+        prev[j] = acc
+    for i in range(1, n):
+        x = ax[i]
+        y = ay[i]
+        dx = x - bx[0]
+        dy = y - by[0]
+        left = prev[0] + (dx * dx + dy * dy)
+        cur[0] = left
         for j in range(1, m):
             p = prev[j - 1]
             q = prev[j]
             d = p if p < q else q
-            w = v if v < d else d
-            v = w + cost[j]
-            cur[j] = v
-            if v < row_min:
-                row_min = v
-        if row_min + suffix[i + 1] > thr_sq:
-            return _INF
+            if left < d:
+                d = left
+            dx = x - bx[j]
+            dy = y - by[j]
+            left = d + (dx * dx + dy * dy)
+            cur[j] = left
         prev, cur = cur, prev
     return prev[m - 1]
 
@@ -100,19 +181,19 @@ def _box_d2(px: float, py: float, x0: float, x1: float, y0: float, y1: float) ->
 
 
 @nb.njit(cache=True)
-def _boxes(px: FloatArray, py: FloatArray, o: IntArray) -> tuple[FloatArray, IntArray, FloatArray]:  # pragma: no cover
-    """Per track: boxes of _CHUNK consecutive points (rows x0, x1, y0, y1), their
+def _boxes(px: FloatArray, py: FloatArray, o: IntArray, cs: int) -> tuple[FloatArray, IntArray, FloatArray]:  # pragma: no cover
+    """Per track: boxes of ``cs`` consecutive points (rows x0, x1, y0, y1), their
     offsets, and the whole track's box."""
     n = o.size - 1
     co = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
-        co[i + 1] = co[i] + (o[i + 1] - o[i] + _CHUNK - 1) // _CHUNK
+        co[i + 1] = co[i] + (o[i + 1] - o[i] + cs - 1) // cs
     ch = np.empty((co[n], 4))
     whole = np.empty((n, 4))
     for i in range(n):
         c = co[i]
-        for s in range(o[i], o[i + 1], _CHUNK):
-            e = min(s + _CHUNK, o[i + 1])
+        for s in range(o[i], o[i + 1], cs):
+            e = min(s + cs, o[i + 1])
             ch[c, 0] = px[s:e].min()
             ch[c, 1] = px[s:e].max()
             ch[c, 2] = py[s:e].min()
@@ -138,16 +219,43 @@ def _ends_d2(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray) -> 
     return s
 
 
+@nb.njit(cache=True, nogil=True)
+def _linear_path_sq(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray) -> float:  # pragma: no cover
+    """Cost of one valid warping path (the straight line from (0, 0) to (n-1, m-1)):
+    an upper bound of the squared DTW."""
+    n = ax.size
+    m = bx.size
+    s = 0.0
+    if n == 1:
+        for j in range(m):
+            dx = ax[0] - bx[j]
+            dy = ay[0] - by[j]
+            s += dx * dx + dy * dy
+        return s
+    j0 = 0
+    for i in range(n):
+        j1 = (i + 1) * (m - 1) // (n - 1) if i < n - 1 else m
+        hi = j1 - 1 if j1 - 1 > j0 else j0
+        for j in range(j0, hi + 1):
+            dx = ax[i] - bx[j]
+            dy = ay[i] - by[j]
+            s += dx * dx + dy * dy
+        j0 = j1 if i < n - 1 else j0
+    return s
+
+
 @nb.njit(cache=True, parallel=True)
 def _coarse_bounds(  # pragma: no cover - jitted
     ax: FloatArray, ay: FloatArray, oa: IntArray, bx: FloatArray, by: FloatArray, ob: IntArray,
     wa: FloatArray, wb: FloatArray,
-) -> FloatArray:
-    """(N_A, N_B) lower bounds of squared DTW: end cells plus every inner point's
-    squared distance to the other track's bounding box (both ways, max)."""
+) -> tuple[FloatArray, FloatArray]:
+    """(N_A, N_B) lower and upper bounds of squared DTW. Lower: the end cells plus
+    every inner point's squared distance to the other track's bounding box (both
+    ways, max). Upper: the cost of the straight-line warping path."""
     na = oa.size - 1
     nb_ = ob.size - 1
     lb = np.empty((na, nb_))
+    ub = np.empty((na, nb_))
     for i in nb.prange(na):
         sa = oa[i]
         ea = oa[i + 1]
@@ -162,12 +270,13 @@ def _coarse_bounds(  # pragma: no cover - jitted
             for k in range(sb + 1, eb - 1):
                 s2 += _box_d2(bx[k], by[k], wa[i, 0], wa[i, 1], wa[i, 2], wa[i, 3])
             lb[i, j] = s1 if s1 > s2 else s2
-    return lb
+            ub[i, j] = _linear_path_sq(ax[sa:ea], ay[sa:ea], bx[sb:eb], by[sb:eb])
+    return lb, ub
 
 
 @nb.njit(cache=True, nogil=True)
 def _chunk_lb(  # pragma: no cover - jitted
-    n_pts: int, ca: FloatArray, cb: FloatArray, thr_sq: float, suffix: FloatArray
+    n_pts: int, ca: FloatArray, cb: FloatArray, thr_sq: float, suffix: FloatArray, cs: int
 ) -> float:
     """Each point of a chunk of A is at least as far from B as its chunk box is
     from B's nearest chunk box. Fills ``suffix[k]`` (length n_pts + 1) with the
@@ -185,11 +294,11 @@ def _chunk_lb(  # pragma: no cover - jitted
                 best = v
                 if v == 0.0:
                     break
-        hi = min((c + 1) * _CHUNK, n_pts)
-        for k in range(hi - 1, c * _CHUNK - 1, -1):
+        hi = min((c + 1) * cs, n_pts)
+        for k in range(hi - 1, c * cs - 1, -1):
             suffix[k] = suffix[k + 1] + best
-        if suffix[c * _CHUNK] > thr_sq:
-            return suffix[c * _CHUNK]
+        if suffix[c * cs] > thr_sq:
+            return suffix[c * cs]
     return suffix[0]
 
 
@@ -215,9 +324,9 @@ def _point_suffix(  # pragma: no cover - jitted
 @nb.njit(cache=True, parallel=True)
 def _nn_pass(  # pragma: no cover - jitted
     q0: int, q1: int, swap: bool, prune: bool,
-    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
-    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-    lb: FloatArray, exact: FloatArray, known: FloatArray,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray, qch2: FloatArray, qco2: IntArray,
+    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray, tch2: FloatArray, tco2: IntArray,
+    lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
 ) -> IntArray:
     """Nearest target of queries q0..q1-1 by squared DTW.
 
@@ -238,8 +347,13 @@ def _nn_pass(  # pragma: no cover - jitted
         ax = qx[sq:eq]
         ay = qy[sq:eq]
         qc = qch[qco[q]:qco[q + 1]]
+        qc2 = qch2[qco2[q]:qco2[q + 1]]
         bnd = np.empty(nt)
         best = _INF
+        if prune:
+            for t in range(nt):
+                if ub[q, t] < best:
+                    best = ub[q, t]
         for t in range(nt):
             v = lb[q, t]
             if known[q, t] > v:
@@ -266,10 +380,15 @@ def _nn_pass(  # pragma: no cover - jitted
                 thr = best * (1.0 + _SLACK) + 1e-300
                 if bnd[t] > thr:
                     break  # sorted: no later target can be as close
-                tc = tch[tco[t]:tco[t + 1]]
-                if _chunk_lb(eq - sq, qc, tc, thr, suf_q) > thr:
+                tc2 = tch2[tco2[t]:tco2[t + 1]]
+                if _chunk_lb(eq - sq, qc2, tc2, thr, suf_q, _COARSE_CHUNK) > thr:
                     continue
-                if _chunk_lb(et - st, tc, qc, thr, suf_t) > thr:
+                if _chunk_lb(et - st, tc2, qc2, thr, suf_t, _COARSE_CHUNK) > thr:
+                    continue
+                tc = tch[tco[t]:tco[t + 1]]
+                if _chunk_lb(eq - sq, qc, tc, thr, suf_q, _CHUNK) > thr:
+                    continue
+                if _chunk_lb(et - st, tc, qc, thr, suf_t, _CHUNK) > thr:
                     continue
             if swap:
                 d = _dtw_sq(bx, by, ax, ay, thr, suf_t)
@@ -350,9 +469,11 @@ def min_pairwise_dtw(
             raise MetricError(f"DTW: a track of set {name} has no points")
     ax, ay = np.ascontiguousarray(pa[:, 0]), np.ascontiguousarray(pa[:, 1])
     bx, by = np.ascontiguousarray(pb[:, 0]), np.ascontiguousarray(pb[:, 1])
-    cha, coa, wa = _boxes(ax, ay, oa)
-    chb, cob, wb = _boxes(bx, by, ob)
-    lb = _coarse_bounds(ax, ay, oa, bx, by, ob, wa, wb)
+    cha, coa, wa = _boxes(ax, ay, oa, _CHUNK)
+    chb, cob, wb = _boxes(bx, by, ob, _CHUNK)
+    cha2, coa2, _ = _boxes(ax, ay, oa, _COARSE_CHUNK)
+    chb2, cob2, _ = _boxes(bx, by, ob, _COARSE_CHUNK)
+    lb, ub = _coarse_bounds(ax, ay, oa, bx, by, ob, wa, wb)
     exact = np.full((na, nb_), np.nan)
     known = np.zeros((na, nb_))
     n_eval = 0
@@ -360,13 +481,13 @@ def min_pairwise_dtw(
     # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
     # reusing every exact value and every bound learnt in pass 1 (transposed views)
     passes = (
-        (False, (ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, exact, known, na),
-        (True, (bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, exact.T, known.T, nb_),
+        (False, (ax, ay, oa, cha, coa, cha2, coa2), (bx, by, ob, chb, cob, chb2, cob2), lb, ub, exact, known, na),
+        (True, (bx, by, ob, chb, cob, chb2, cob2), (ax, ay, oa, cha, coa, cha2, coa2), lb.T, ub.T, exact.T, known.T, nb_),
     )
-    for swap, qs, ts, lbm, ex, kn, n_q in passes:
+    for swap, qs, ts, lbm, ubm, ex, kn, n_q in passes:
         for q0 in range(0, n_q, block):
             q1 = min(q0 + block, n_q)
-            cnt = _nn_pass(q0, q1, swap, prune, *qs, *ts, lbm, ex, kn)
+            cnt = _nn_pass(q0, q1, swap, prune, *qs, *ts, lbm, ubm, ex, kn)
             n_eval += int(cnt.sum())
             done += q1 - q0
             if progress is not None:
