@@ -173,13 +173,6 @@ def triangulate(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
     T = inv.reshape(-1)[T]
     V = np.ascontiguousarray(V)
     T = np.ascontiguousarray(T)
-    # One winding for all faces, decided by the proper ones: (nearly) degenerate
-    # faces keep the engine's combinatorial orientation and are flipped away later.
-    o = _signed_area2(V, T)
-    scale = float(np.ptp(V, axis=0).max())
-    proper = np.abs(o) > 1e-12 * scale * scale
-    if np.sum(o[proper] < 0) > np.sum(o[proper] > 0):
-        T = T[:, ::-1]
     return V, np.ascontiguousarray(T)
 
 
@@ -209,27 +202,47 @@ def neighbours(T: np.ndarray) -> np.ndarray:
     return N.reshape(F, 3)
 
 
-def build_arrays(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, constrained-Delaunay triangles and neighbours of polygons."""
-    V, T = triangulate(polys)
+def _degenerate(V: np.ndarray, T: np.ndarray, eps: float) -> np.ndarray:
+    """Faces whose height over their longest edge is below ``eps`` (zero-area slivers)."""
+    o = np.abs(_signed_area2(V, T))
+    e = np.stack(
+        [np.linalg.norm(V[T[:, i]] - V[T[:, (i + 1) % 3]], axis=1) for i in range(3)], axis=1
+    ).max(axis=1)
+    return o <= eps * np.maximum(e, 1e-300)
+
+
+def _repair(V: np.ndarray, T: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Drop zero-area faces, orient the rest counter-clockwise, then split every
+    face whose unpaired edge runs through another vertex until the mesh is
+    conforming (ear clipping leaves both kinds of defects on collinear input)."""
+    T = T[~_degenerate(V, T, 0.1 * eps)]
+    o = _signed_area2(V, T)
+    T = np.ascontiguousarray(np.where((o < 0)[:, None], T[:, ::-1], T))
     N = neighbours(T)
-    eps = 1e-9 * float(np.ptp(V, axis=0).max())
     for _ in range(256):
         T2, n_split = K.split_t_junctions(V, T, N, eps)
         if n_split == 0:
-            break
+            return T, N
         T = np.ascontiguousarray(T2)
         N = neighbours(T)
-    else:
-        raise NavMeshError("could not repair the triangulation (too many T-junctions)")
-    K.delaunay_flip(V, T, N, 200)
-    o = _signed_area2(V, T)
-    scale = float(np.ptp(V, axis=0).max())
-    bad = o <= 1e-12 * scale * scale
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
+    raise NavMeshError("could not repair the triangulation (too many T-junctions)")
+
+
+def build_arrays(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, constrained-Delaunay triangles and neighbours of polygons."""
+    V, T = triangulate(polys)
+    eps = 1e-9 * float(np.ptp(V, axis=0).max())
+    area = sum(p.area for p in polys)
+    for _ in range(4):
+        T, N = _repair(V, T, eps)
+        K.delaunay_flip(V, T, N, 200, 0.1 * eps)
+        if not _degenerate(V, T, 0.1 * eps).any():
+            break
+    bad = _degenerate(V, T, 0.1 * eps)
+    mesh_area = 0.5 * float(np.abs(_signed_area2(V, T)).sum())
+    if bad.any() or abs(mesh_area - area) > 1e-7 * area:
         raise NavMeshError(
-            f"triangulation left {int(bad.sum())} degenerate triangles (e.g. at {V[T[k]].tolist()}); "
-            "try a small simplify_tolerance"
+            f"triangulation failed (area {mesh_area:.9g} vs polygons {area:.9g}, "
+            f"{int(bad.sum())} degenerate faces); try a small simplify_tolerance"
         )
     return V, T, N

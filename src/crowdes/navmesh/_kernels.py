@@ -25,12 +25,13 @@ def _orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) ->
 
 # ------------------------------------------------------------------ building
 @njit(cache=True)
-def delaunay_flip(V: np.ndarray, T: np.ndarray, N: np.ndarray, max_passes: int) -> int:
+def delaunay_flip(V: np.ndarray, T: np.ndarray, N: np.ndarray, max_passes: int, hmin: float) -> int:
     """Lawson edge flips in place until every interior edge is locally Delaunay.
 
     Boundary edges (``N == -1``) are the constraints, so the result is the
     constrained Delaunay triangulation of the polygon; its well-shaped
-    triangles keep point location and straight walks short.
+    triangles keep point location and straight walks short. A flip is only
+    made when both new triangles are higher than ``hmin``.
     """
     total = 0
     for _ in range(max_passes):
@@ -67,7 +68,7 @@ def delaunay_flip(V: np.ndarray, T: np.ndarray, N: np.ndarray, max_passes: int) 
                 # The flip must give two proper counter-clockwise triangles.
                 o1 = _orient(V[a, 0], V[a, 1], V[b, 0], V[b, 1], V[d, 0], V[d, 1])
                 o2 = _orient(V[a, 0], V[a, 1], V[d, 0], V[d, 1], V[c, 0], V[c, 1])
-                if o1 <= 1e-12 * s * s or o2 <= 1e-12 * s * s:
+                if o1 <= 3.0 * hmin * s or o2 <= 3.0 * hmin * s:
                     continue
                 n_ca = N[t, (i + 1) % 3]
                 n_ab = N[t, (i + 2) % 3]
