@@ -135,3 +135,12 @@ def test_agent_params_validation() -> None:
         AgentParams(pace=1.0, start_time=0.0, start=(float("nan"), 0), end=(1, 1))
     with pytest.raises(ValidationError):
         AgentParams(pace=1.0, start_time=0.0, start=(0, 0), end=(1, 1), colour="red")  # type: ignore[call-arg]
+
+
+def test_pickle_round_trip() -> None:
+    import pickle
+
+    p = AgentParams(pace=1.0, start_time=0.0, start=(0, 0), end=(1, 1))
+    s = CrowdScenario.from_arrays([0, 0], [0, 1], [0.0, 1.0], [0.0, 0.0], fps=5, params={0: p})
+    t = pickle.loads(pickle.dumps(s))
+    assert t.params[0] == p and t.x.tolist() == [0.0, 1.0] and not t.x.flags.writeable

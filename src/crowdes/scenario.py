@@ -406,6 +406,14 @@ class CrowdScenario:
     def __len__(self) -> int:
         return self.n_rows
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # the params mapping proxy cannot be pickled; rebuild from a plain dict
+        return (
+            CrowdScenario,
+            (self.agent_id, self.agent_type, self.frame, self.x, self.y, self.fps, self.scene,
+             self.coords, dict(self.params)),
+        )
+
     def __repr__(self) -> str:
         return (
             f"CrowdScenario(scene={self.scene!r}, agents={self.n_agents}, rows={self.n_rows}, "
