@@ -61,7 +61,7 @@ def mask_geometry(mask: np.ndarray, tolerance_px: float) -> BaseGeometry:
     from skimage import measure
 
     padded = np.pad(mask, 1).astype(np.float32)
-    contours = measure.find_contours(padded, 0.5, fully_connected="low")
+    contours = measure.find_contours(padded, 0.5, fully_connected="low")  # type: ignore[no-untyped-call,unused-ignore]
     rings = []
     for c in contours:
         if len(c) < 4:
@@ -180,7 +180,8 @@ def _signed_area2(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     a = V[T[:, 0]]
     b = V[T[:, 1]]
     c = V[T[:, 2]]
-    return (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    out: np.ndarray = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    return out
 
 
 def neighbours(T: np.ndarray) -> np.ndarray:
@@ -208,7 +209,8 @@ def _degenerate(V: np.ndarray, T: np.ndarray, eps: float) -> np.ndarray:
     e = np.stack(
         [np.linalg.norm(V[T[:, i]] - V[T[:, (i + 1) % 3]], axis=1) for i in range(3)], axis=1
     ).max(axis=1)
-    return o <= eps * np.maximum(e, 1e-300)
+    out: np.ndarray = o <= eps * np.maximum(e, 1e-300)
+    return out
 
 
 def _repair(V: np.ndarray, T: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:

@@ -103,7 +103,7 @@ def delaunay_flip(V: np.ndarray, T: np.ndarray, N: np.ndarray, max_passes: int, 
 
 
 @njit(cache=True)
-def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float):  # type: ignore[no-untyped-def]
+def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float) -> tuple[np.ndarray, int]:
     """Make a triangulation conforming: split every triangle whose unpaired edge
     passes through another vertex (ear-clipping engines drop collinear ring
     points and leave such T-junctions). One split per triangle per call;
@@ -170,7 +170,7 @@ def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float): 
 
 
 @njit(cache=True)
-def boundary_wedges(V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+def boundary_wedges(V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
     """Corners of the domain: one wedge per boundary vertex (per pinch side).
 
     Returns ``(vertex, prev, next, angle, fan_start, fan_tris)``: for wedge k,
@@ -234,7 +234,7 @@ def boundary_wedges(V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignor
 
 
 @njit(cache=True)
-def build_grid(V: np.ndarray, T: np.ndarray, x0: float, y0: float, cs: float, nx: int, ny: int, pad: float):  # type: ignore[no-untyped-def]
+def build_grid(V: np.ndarray, T: np.ndarray, x0: float, y0: float, cs: float, nx: int, ny: int, pad: float) -> tuple[np.ndarray, ...]:
     """Uniform-grid bucket index of triangles (CSR ``start``/``items``)."""
     F = T.shape[0]
     counts = np.zeros(nx * ny + 1, np.int64)
@@ -334,7 +334,7 @@ def nudge_inside(P: np.ndarray, loc: np.ndarray, V: np.ndarray, T: np.ndarray, r
 
 @njit(cache=True)
 def nearest_on_boundary(P: np.ndarray, V: np.ndarray, bedges: np.ndarray, btri: np.ndarray,
-                        bcomp: np.ndarray, comp: np.ndarray, T: np.ndarray, rel: float):  # type: ignore[no-untyped-def]
+                        bcomp: np.ndarray, comp: np.ndarray, T: np.ndarray, rel: float) -> tuple[np.ndarray, ...]:
     """Closest boundary point of each point (restricted to island ``comp[n]``
     when ``comp[n] >= 0``), pulled a relative ``rel`` into the triangle of that
     boundary edge so it is strictly walkable. Returns (points, triangle)."""
@@ -421,7 +421,8 @@ def _walk_code(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: 
 @njit(cache=True)
 def _walk(px: float, py: float, t: int, qx: float, qy: float, qv: int, tq: int,
           V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
-    return _walk_code(px, py, t, qx, qy, qv, tq, V, T, N) == -1
+    ok: bool = _walk_code(px, py, t, qx, qy, qv, tq, V, T, N) == -1
+    return ok
 
 
 @njit(cache=True)
@@ -445,8 +446,10 @@ def _from_vertex_code(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int
         if _orient(px, py, qx, qy, V[b, 0], V[b, 1]) < 0.0 and _orient(px, py, qx, qy, V[c, 0], V[c, 1]) >= 0.0:
             nb = N[t, iv]
             if nb < 0:
-                return 3 * t + iv
-            return _walk_code(px, py, nb, qx, qy, qv, tq, V, T, N)
+                edge: int = 3 * t + iv
+                return edge
+            code: int = _walk_code(px, py, nb, qx, qy, qv, tq, V, T, N)
+            return code
     return -3
 
 
@@ -455,7 +458,8 @@ def visible_from_vertex(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: i
                         qx: float, qy: float, qv: int, tq: int,
                         V: np.ndarray, T: np.ndarray, N: np.ndarray) -> bool:
     """Whether the segment from wedge corner ``v`` to q stays in the domain."""
-    return _from_vertex_code(v, fan_start, fan, wedge, qx, qy, qv, tq, V, T, N) == -1
+    ok: bool = _from_vertex_code(v, fan_start, fan, wedge, qx, qy, qv, tq, V, T, N) == -1
+    return ok
 
 
 @njit(cache=True, inline="always")
@@ -538,7 +542,8 @@ def _sees(px: float, py: float, t: int, k: int, state: np.ndarray, use_state: bo
             return False
         if st == 1:
             return True
-    return _walk_code(px, py, t, NP[k, 0], NP[k, 1], nv[k], -1, V, T, N) == -1
+    ok: bool = _walk_code(px, py, t, NP[k, 0], NP[k, 1], nv[k], -1, V, T, N) == -1
+    return ok
 
 
 @njit(cache=True, inline="always")
@@ -555,7 +560,7 @@ def _tangent(sx: float, sy: float, k: int, NP: np.ndarray, NPrev: np.ndarray, NN
 @njit(cache=True)
 def node_graph(nv: np.ndarray, NP: np.ndarray, NPrev: np.ndarray, NNext: np.ndarray,
                ncomp: np.ndarray, fan_start: np.ndarray, fan: np.ndarray, wedge_of: np.ndarray,
-               V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+               V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
     """Edges (i, j, length) of the reduced visibility graph over the nodes."""
     R = nv.shape[0]
     cap = 1024
@@ -610,7 +615,7 @@ def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray
                 NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray, D: np.ndarray,
                 state: np.ndarray, use_state: bool, fan_start: np.ndarray, fan: np.ndarray,
                 wedge_of: np.ndarray, bverts: np.ndarray,
-                V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+                V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
     """Per goal u and node a: ``dg[u, a]`` = shortest length a -> goal through a
     node b that sees the goal, and ``last[u, a]`` = that b (-1 if none)."""
     U = G.shape[0]
@@ -653,7 +658,7 @@ def first_hops(S: np.ndarray, TS: np.ndarray, scomp: np.ndarray, gidx: np.ndarra
                NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray,
                state: np.ndarray, use_state: bool, fan_start: np.ndarray, fan: np.ndarray,
                wedge_of: np.ndarray, bverts: np.ndarray,
-               V: np.ndarray, T: np.ndarray, N: np.ndarray):  # type: ignore[no-untyped-def]
+               V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
     """For starts that do not see their goal: best first corner ``a`` (visible
     from s, minimising |s-a| + dg[a]), last corner ``b`` and total length."""
     M = S.shape[0]

@@ -258,7 +258,7 @@ class NavMesh:
         self._use_state = F * max(R, 1) <= 64_000_000
         self._cstate = np.full((F, R) if self._use_state else (1, 1), -1, dtype=np.int8)
         self._goal_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
-        self._goal_cache_max = max(64, int(2**23 // max(R, 1)))
+        self._goal_cache_max = max(64, int(2**21 // max(R, 1)))  # <= 32 MB of tables
         self._pixel_member: np.ndarray | None = None
         self._geometry: BaseGeometry | None = None
 
