@@ -65,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps-seeds", type=int, default=3, help="seeds per DDIM step count (0 = skip)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", default=None, help="write all numbers here")
+    ap.add_argument("--paper-rule", action="store_true",
+                    help="population rule counts all current agents (default: those still present at the window end)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     results: dict[str, dict[str, object]] = {}
@@ -83,10 +85,11 @@ def main(argv: list[str] | None = None) -> int:
             real, n_frames = _real(rec, fps)
             for seed in range(args.seeds):
                 for mode, flag in (("diffusion", True), ("no_diffusion", False)):
-                    gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=seed, diffusion=flag)
+                    gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=seed, diffusion=flag,
+                                          paper_rule=args.paper_rule)
                     per[mode].append(emitter_emds(gen, real))
                     ms[mode].append(timing["emit_ms_per_window"])
-        summ = {m: {k: float(np.nanmean([r[k] for r in rows])) for k in KEYS} for m, rows in per.items()}
+        summ = {m: {k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]} for m, rows in per.items()}
         steps_rows = {}
         if args.steps_seeds > 0:
             rec = sp.test[0]
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                 vals, tms = [], []
                 for seed in range(args.steps_seeds):
                     gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=100 + seed,
-                                          num_inference_steps=steps)
+                                          num_inference_steps=steps, paper_rule=args.paper_rule)
                     vals.append(emitter_emds(gen, real))
                     tms.append(timing["emit_ms_per_window"])
                 steps_rows[steps] = {
@@ -122,6 +125,11 @@ def main(argv: list[str] | None = None) -> int:
         ratio = {k: summ["no_diffusion"][k] / summ["diffusion"][k] if summ["diffusion"][k] > 0 else float("nan")
                  for k in KEYS}
         print(f"{'ratio abl/diff':14s}" + "".join(f"{ratio[k]:14.2f}" for k in KEYS))
+        print("mean population per second: real {:.2f}, diffusion {:.2f}, no-diffusion {:.2f}; "
+              "fully observed agents: real {:.0f}, diffusion {:.0f}, no-diffusion {:.0f}".format(
+                  summ["diffusion"]["pop_mean_real"], summ["diffusion"]["pop_mean_gen"],
+                  summ["no_diffusion"]["pop_mean_gen"], summ["diffusion"]["n_real"], summ["diffusion"]["n_gen"],
+                  summ["no_diffusion"]["n_gen"]))
         if steps_rows:
             print("DDIM steps: " + "  ".join(
                 f"{s}: joint {r['joint']:.3f} pop {r['population']:.2f} ({r['ms_per_window']:.1f} ms/win)"

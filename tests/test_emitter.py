@@ -152,6 +152,10 @@ def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
     assert em.sample_population(lay.with_probs(delta(30)), 0, generator=g) == em.config.max_agents
     cur = np.array([[8.0, 6.0], [3.0, 6.0], [8.0, 1.0]])
     assert len(em.emit(rec.scene, l5, cur, 0, generator=g)) == 2
+    # with goals and paces, agents that leave within the window (25 frames = 5 s) are not counted
+    goals = np.array([[8.5, 6.0], [15.0, 6.0], [8.0, 11.0]])
+    paces = np.array([1.0, 1.0, 0.2])  # remaining: 0.5 s, 12 s, 50 s
+    assert len(em.emit(rec.scene, l5, cur, 0, generator=g, current_goals=goals, current_paces=paces)) == 3
     assert em.emit(rec.scene, lay.with_probs(delta(0)), cur, 0, generator=g) == []
 
 
@@ -203,6 +207,12 @@ def test_bad_emit_arguments(trained) -> None:  # type: ignore[no-untyped-def]
         em.emit(rec.scene, lay, np.array([[np.nan, 1.0]]), 0)
     with pytest.raises(ValidationError, match="window_frames"):
         em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 0)
+    with pytest.raises(ValidationError, match="window_start"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), -50)
+    with pytest.raises(ValidationError, match="current_goals"):
+        em.emit(rec.scene, lay, np.zeros((1, 2)), 0, current_goals=np.zeros((2, 2)), current_paces=[1.0])
+    with pytest.raises(ValidationError, match="together"):
+        em.emit(rec.scene, lay, np.zeros((1, 2)), 0, current_goals=np.zeros((1, 2)))
     with pytest.raises(ValidationError, match="controls"):
         em.emit(rec.scene, lay, np.zeros((0, 2)), 0, controls={"population": 3})
     with pytest.raises(ValidationError, match="n_agents"):

@@ -30,7 +30,7 @@ import math
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
@@ -43,11 +43,9 @@ from crowdes.errors import CheckpointError, SceneError, ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
 from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, AgentType
 from crowdes.scene import Scene, SemanticClass
-
-if TYPE_CHECKING:
-    from crowdes.navmesh import NavMesh
 
 __all__ = [
     "AGENT_FIELDS",
@@ -374,8 +372,6 @@ class Emitter:
         m = torch.sigmoid(maps[0]).cpu().numpy().astype(np.float64)
         probs = logp[0].exp().cpu().numpy().astype(np.float64)
         if navmesh is None:
-            from crowdes.navmesh import NavMesh
-
             navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
         lay = Layout(
             scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
@@ -414,6 +410,8 @@ class Emitter:
         diffusion: bool = True,
         num_inference_steps: int | None = None,
         eta: float | None = None,
+        current_goals: Any = None,
+        current_paces: Any = None,
     ) -> list[AgentParams]:
         """Emit the agents entering during one window.
 
@@ -431,6 +429,13 @@ class Emitter:
                 training statistics, uniform appearance times.
             num_inference_steps: DDIM steps (default ``config.num_inference_steps``).
             eta: DDIM stochasticity (default ``config.eta``).
+            current_goals: Optional (N, 2) goals of the current agents, with
+                ``current_paces`` (N,) m/s: then ``N_current`` in the population
+                rule counts only the agents that will still be in the scene at the
+                window's end (remaining navmesh path / pace > window length), so
+                that agents about to leave are replaced in time and the population
+                follows P instead of settling below it. Without them, all current
+                agents count (the paper's rule).
 
         Returns:
             Validated :class:`AgentParams`, world metres, ``start_time`` in seconds,
@@ -442,8 +447,8 @@ class Emitter:
         if isinstance(w, bool) or int(w) != w or int(w) < 1:
             raise ValidationError(f"window_frames must be a positive integer, got {window_frames!r}")
         w = int(w)
-        if isinstance(window_start, bool) or int(window_start) != window_start:
-            raise ValidationError(f"window_start must be an integer frame, got {window_start!r}")
+        if isinstance(window_start, bool) or int(window_start) != window_start or window_start < 0:
+            raise ValidationError(f"window_start must be an integer frame >= 0, got {window_start!r}")
         cur = np.asarray(current_positions, dtype=np.float64)
         if cur.size == 0:
             cur = np.zeros((0, 2))
@@ -452,7 +457,10 @@ class Emitter:
                 f"current_positions must be a finite (N, 2) array of world metres, got shape {cur.shape}"
             )
         if n_agents is None:
-            n = self.sample_population(layout, cur.shape[0], generator=generator, warmup=warmup)
+            n_count = cur.shape[0]
+            if current_goals is not None or current_paces is not None:
+                n_count = self._n_staying(layout, cur, current_goals, current_paces, w / self.config.fps)
+            n = self.sample_population(layout, n_count, generator=generator, warmup=warmup)
         else:
             if isinstance(n_agents, bool) or int(n_agents) != n_agents or n_agents < 0:
                 raise ValidationError(f"n_agents must be a non-negative integer, got {n_agents!r}")
@@ -469,6 +477,24 @@ class Emitter:
         return self._postprocess(scene, layout, raw, int(window_start), w, generator)
 
     # --------------------------------------------------------------- internals
+    @staticmethod
+    def _n_staying(layout: Layout, cur: FloatArray, goals: Any, paces: Any, seconds: float) -> int:
+        if goals is None or paces is None:
+            raise ValidationError("current_goals and current_paces must be given together")
+        g = np.asarray(goals, dtype=np.float64).reshape(-1, 2) if np.size(goals) else np.zeros((0, 2))
+        v = np.asarray(paces, dtype=np.float64).reshape(-1)
+        if g.shape[0] != cur.shape[0] or v.shape[0] != cur.shape[0]:
+            raise ValidationError(
+                f"current_goals {g.shape} and current_paces {v.shape} must match current_positions {cur.shape}"
+            )
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(v)) and np.all(v > 0)):
+            raise ValidationError("current_goals must be finite and current_paces finite and > 0")
+        if cur.shape[0] == 0:
+            return 0
+        length = layout.navmesh.path_length(cur, g, snap=True)
+        length = np.where(np.isfinite(length), length, np.linalg.norm(g - cur, axis=1))
+        return int(np.sum(length / v > seconds))
+
     @staticmethod
     def _world_to_uv(scene: Scene, xy: FloatArray) -> FloatArray:
         if xy.shape[0] == 0:

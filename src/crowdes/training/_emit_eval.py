@@ -149,9 +149,13 @@ def agent_set_from_tracks(tracks: CrowdScenario, *, n_frames: int) -> AgentSet:
 
 def rollout(
     emitter: Emitter, scene: Scene, *, n_frames: int, seed: int, diffusion: bool = True,
-    num_inference_steps: int | None = None,
+    num_inference_steps: int | None = None, paper_rule: bool = False,
 ) -> tuple[AgentSet, dict[str, float]]:
     """Emitter-only generation of ``n_frames`` frames (at the emitter fps) after a warm-up window.
+
+    With ``paper_rule`` the population rule counts every current agent;
+    otherwise the emitter is told the current agents' goals and paces and
+    counts only those still present at the window's end.
 
     Returns:
         (agents, timing) with ``timing["emit_ms_per_window"]``.
@@ -179,11 +183,13 @@ def rollout(
             g = np.array([params[i].end for i in alive.tolist()])
             dist = np.array([params[i].pace * (t - params[i].start_time) for i in alive.tolist()])
             cur = nm.control_points(s, g, dist)
+            paces = np.array([params[i].pace for i in alive.tolist()])
         else:
-            cur = np.zeros((0, 2))
+            cur, g, paces = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+        extra = {} if paper_rule else {"current_goals": g, "current_paces": paces}
         t0 = time.perf_counter()
         new = emitter.emit(scene, lay, cur, k * w, w, generator=gen, warmup=(k == 0), diffusion=diffusion,
-                           num_inference_steps=num_inference_steps)
+                           num_inference_steps=num_inference_steps, **extra)
         t_emit += time.perf_counter() - t0
         n_win += 1
         if new:
@@ -234,4 +240,8 @@ def emitter_emds(gen: AgentSet, real: AgentSet) -> dict[str, float]:
         "pace": _emd_1d(gen.pace, real.pace),
         "interarrival": _emd_1d(np.diff(gen.arrivals), np.diff(real.arrivals)),
         "population": _emd_1d(gen.population, real.population),
+        "pop_mean_gen": float(gen.population.mean()) if gen.population.size else float("nan"),
+        "pop_mean_real": float(real.population.mean()) if real.population.size else float("nan"),
+        "n_gen": float(gen.start.shape[0]),
+        "n_real": float(real.start.shape[0]),
     }
