@@ -24,6 +24,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes.training._cli",
     "crowdes._benchmark_cli",
     "crowdes.datasets._cli",
+    "crowdes._scenes_cli",
 )
 
 
