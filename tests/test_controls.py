@@ -91,5 +91,5 @@ def test_explicit_agents_validated_on_navmesh() -> None:
     with pytest.raises(ValidationError, match=r"agents\[0\]: start .* different walkable areas"):
         Controls(agents=[other]).validate_agents(nav)
     off = ok.model_copy(update={"start": (-5.0, 2.0)})
-    with pytest.raises(ValidationError, match="start .* not on the walkable area"):
+    with pytest.raises(ValidationError, match=r"start .* not on the walkable area"):
         Controls(agents=[off]).validate_agents(nav)

@@ -63,8 +63,8 @@ _TREES = [(5.0, 34.0, 1.8), (16.0, 35.0, 1.6), (26.0, 37.0, 1.4), (40.0, 37.0, 1
 
 
 def _grid(width_m: float, height_m: float, mpp: float) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
-    w = int(round(width_m / mpp))
-    h = int(round(height_m / mpp))
+    w = round(width_m / mpp)
+    h = round(height_m / mpp)
     # pixel (col, row) is the world point (col * mpp, row * mpp) (Scene.from_semantic's convention)
     x = np.arange(w, dtype=np.float64) * mpp
     y = np.arange(h, dtype=np.float64) * mpp
@@ -81,7 +81,8 @@ def _disk(x: Any, y: Any, cx: float, cy: float, rad: float) -> Any:
 
 def _polyline(x: Any, y: Any, pts: list[tuple[float, float]], width: float) -> Any:
     out = np.zeros(x.shape, dtype=bool)
-    for (ax, ay), (bx, by) in zip(pts[:-1], pts[1:], strict=True):
+    for i in range(len(pts) - 1):
+        (ax, ay), (bx, by) = pts[i], pts[i + 1]
         dx, dy = bx - ax, by - ay
         t = np.clip(((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
         out |= (x - (ax + t * dx)) ** 2 + (y - (ay + t * dy)) ** 2 <= (width / 2) ** 2
