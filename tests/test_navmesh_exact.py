@@ -285,6 +285,33 @@ def test_projective_homography_exact() -> None:
     _check_domain(nav, GeodesicOracle(nav.geometry), np.random.default_rng(11), 30, "mazes")
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_noisy_masks_exact(seed: int) -> None:
+    """Blob masks with many islands, holes and marching-squares collinearities,
+    under random scale/homography, erosion and simplification."""
+    from scipy.ndimage import gaussian_filter
+
+    rng = np.random.default_rng(500 + seed)
+    h, w = (int(v) for v in rng.integers(60, 120, 2))
+    mask = gaussian_filter(rng.random((h, w)), rng.uniform(2.0, 4.0)) > 0.5
+    kw: dict[str, object] = {"simplify_tolerance": [0.0, 0.5, 1.0, 2.0][seed]}
+    if seed % 2:
+        kw["homography"] = np.array([[0.05, 0.004, 1.0], [-0.003, 0.05, 2.0], [1e-4, -2e-4, 1.0]])
+    else:
+        kw["meters_per_pixel"] = 0.05
+    if seed >= 2:
+        kw["agent_radius"] = 0.04
+    nav = NavMesh.from_mask(mask, **kw)  # type: ignore[arg-type]
+    assert nav.n_components >= 1
+    _check_domain(nav, GeodesicOracle(nav.geometry), rng, 30, "noisy masks")
+    # the lazily cached (triangle, corner) visibility classes change no answer
+    S = nav.random_points(2000, seed=rng)
+    G = nav.random_points(2000, seed=rng)
+    plain = NavMesh(nav.vertices, nav.triangles)
+    plain._use_state = False
+    np.testing.assert_array_equal(nav.path_length(S, G), plain.path_length(S, G))
+
+
 def test_report_worst_error() -> None:
     # Runs last in this file; the figure goes into the issue's closing note.
     print("worst relative path-length error per family:", {k: f"{v:.2e}" for k, v in WORST.items()})

@@ -485,8 +485,10 @@ def corner_state(t: int, k: int, nv: np.ndarray, fan_start: np.ndarray, fan: np.
     0: the rays to the three triangle corners leave the domain through the
     same border edge (or the corner's own exterior wedge); that edge's
     shadow is convex, so it holds the whole triangle. 1: the three rays are
-    clear and no border vertex lies in the hull of the corner and the
-    triangle (so no hole can hide inside it).
+    clear and none of ``bverts`` (a few vertices of every border ring) lies
+    in the closed hull of the corner and the triangle: with clear rays a
+    border ring cannot cross the hull's boundary, so an obstacle inside the
+    hull is a whole ring inside it.
     """
     v = nv[k]
     codes = np.empty(3, np.int64)

@@ -254,7 +254,7 @@ class NavMesh:
             self._nxt = np.zeros((0, 0), np.int64)
             self._n_graph_edges = 0
         # lazily filled (triangle, corner) visibility classes (-1 = not yet known)
-        self._bverts = np.ascontiguousarray(np.unique(self._bedges).astype(np.int64))
+        self._bverts = _ring_representatives(self._bedges, len(V))
         self._use_state = F * max(R, 1) <= 64_000_000
         self._cstate = np.full((F, R) if self._use_state else (1, 1), -1, dtype=np.int8)
         self._goal_cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray]] = OrderedDict()
@@ -685,6 +685,32 @@ class NavMesh:
 
 
 # -------------------------------------------------------------------- helpers
+def _ring_representatives(bedges: np.ndarray, n_vertices: int) -> np.ndarray:
+    """A few vertices of every border ring (all of a ring that has a pinch vertex).
+
+    The (triangle, corner) visibility classification must detect a hole
+    lying wholly inside a convex region; testing five vertices per ring
+    suffices, since at most four of them can be excluded as the region's own
+    corners.
+    """
+    if len(bedges) == 0:
+        return np.zeros(0, np.int64)
+    a, b = bedges[:, 0], bedges[:, 1]
+    g = coo_matrix((np.ones(len(a)), (a, b)), shape=(n_vertices, n_vertices))
+    _, lab = connected_components(g, directed=False)
+    verts = np.unique(bedges)
+    deg = np.bincount(bedges.ravel(), minlength=n_vertices)
+    out: list[np.ndarray] = []
+    ring_of = lab[verts]
+    order = np.argsort(ring_of, kind="stable")
+    verts = verts[order]
+    ring_of = ring_of[order]
+    cuts = np.flatnonzero(np.diff(ring_of)) + 1
+    for group in np.split(verts, cuts):
+        out.append(group if np.any(deg[group] > 2) else group[:5])
+    return np.ascontiguousarray(np.concatenate(out).astype(np.int64))
+
+
 def _finite_float(v: Any, name: str) -> float:
     try:
         f = float(v)
