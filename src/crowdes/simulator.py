@@ -78,7 +78,9 @@ class RolloutRules(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     stickiness: float = Field(default=0.5, ge=0, le=1, description="Weight of the previous state (Markov).")
-    temperature: float = Field(default=1.0, gt=0, description="Softmax temperature of the transition.")
+    temperature: float = Field(
+        default=0.5, gt=0, description="Softmax temperature of the transition (<1: more typical states)."
+    )
     goal_radius: float = Field(default=0.5, ge=0, description="Leave within this distance of the goal (m).")
     stall_s: float = Field(default=20.0, gt=0, description="Progress window for the stall rule (s).")
     stall_distance: float = Field(default=1.0, ge=0, description="Progress needed per window (m).")

@@ -1,0 +1,91 @@
+"""Speed of the learned simulator's rollout, against ORCA on the same agents.
+
+Runs both on the ground-truth agents of one ETH/UCY test recording and prints
+agent-frames per second and the ratio learned / ORCA (same machine, same run).
+Also times one training step of the default network (batch 512).
+
+    python benchmarks/bench_simulator.py --data-dir ../shared/data [--checkpoint DIR] [--recording crowds_zara01]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data-dir", required=True)
+    ap.add_argument("--recording", default="crowds_zara01")
+    ap.add_argument("--checkpoint", default=None, help="trained simulator (default: random weights)")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from crowdes.baselines import OrcaSimulator, orca_available
+    from crowdes.datasets import load
+    from crowdes.models._sim_geometry import fit_states
+    from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
+    from crowdes.navmesh import NavMesh
+    from crowdes.simulator import Simulator, agent_params_from_tracks
+
+    rec = load(args.recording, data_dir=args.data_dir).at_fps(5.0)
+    scene = rec.scene
+    nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+    agents = list(agent_params_from_tracks(rec.tracks).values())
+    n = rec.tracks.n_frames
+    if args.checkpoint:
+        sim = Simulator.from_pretrained(args.checkpoint)
+    else:
+        cfg = SimulatorNetConfig()
+        rng = np.random.default_rng(0)
+        anchors = np.cumsum(np.tile([[0.1, 0.0]], (cfg.future, 1)), axis=0)[None] * rng.uniform(0.5, 1.5, (8, 1, 1))
+        with torch.random.fork_rng():
+            torch.manual_seed(0)
+            net = SimulatorNet(cfg, anchors=anchors, state_centres=fit_states(rng.normal(size=(100, 40)), 8, seed=0))
+        sim = Simulator(net)
+    sim.simulate(agents[:5], scene, nav, n_frames=30, generator=torch.Generator().manual_seed(0))  # warm-up
+    t0 = time.perf_counter()
+    out = sim.simulate(agents, scene, nav, n_frames=n, generator=torch.Generator().manual_seed(0))
+    t_sim = time.perf_counter() - t0
+    rate_sim = out.n_rows / t_sim
+    print(f"learned simulator: {out.n_rows} agent-frames in {t_sim:.2f} s = {rate_sim:,.0f} agent-frames/s")
+    if orca_available():
+        orca = OrcaSimulator()
+        t0 = time.perf_counter()
+        o = orca.simulate(agents, scene, nav, n_frames=n)
+        t_orca = time.perf_counter() - t0
+        rate_orca = o.n_rows / t_orca
+        print(f"ORCA (pyrvo):      {o.n_rows} agent-frames in {t_orca:.2f} s = {rate_orca:,.0f} agent-frames/s")
+        print(f"ratio learned / ORCA throughput: {rate_sim / rate_orca:.2f}")
+    # one training step at batch 512 (random inputs of the right shapes)
+    net = sim.net.train()
+    c = net.config
+    b = 512
+    g = torch.Generator().manual_seed(0)
+    batch = SimBatch(
+        hist=torch.randn(b, c.history, 2, generator=g), hist_mask=torch.ones(b, c.history),
+        nbr=torch.randn(b, c.n_neighbours, c.history, 2, generator=g), nbr_mask=torch.ones(b, c.n_neighbours, c.history),
+        agent=torch.randn(b, 8, generator=g), maps=torch.rand(b, 11, c.map_grid, c.map_grid, generator=g),
+        prev_state=torch.randint(0, c.n_states + 1, (b,), generator=g), scale=torch.rand(b, generator=g) + 0.5,
+    )
+    st = torch.randint(0, c.n_states, (b,), generator=g)
+    fut = torch.randn(b, c.future, 2, generator=g)
+    opt = torch.optim.AdamW(net.parameters())
+    times = []
+    for _ in range(6):
+        t0 = time.perf_counter()
+        lo, pr = net(batch, st)
+        loss = (pr - fut).abs().mean() + torch.nn.functional.cross_entropy(lo, st)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        times.append(time.perf_counter() - t0)
+    print(f"training step (batch {b}, {args.threads} thread(s)): {1000 * np.median(times[1:]):.0f} ms")
+
+
+if __name__ == "__main__":
+    main()
