@@ -5,8 +5,8 @@ For each NSP ``oracle.png`` mask (1 = walkable, 0.05 m per pixel) it prints:
 * build time of ``NavMesh.from_mask`` (median of repeats, warm numba cache),
   vertices / triangles / reflex corners;
 * ``control_points`` queries per second on random walkable start/goal pairs
-  (every goal distinct, one batch), and again with the goals cached (what a
-  simulator rollout sees from its second step on);
+  (every goal distinct, one batch), and for 10,000 agents whose goals are
+  cached (what a simulator rollout sees from its second step on);
 * the same queries answered by a grid baseline, ``skimage.graph.MCP_Geometric``
   (8-connected geodesic on the pixel grid, one Dijkstra + traceback per
   query, then the point at the same arc length along the pixel path), on a
@@ -105,9 +105,13 @@ def bench_scene(name: str, data_dir: Path, n_queries: int, n_grid: int, seed: in
     t0 = time.perf_counter()
     C = fresh.control_points(S, G, PACE_HORIZON)
     t_cp = time.perf_counter() - t0
+    # a rollout step: the same agents' goals again (the LRU goal cache holds
+    # ~2**21 / corners goals, so time a batch that fits: 10,000 agents)
+    m = min(10_000, len(S))
+    fresh.control_points(S[:m], G[:m], PACE_HORIZON)
     t0 = time.perf_counter()
-    fresh.control_points(S, G, PACE_HORIZON)  # goals now cached
-    t_cached = time.perf_counter() - t0
+    fresh.control_points(S[:m] + 0.01, G[:m], PACE_HORIZON)  # agents moved, goals cached
+    t_cached = (time.perf_counter() - t0) * len(S) / m
     t0 = time.perf_counter()
     L = fresh.path_length(S, G)
     t_pl = time.perf_counter() - t0

@@ -304,12 +304,28 @@ def test_noisy_masks_exact(seed: int) -> None:
     nav = NavMesh.from_mask(mask, **kw)  # type: ignore[arg-type]
     assert nav.n_components >= 1
     _check_domain(nav, GeodesicOracle(nav.geometry), rng, 30, "noisy masks")
-    # the lazily cached (triangle, corner) visibility classes change no answer
+    # The fast paths (triangular expansion, cached triangle/corner visibility
+    # classes) give the same answers as plain straight walks.
     S = nav.random_points(2000, seed=rng)
     G = nav.random_points(2000, seed=rng)
     plain = NavMesh(nav.vertices, nav.triangles)
     plain._use_state = False
-    np.testing.assert_array_equal(nav.path_length(S, G), plain.path_length(S, G))
+    plain._use_expansion = False
+    np.testing.assert_allclose(nav.path_length(S, G), plain.path_length(S, G), rtol=1e-12)
+    from crowdes.navmesh import _kernels as K
+
+    args = (nav._nv, nav._np, nav._nprev, nav._nnext, nav._ncomp, nav._fan_start, nav._fan,
+            nav._wedge_of, nav._vn_start, nav._vn)
+    mesh = (nav.vertices, nav.triangles, nav.neighbors)
+    e1 = K.node_graph(*args, True, *mesh)
+    e2 = K.node_graph(*args, False, *mesh)
+    fast = set(zip(e1[0].tolist(), e1[1].tolist(), strict=True))
+    walks = set(zip(e2[0].tolist(), e2[1].tolist(), strict=True))
+    assert walks <= fast  # the expansion also keeps lines that graze a wall exactly
+    oracle = GeodesicOracle(nav.geometry)
+    extra = np.array(sorted(fast - walks), dtype=np.int64).reshape(-1, 2)
+    if len(extra):
+        assert oracle.visible(nav._np[extra[:, 0]], nav._np[extra[:, 1]]).all()
 
 
 def test_report_worst_error() -> None:

@@ -548,6 +548,154 @@ def _sees(px: float, py: float, t: int, k: int, state: np.ndarray, use_state: bo
     return ok
 
 
+@njit(cache=True)
+def _third(T: np.ndarray, t: int, x: int, y: int) -> int:
+    for i in range(3):
+        v = T[t, i]
+        if v != x and v != y:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def _expand(px: float, py: float, stack: np.ndarray, n0: int, V: np.ndarray, T: np.ndarray,
+            N: np.ndarray, mark: np.ndarray, stamp: int, out: np.ndarray, n_out: int) -> tuple[np.ndarray, int]:
+    """Triangular expansion: every vertex visible from p (closed visibility).
+
+    ``stack[:n0]`` holds the initial windows ``(triangle, edge right, edge left,
+    ray right, ray left)`` (vertex ids; "right"/"left" as seen from p). Each
+    window is pushed through the triangle beyond its edge, split at the
+    triangle's third vertex when that vertex is inside it, and stops at border
+    edges. Zero-width windows are dropped: since every mesh vertex is a
+    border vertex, seeing past a grazed vertex only matters when that vertex
+    is a corner, which carries the path itself. Found vertices are appended
+    to ``out`` (deduplicated with ``mark == stamp``); returns (stack, count).
+    """
+    top = n0
+    while top > 0:
+        top -= 1
+        t = stack[top, 0]
+        ea = stack[top, 1]
+        eb = stack[top, 2]
+        wr = stack[top, 3]
+        wl = stack[top, 4]
+        ic = _third(T, t, ea, eb)
+        if ic < 0:
+            continue
+        c = T[t, ic]
+        cx = V[c, 0]
+        cy = V[c, 1]
+        o_r = _orient(px, py, V[wr, 0], V[wr, 1], cx, cy)
+        o_l = _orient(px, py, V[wl, 0], V[wl, 1], cx, cy)
+        # up to two children: (edge right, edge left, ray right, ray left)
+        k0 = -1
+        k1 = -1
+        if o_r >= 0.0 and o_l <= 0.0:
+            if mark[c] != stamp:
+                mark[c] = stamp
+                out[n_out] = c
+                n_out += 1
+            if o_r > 0.0:
+                k0 = 0  # edge (ea, c), window (wr, c)
+            if o_l < 0.0:
+                k1 = 1  # edge (c, eb), window (c, wl)
+        elif o_r < 0.0:
+            k1 = 2  # edge (c, eb), window unchanged
+        else:
+            k0 = 3  # edge (ea, c), window unchanged
+        for kind in (k0, k1):
+            if kind < 0:
+                continue
+            if kind == 0 or kind == 3:
+                x = ea
+                y = c
+            else:
+                x = c
+                y = eb
+            nb = N[t, _third(T, t, x, y)]
+            if nb < 0:
+                continue
+            if top + 1 >= stack.shape[0]:
+                bigger = np.empty((2 * stack.shape[0], 5), np.int64)
+                bigger[: stack.shape[0]] = stack
+                stack = bigger
+            stack[top, 0] = nb
+            stack[top, 1] = x
+            stack[top, 2] = y
+            if kind == 0:
+                stack[top, 3] = wr
+                stack[top, 4] = c
+            elif kind == 1:
+                stack[top, 3] = c
+                stack[top, 4] = wl
+            else:
+                stack[top, 3] = wr
+                stack[top, 4] = wl
+            top += 1
+    return stack, n_out
+
+
+@njit(cache=True)
+def visible_from_point(px: float, py: float, t0: int, V: np.ndarray, T: np.ndarray, N: np.ndarray,
+                       stack: np.ndarray, mark: np.ndarray, stamp: int,
+                       out: np.ndarray) -> tuple[np.ndarray, int]:
+    """Vertices visible from p strictly inside triangle t0 (see :func:`_expand`)."""
+    n0 = 0
+    n_out = 0
+    for i in range(3):
+        a = T[t0, i]
+        b = T[t0, (i + 1) % 3]
+        if mark[a] != stamp:
+            mark[a] = stamp
+            out[n_out] = a
+            n_out += 1
+        nb = N[t0, (i + 2) % 3]
+        if nb >= 0:
+            stack[n0, 0] = nb
+            stack[n0, 1] = a
+            stack[n0, 2] = b
+            stack[n0, 3] = a
+            stack[n0, 4] = b
+            n0 += 1
+    return _expand(px, py, stack, n0, V, T, N, mark, stamp, out, n_out)
+
+
+@njit(cache=True)
+def visible_from_corner(v: int, fan_start: np.ndarray, fan: np.ndarray, wedge: int,
+                        V: np.ndarray, T: np.ndarray, N: np.ndarray, stack: np.ndarray,
+                        mark: np.ndarray, stamp: int, out: np.ndarray) -> tuple[np.ndarray, int]:
+    """Vertices visible from corner v through its wedge (see :func:`_expand`)."""
+    n0 = 0
+    n_out = 0
+    mark[v] = stamp
+    for k in range(fan_start[wedge], fan_start[wedge + 1]):
+        t = fan[k]
+        iv = 0
+        for q in range(3):
+            if T[t, q] == v:
+                iv = q
+        b = T[t, (iv + 1) % 3]
+        c = T[t, (iv + 2) % 3]
+        for x in (b, c):
+            if mark[x] != stamp:
+                mark[x] = stamp
+                out[n_out] = x
+                n_out += 1
+        nb = N[t, iv]
+        if nb >= 0:
+            if n0 + 1 >= stack.shape[0]:
+                bigger = np.empty((2 * stack.shape[0], 5), np.int64)
+                bigger[: stack.shape[0]] = stack
+                stack = bigger
+            stack[n0, 0] = nb
+            stack[n0, 1] = b
+            stack[n0, 2] = c
+            stack[n0, 3] = b
+            stack[n0, 4] = c
+            n0 += 1
+    return _expand(V[v, 0], V[v, 1], stack, n0, V, T, N, mark, stamp, out, n_out)
+
+
 @njit(cache=True, inline="always")
 def _tangent(sx: float, sy: float, k: int, NP: np.ndarray, NPrev: np.ndarray, NNext: np.ndarray) -> bool:
     # A taut path through corner k from s has both corner edges on one side of line s-k.
@@ -562,41 +710,66 @@ def _tangent(sx: float, sy: float, k: int, NP: np.ndarray, NPrev: np.ndarray, NN
 @njit(cache=True)
 def node_graph(nv: np.ndarray, NP: np.ndarray, NPrev: np.ndarray, NNext: np.ndarray,
                ncomp: np.ndarray, fan_start: np.ndarray, fan: np.ndarray, wedge_of: np.ndarray,
+               vn_start: np.ndarray, vn: np.ndarray, use_expansion: bool,
                V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Edges (i, j, length) of the reduced visibility graph over the nodes."""
+    """Edges (i, j, length) of the reduced visibility graph over the nodes
+    (pairs that see each other and are taut at both ends)."""
     R = nv.shape[0]
     cap = 1024
     ei = np.empty(cap, np.int64)
     ej = np.empty(cap, np.int64)
     ew = np.empty(cap, np.float64)
     m = 0
+    stack = np.empty((4 * T.shape[0] + 16, 5), np.int64)
+    mark = np.full(V.shape[0], -1, np.int64)
+    out = np.empty(V.shape[0], np.int64)
+    cand = np.empty(R, np.int64)
     for i in range(R):
-        for j in range(i + 1, R):
-            if ncomp[i] != ncomp[j]:
-                continue
-            if not _tangent(NP[i, 0], NP[i, 1], j, NP, NPrev, NNext):
-                continue
-            if not _tangent(NP[j, 0], NP[j, 1], i, NP, NPrev, NNext):
-                continue
-            if nv[i] == nv[j]:
-                ok = True
-            else:
-                ok = visible_from_vertex(nv[i], fan_start, fan, wedge_of[i], NP[j, 0], NP[j, 1],
-                                         nv[j], -1, V, T, N)
-            if ok:
-                if m == cap:
-                    cap *= 2
-                    ei2 = np.empty(cap, np.int64)
-                    ej2 = np.empty(cap, np.int64)
-                    ew2 = np.empty(cap, np.float64)
-                    ei2[:m] = ei[:m]
-                    ej2[:m] = ej[:m]
-                    ew2[:m] = ew[:m]
-                    ei, ej, ew = ei2, ej2, ew2
-                ei[m] = i
-                ej[m] = j
-                ew[m] = np.sqrt((NP[i, 0] - NP[j, 0]) ** 2 + (NP[i, 1] - NP[j, 1]) ** 2)
-                m += 1
+        nc = 0
+        if use_expansion:
+            stack, n_vis = visible_from_corner(nv[i], fan_start, fan, wedge_of[i], V, T, N, stack,
+                                               mark, i, out)
+            for q in range(n_vis):
+                x = out[q]
+                for kk in range(vn_start[x], vn_start[x + 1]):
+                    j = vn[kk]
+                    if j > i:
+                        cand[nc] = j
+                        nc += 1
+            # other wedges at the same (pinch) vertex
+            for kk in range(vn_start[nv[i]], vn_start[nv[i] + 1]):
+                j = vn[kk]
+                if j > i:
+                    cand[nc] = j
+                    nc += 1
+        else:
+            for j in range(i + 1, R):
+                if ncomp[i] != ncomp[j]:
+                    continue
+                if nv[i] == nv[j] or visible_from_vertex(nv[i], fan_start, fan, wedge_of[i], NP[j, 0],
+                                                         NP[j, 1], nv[j], -1, V, T, N):
+                    cand[nc] = j
+                    nc += 1
+        for q in range(nc):
+            j = cand[q]
+            if nv[i] != nv[j]:
+                if not _tangent(NP[i, 0], NP[i, 1], j, NP, NPrev, NNext):
+                    continue
+                if not _tangent(NP[j, 0], NP[j, 1], i, NP, NPrev, NNext):
+                    continue
+            if m == cap:
+                cap *= 2
+                ei2 = np.empty(cap, np.int64)
+                ej2 = np.empty(cap, np.int64)
+                ew2 = np.empty(cap, np.float64)
+                ei2[:m] = ei[:m]
+                ej2[:m] = ej[:m]
+                ew2[:m] = ew[:m]
+                ei, ej, ew = ei2, ej2, ew2
+            ei[m] = i
+            ej[m] = j
+            ew[m] = np.sqrt((NP[i, 0] - NP[j, 0]) ** 2 + (NP[i, 1] - NP[j, 1]) ** 2)
+            m += 1
     return ei[:m], ej[:m], ew[:m]
 
 
@@ -615,6 +788,7 @@ def direct_visible(S: np.ndarray, TS: np.ndarray, G: np.ndarray, TG: np.ndarray,
 @njit(cache=True)
 def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray, NP: np.ndarray,
                 NPrev: np.ndarray, NNext: np.ndarray, ncomp: np.ndarray, D: np.ndarray,
+                vn_start: np.ndarray, vn: np.ndarray, use_expansion: bool,
                 state: np.ndarray, use_state: bool, fan_start: np.ndarray, fan: np.ndarray,
                 wedge_of: np.ndarray, bverts: np.ndarray,
                 V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -626,21 +800,35 @@ def goal_tables(G: np.ndarray, TG: np.ndarray, gcomp: np.ndarray, nv: np.ndarray
     last = np.full((U, R), -1, np.int64)
     vis = np.empty(R, np.int64)
     vd = np.empty(R, np.float64)
+    stack = np.empty((4 * T.shape[0] + 16, 5), np.int64)
+    mark = np.full(V.shape[0], -1, np.int64)
+    out = np.empty(V.shape[0], np.int64)
     for u in range(U):
         gx = G[u, 0]
         gy = G[u, 1]
         nvis = 0
-        for b in range(R):
-            if ncomp[b] != gcomp[u]:
-                continue
-            if not _tangent(gx, gy, b, NP, NPrev, NNext):
-                continue
-            # the goal is strictly inside its triangle
-            if _sees(gx, gy, TG[u], b, state, use_state, nv, NP, fan_start, fan, wedge_of,
-                     bverts, V, T, N):
-                vis[nvis] = b
-                vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
-                nvis += 1
+        if use_expansion:
+            # one triangular expansion from the goal (strictly inside its triangle)
+            stack, n_out = visible_from_point(gx, gy, TG[u], V, T, N, stack, mark, u, out)
+            for q in range(n_out):
+                x = out[q]
+                for kk in range(vn_start[x], vn_start[x + 1]):
+                    b = vn[kk]
+                    if _tangent(gx, gy, b, NP, NPrev, NNext):
+                        vis[nvis] = b
+                        vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
+                        nvis += 1
+        else:
+            for b in range(R):
+                if ncomp[b] != gcomp[u]:
+                    continue
+                if not _tangent(gx, gy, b, NP, NPrev, NNext):
+                    continue
+                if _sees(gx, gy, TG[u], b, state, use_state, nv, NP, fan_start, fan, wedge_of,
+                         bverts, V, T, N):
+                    vis[nvis] = b
+                    vd[nvis] = np.sqrt((NP[b, 0] - gx) ** 2 + (NP[b, 1] - gy) ** 2)
+                    nvis += 1
         # D is symmetric: row b holds D[a, b] for all a (contiguous, vectorises).
         # Other islands are at D = inf and never win.
         for k in range(nvis):

@@ -237,10 +237,22 @@ class NavMesh:
         fan_first = fan[fan_start[keep]] if len(keep) else np.zeros(0, np.int64)
         self._ncomp = np.ascontiguousarray(self.triangle_components[fan_first].astype(np.int64))
         R = len(self._nv)
+        # corners of each vertex (CSR): a pinch vertex has two
+        order = np.argsort(self._nv, kind="stable")
+        counts = np.bincount(self._nv, minlength=len(V))
+        self._vn_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._vn = np.ascontiguousarray(order.astype(np.int64))
+        # Triangular expansion needs every vertex on the border (true for meshes
+        # built here: no Steiner points); other meshes use straight walks.
+        on_border = np.zeros(len(V), bool)
+        on_border[self._bedges.ravel()] = True
+        used = np.zeros(len(V), bool)
+        used[T.ravel()] = True
+        self._use_expansion = bool(np.all(on_border[used]))
         if R:
             ei, ej, ew = K.node_graph(
                 self._nv, self._np, self._nprev, self._nnext, self._ncomp, fan_start, fan,
-                self._wedge_of, V, T, N,
+                self._wedge_of, self._vn_start, self._vn, self._use_expansion, V, T, N,
             )
             ew = np.maximum(ew, 1e-300)  # csgraph drops explicit zeros
             g = coo_matrix((ew, (ei, ej)), shape=(R, R)).tocsr()
@@ -471,7 +483,8 @@ class NavMesh:
             gcomp = self.triangle_components[TG_u[mi]]
             dg, last = K.goal_tables(
                 np.ascontiguousarray(G_u[mi]), np.ascontiguousarray(TG_u[mi]), gcomp, self._nv,
-                self._np, self._nprev, self._nnext, self._ncomp, self._D, *self._vis_args(),
+                self._np, self._nprev, self._nnext, self._ncomp, self._D,
+                self._vn_start, self._vn, self._use_expansion, *self._vis_args(),
             )
             rows_dg[mi] = dg
             rows_last[mi] = last
