@@ -259,11 +259,11 @@ class NavMesh:
             D, pred = _csgraph_shortest_path(g, method="D", directed=False, return_predecessors=True)
             self._D = np.ascontiguousarray(D)
             # next corner after a on the path a -> b is a's predecessor on b -> a
-            self._nxt = np.ascontiguousarray(pred.T.astype(np.int64))
+            self._nxt = np.ascontiguousarray(pred.T.astype(np.int32))
             self._n_graph_edges = len(ei)
         else:
             self._D = np.zeros((0, 0))
-            self._nxt = np.zeros((0, 0), np.int64)
+            self._nxt = np.zeros((0, 0), np.int32)
             self._n_graph_edges = 0
         # lazily filled (triangle, corner) visibility classes (-1 = not yet known)
         self._bverts = _ring_representatives(self._bedges, len(V))
