@@ -65,9 +65,9 @@ class _Oracle(torch.nn.Module):
         self.config = DenoiserConfig()
 
     def encode_condition(self, cond: torch.Tensor) -> torch.Tensor:
-        return cond
+        return cond  # unused by the oracle
 
-    def forward(self, x, t, mask, tokens, glob):  # type: ignore[no-untyped-def]
+    def forward(self, x, t, mask, cond, glob):  # type: ignore[no-untyped-def]
         ab = self.sched.alphas_cumprod[t].to(x.dtype).view(-1, 1, 1)
         return (x - ab.sqrt() * self.x0) / (1 - ab).sqrt()
 
@@ -99,7 +99,7 @@ def test_denoiser_shapes_and_padding_zero() -> None:
     with torch.no_grad():
         tok = net.encode_condition(cond)
         eps = net(x, t, mask, tok, glob)
-    assert tok.shape == (2, 64, 32)  # (32 / 4)^2 tokens
+    assert tok.tokens.shape == (2, 64, 32)  # (32 / 4)^2 tokens
     assert eps.shape == x.shape
     assert torch.all(eps[0, 3:] == 0)
     assert torch.isfinite(eps).all()
@@ -124,7 +124,7 @@ def test_padded_agents_cannot_influence_real_ones() -> None:
     assert not torch.allclose(a[0, 0], c[0, 0])
     # the same holds when the padded set is evaluated alone (batch of one, no padding)
     with torch.no_grad():
-        alone = net(x[:1, :2], t[:1], mask[:1, :2], tok[:1], glob[:1])
+        alone = net(x[:1, :2], t[:1], mask[:1, :2], type(tok)(*(v[:1] for v in tok)), glob[:1])
     assert torch.allclose(alone[0], a[0, :2], atol=1e-5)
 
 

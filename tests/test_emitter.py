@@ -61,7 +61,7 @@ def trained() -> tuple[Emitter, dict, _Rec]:  # type: ignore[type-arg]
     recs = [_synthetic(0), _synthetic(1)]
     em, info = train_emitter(
         recs, seed=0, max_population=32,
-        settings=TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16),
+        settings=TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16, n_crops=2),
         layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
         denoiser_config=DenoiserConfig(d_model=32, n_layers=2),
         emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=5),
@@ -81,7 +81,7 @@ def test_training_is_deterministic() -> None:
     recs = [_synthetic(0, n_frames=150)]
     kw = dict(
         seed=3, max_population=16, progress=False,
-        settings=TrainSettings(layout_steps=3, layout_batch=2, diffusion_steps=3, diffusion_batch=4),
+        settings=TrainSettings(layout_steps=3, layout_batch=2, diffusion_steps=3, diffusion_batch=4, n_crops=1),
         layout_config=LayoutNetConfig(resolution=16, base_channels=4, n_levels=2, max_population=16),
         denoiser_config=DenoiserConfig(d_model=16, n_layers=1),
         emitter_config=EmitterConfig(window_frames=25),

@@ -15,6 +15,7 @@ from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene, SemanticClass
 from crowdes.training._emit_data import (
     agent_windows,
+    crop_recording,
     dihedral_maps,
     dihedral_points,
     layout_labels,
@@ -153,3 +154,26 @@ def test_labels_on_real_recording(data_dir) -> None:  # type: ignore[no-untyped-
     assert (m_p * walk).sum() > 0.8 * m_p.sum()
     mean = float((hist * np.arange(128)).sum())
     assert 3.0 < mean < 15.0
+
+
+def test_crop_recording_cuts_tracks_at_the_crop_border() -> None:
+    sc = _scene()
+    # one agent walks right along the corridor, leaves the right half and comes back
+    xs = np.concatenate([np.linspace(1.0, 19.0, 19), np.linspace(19.0, 1.0, 19)])
+    tr = CrowdScenario.from_arrays(np.zeros(38, dtype=int), np.arange(38), xs, np.full(38, 5.0), fps=5.0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        sub, cut = crop_recording(sc, tr, rng, min_fraction=0.5)
+        assert 20 <= sub.height <= 40 and 40 <= sub.width <= 80
+        # same world frame: the crop's pixel (0, 0) is the original pixel of its offset
+        px = sc.world_to_pixels(cut.xy)
+        spx = sub.world_to_pixels(cut.xy)
+        off = px - spx
+        assert np.allclose(off, off[0]) and np.all(spx >= 0) and np.all(spx[:, 0] < sub.width)
+        assert np.array_equal(sub.walkable, sc.walkable[int(off[0, 1]):int(off[0, 1]) + sub.height,
+                                                        int(off[0, 0]):int(off[0, 0]) + sub.width])
+        # each visit of the crop is one agent with consecutive frames
+        for a in cut.agents():
+            assert np.all(np.diff(a.frames) == 1)
+        inside = (px[:, 0] >= off[0, 0]) & (px[:, 0] < off[0, 0] + sub.width)
+        assert inside.all() and cut.n_rows <= tr.n_rows

@@ -18,13 +18,14 @@ and reused for every diffusion step, which keeps sampling cheap.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
-__all__ = ["AgentDenoiser", "DenoiserConfig", "timestep_embedding"]
+__all__ = ["AgentDenoiser", "ConditionEncoding", "DenoiserConfig", "timestep_embedding"]
 
 
 class DenoiserConfig(BaseModel):
@@ -40,6 +41,10 @@ class DenoiserConfig(BaseModel):
         ff_mult: MLP width multiplier.
         n_fourier: Fourier frequencies per input number (spatial precision).
         num_train_timesteps: M (for the timestep embedding's scale).
+        position_pairs: Indices of the (u, v) pairs (start, end) in the agent
+            vector; the network looks up the condition maps and features at
+            these (de-normalised, noisy) positions.
+        local_features: Whether to use that local look-up.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -53,6 +58,22 @@ class DenoiserConfig(BaseModel):
     ff_mult: int = Field(default=2, ge=1)
     n_fourier: int = Field(default=4, ge=0)
     num_train_timesteps: int = Field(default=50, ge=2)
+    position_pairs: tuple[tuple[int, int], ...] = ((3, 4), (5, 6))
+    local_features: bool = True
+
+
+class ConditionEncoding(NamedTuple):
+    """The encoded condition C_e of a batch (computed once per window).
+
+    Attributes:
+        tokens: (B, T, d_model) map tokens for cross-attention.
+        features: (B, d_model, R/4, R/4) the CNN feature map (local look-up).
+        maps: (B, C, R, R) the raw condition maps (local look-up).
+    """
+
+    tokens: torch.Tensor
+    features: torch.Tensor
+    maps: torch.Tensor
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
@@ -104,9 +125,9 @@ class AgentDenoiser(nn.Module):
 
     Example:
         >>> net = AgentDenoiser(DenoiserConfig(d_model=16, n_layers=1))
-        >>> tok = net.encode_condition(torch.zeros(2, 12, 32, 32))
+        >>> cond = net.encode_condition(torch.zeros(2, 12, 32, 32))
         >>> eps = net(torch.zeros(2, 5, 7), torch.tensor([3, 7]), torch.ones(2, 5, dtype=torch.bool),
-        ...           tok, torch.zeros(2, 4))
+        ...           cond, torch.zeros(2, 4))
         >>> tuple(eps.shape)
         (2, 5, 7)
     """
@@ -125,6 +146,16 @@ class AgentDenoiser(nn.Module):
         self.token_norm = nn.LayerNorm(d)
         in_feats = cfg.agent_dim * (1 + 2 * cfg.n_fourier)
         self.in_proj = nn.Sequential(nn.Linear(in_feats, d), nn.GELU(), nn.Linear(d, d))
+        n_pairs = len(cfg.position_pairs)
+        if cfg.local_features and n_pairs:
+            self.local_proj: nn.Module | None = nn.Sequential(
+                nn.Linear(n_pairs * (d + cfg.cond_channels), d), nn.GELU(), nn.Linear(d, d)
+            )
+        else:
+            self.local_proj = None
+        # z-score statistics of the position numbers (set by the trainer, saved with the weights)
+        self.register_buffer("pos_mean", torch.full((max(2 * n_pairs, 1),), 0.5))
+        self.register_buffer("pos_std", torch.full((max(2 * n_pairs, 1),), 0.35))
         self.cond_mlp = nn.Sequential(nn.Linear(d + cfg.global_dim, d), nn.GELU(), nn.Linear(d, d))
         self.blocks = nn.ModuleList(_Block(d, cfg.n_heads, cfg.ff_mult) for _ in range(cfg.n_layers))
         self.out_norm = nn.LayerNorm(d)
@@ -132,13 +163,31 @@ class AgentDenoiser(nn.Module):
         nn.init.zeros_(self.out.weight)
         nn.init.zeros_(self.out.bias)
 
-    def encode_condition(self, cond_maps: torch.Tensor) -> torch.Tensor:
-        """(B, C, R, R) condition maps -> (B, (R/4)^2, d_model) tokens."""
+    def set_position_stats(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Store the z-score statistics of the position numbers (``position_pairs`` order)."""
+        with torch.no_grad():
+            self.pos_mean.copy_(torch.as_tensor(mean, dtype=self.pos_mean.dtype))
+            self.pos_std.copy_(torch.as_tensor(std, dtype=self.pos_std.dtype))
+
+    def encode_condition(self, cond_maps: torch.Tensor) -> ConditionEncoding:
+        """(B, C, R, R) condition maps -> tokens (B, (R/4)^2, d_model) + look-up grids."""
         f = self.map_encoder(cond_maps)
         h, w = f.shape[-2:]
         tok = f.flatten(2).transpose(1, 2)
         pos = self.token_pos(_grid_features(h, w, 4, cond_maps.device))
-        return self.token_norm(tok + pos.unsqueeze(0))
+        return ConditionEncoding(self.token_norm(tok + pos.unsqueeze(0)), f, cond_maps)
+
+    def _local(self, x: torch.Tensor, cond: ConditionEncoding) -> torch.Tensor:
+        """Features of the condition at each agent's current (noisy) start and end."""
+        idx = [i for pair in self.config.position_pairs for i in pair]
+        uv = x[..., idx] * self.pos_std.to(x.dtype) + self.pos_mean.to(x.dtype)
+        b, n = x.shape[:2]
+        grid = (2.0 * uv - 1.0).clamp(-1.5, 1.5).reshape(b, n * len(self.config.position_pairs), 1, 2)
+        parts = []
+        for src in (cond.features, cond.maps):
+            smp = F.grid_sample(src.to(x.dtype), grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+            parts.append(smp[..., 0].transpose(1, 2).reshape(b, n, len(self.config.position_pairs), -1))
+        return torch.cat(parts, dim=-1).reshape(b, n, -1)
 
     def _fourier(self, x: torch.Tensor) -> torch.Tensor:
         n = self.config.n_fourier
@@ -153,7 +202,7 @@ class AgentDenoiser(nn.Module):
         x: torch.Tensor,
         t: torch.Tensor,
         mask: torch.Tensor,
-        tokens: torch.Tensor,
+        cond: ConditionEncoding,
         global_cond: torch.Tensor,
     ) -> torch.Tensor:
         """Predict the noise.
@@ -162,7 +211,7 @@ class AgentDenoiser(nn.Module):
             x: (B, N, D) noisy agent vectors x_t.
             t: (B,) int timesteps.
             mask: (B, N) bool, True = real agent.
-            tokens: (B, T, d_model) from :meth:`encode_condition`.
+            cond: From :meth:`encode_condition`.
             global_cond: (B, G) scene-level scalars.
 
         Returns:
@@ -180,6 +229,8 @@ class AgentDenoiser(nn.Module):
         temb = timestep_embedding(t, self.config.d_model, max_period=10.0 * self.config.num_train_timesteps)
         c = self.cond_mlp(torch.cat([temb, global_cond.to(x.dtype)], dim=-1))
         h = self.in_proj(self._fourier(x)) + c.unsqueeze(1)
+        if self.local_proj is not None:
+            h = h + self.local_proj(self._local(x, cond))
         for blk in self.blocks:
-            h = blk(h, pad, tokens, c) * fm
+            h = blk(h, pad, cond.tokens, c) * fm
         return self.out(self.out_norm(h)) * fm

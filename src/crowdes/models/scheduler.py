@@ -208,13 +208,13 @@ class AgentDiffusionPipeline:
         dev = cond_maps.device
         b, n = mask.shape
         d = int(net.config.agent_dim)
-        tokens = net.encode_condition(cond_maps)
+        cond = net.encode_condition(cond_maps)
         x = torch.randn((b, n, d), generator=generator, dtype=torch.float32, device="cpu").to(dev)
         fmask = mask.to(x.dtype).unsqueeze(-1)
         x = x * fmask
         for t in self.scheduler.set_timesteps(num_inference_steps).tolist():
             tt = torch.full((b,), t, dtype=torch.int64, device=dev)
-            eps = net(x, tt, mask, tokens, global_cond)
+            eps = net(x, tt, mask, cond, global_cond)
             x, _ = self.scheduler.step(eps, t, x, eta=eta, generator=generator)
             x = x * fmask
         return x

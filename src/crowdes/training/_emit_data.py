@@ -13,6 +13,9 @@ Everything here works on one recording at the emitter's frame rate (5 fps):
   augmentations, applied consistently to maps and normalised points.
 * :func:`relabel_semantics` -- random plausible 7-class maps from a binary
   walkable map, so that the networks also see ``semantics_known`` inputs.
+* :func:`crop_recording` -- a random sub-rectangle of a recording as a new
+  scene (tracks cut at its border): with 4-6 training maps per split, crops
+  are what keeps the networks from memorising the training layouts.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ __all__ = [
     "AgentWindow",
     "RecordingData",
     "agent_windows",
+    "crop_recording",
     "dihedral_maps",
     "dihedral_points",
     "layout_labels",
@@ -239,3 +243,43 @@ def prepare_recording(
         walkable_m2=float((areas * maps_in[0]).sum()), image_m2=float(areas.sum()),
         extent_m=scene_extent_m(scene), windows=windows, agents=allv, mean_count=float(counts.mean()),
     )
+
+
+def crop_recording(
+    scene: Scene, tracks: CrowdScenario, rng: np.random.Generator, *, min_fraction: float = 0.5,
+) -> tuple[Scene, CrowdScenario]:
+    """A random axis-aligned crop of a recording (a new, smaller scene).
+
+    The crop keeps ``min_fraction..1`` of each image axis. Tracks stay in the
+    same world frame; rows outside the crop are dropped and an agent that
+    leaves and re-enters the crop becomes a new agent per visit, so starts and
+    ends are where people enter and leave the cropped view (as in a video of
+    that view).
+
+    Returns:
+        (cropped scene, cut tracks); the tracks may be empty.
+    """
+    h, w = scene.height, scene.width
+    ch = max(round(h * float(rng.uniform(min_fraction, 1.0))), 1)
+    cw = max(round(w * float(rng.uniform(min_fraction, 1.0))), 1)
+    r0 = int(rng.integers(0, h - ch + 1))
+    c0 = int(rng.integers(0, w - cw + 1))
+    shift = np.array([[1.0, 0.0, c0], [0.0, 1.0, r0], [0.0, 0.0, 1.0]])
+    assert scene.semantic is not None and scene.walkable is not None
+    sub = Scene(
+        height=ch, width=cw, homography=scene.homography @ shift, fps=scene.fps, length=scene.length,
+        name=f"{scene.name or 'scene'}[{r0}:{r0 + ch},{c0}:{c0 + cw}]",
+        semantic=scene.semantic[r0:r0 + ch, c0:c0 + cw], walkable=scene.walkable[r0:r0 + ch, c0:c0 + cw],
+        semantics_known=scene.semantics_known, walkable_classes=scene.walkable_classes,
+    )
+    px = scene.world_to_pixels(tracks.xy)
+    inside = (px[:, 0] >= c0) & (px[:, 0] < c0 + cw) & (px[:, 1] >= r0) & (px[:, 1] < r0 + ch)
+    aid, fr = tracks.agent_id, tracks.frame
+    brk = np.ones(aid.size, dtype=bool)
+    brk[1:] = (aid[1:] != aid[:-1]) | (fr[1:] != fr[:-1] + 1) | (inside[1:] != inside[:-1])
+    seg = np.cumsum(brk) - 1
+    keep = inside
+    cut = CrowdScenario.from_arrays(
+        seg[keep], fr[keep], tracks.x[keep], tracks.y[keep], agent_type=tracks.agent_type[keep], fps=tracks.fps,
+    )
+    return sub, cut

@@ -39,6 +39,7 @@ from crowdes.models.layout import LayoutNet, LayoutNetConfig
 from crowdes.models.scheduler import DDIMScheduler, SchedulerConfig
 from crowdes.training._emit_data import (
     RecordingData,
+    crop_recording,
     dihedral_maps,
     dihedral_points,
     prepare_recording,
@@ -63,6 +64,8 @@ class TrainSettings:
         diffusion_lr: AdamW peak learning rate of the denoiser (cosine decay).
         window_stride: Frames between the starts of consecutive training windows.
         relabel_prob: Probability of a random 7-class relabelling of a binary map.
+        n_crops: Random crops added per training recording (new layouts, new scales).
+        crop_min_fraction: Smallest crop side, as a fraction of the image side.
     """
 
     def __init__(self, **kw: Any) -> None:
@@ -74,6 +77,8 @@ class TrainSettings:
         self.diffusion_lr = 1e-3
         self.window_stride = 5
         self.relabel_prob = 0.3
+        self.n_crops = 8
+        self.crop_min_fraction = 0.5
         for k, v in kw.items():
             if not hasattr(self, k):
                 raise ValidationError(f"unknown training setting {k!r}")
@@ -170,24 +175,36 @@ def _train_layout(
 
 
 class _CondBank:
-    """Static condition maps (M_S, predicted M_A, M_P) per recording, augmentation and relabel variant."""
+    """Static condition maps (M_S, predicted M_A, M_P) per recording and augmentation variant.
 
-    def __init__(self, data: Sequence[RecordingData], net: LayoutNet, rng: np.random.Generator,
-                 device: torch.device) -> None:
-        self.maps: list[list[list[np.ndarray[Any, Any]]]] = []
-        for d in data:
-            per_k = []
-            for k in range(8):
-                variants = []
-                for relabel in (False, True):
-                    x = dihedral_maps(relabel_semantics(d.scene_maps, rng) if relabel else d.scene_maps, k)
-                    s = LayoutNet.scene_scalars(d.walkable_m2, d.image_m2)[None].to(device)
-                    with torch.no_grad():
-                        m, _ = net(torch.from_numpy(x.astype(np.float32))[None].to(device), s)
-                    pred = torch.sigmoid(m[0]).cpu().numpy()
-                    variants.append(np.concatenate([x, pred]).astype(np.float32))
-                per_k.append(variants)
-            self.maps.append(per_k)
+    Full recordings get all 8 flips/transposes x (binary, relabelled); crops
+    get ``n_crop_variants`` random ones (they are already many).
+    """
+
+    def __init__(self, data: Sequence[RecordingData], is_crop: Sequence[bool], net: LayoutNet,
+                 rng: np.random.Generator, device: torch.device, relabel_prob: float,
+                 n_crop_variants: int = 4) -> None:
+        self.variants: list[list[tuple[int, np.ndarray[Any, Any]]]] = []
+        for d, crop in zip(data, is_crop, strict=True):
+            if crop:
+                combos = [(int(rng.integers(8)), bool(rng.random() < relabel_prob)) for _ in range(n_crop_variants)]
+            else:
+                combos = [(k, r) for k in range(8) for r in (False, True)]
+            s = LayoutNet.scene_scalars(d.walkable_m2, d.image_m2)[None].to(device)
+            out = []
+            for k, relabel in combos:
+                x = dihedral_maps(relabel_semantics(d.scene_maps, rng) if relabel else d.scene_maps, k)
+                with torch.no_grad():
+                    m, _ = net(torch.from_numpy(x.astype(np.float32))[None].to(device), s)
+                pred = torch.sigmoid(m[0]).cpu().numpy()
+                out.append((k, np.concatenate([x, pred]).astype(np.float32)))
+            self.variants.append(out)
+
+    def pick(self, i: int, rng: np.random.Generator, relabel_prob: float) -> tuple[int, np.ndarray[Any, Any]]:
+        v = self.variants[i]
+        if len(v) == 16:  # full recording: (k, binary) at 2k, (k, relabelled) at 2k + 1
+            return v[2 * int(rng.integers(8)) + int(rng.random() < relabel_prob)]
+        return v[int(rng.integers(len(v)))]
 
 
 def _diffusion_batch(
@@ -201,15 +218,13 @@ def _diffusion_batch(
     for ri, wi in picks.tolist():
         d = data[ri]
         win = d.windows[wi]
-        k = int(rng.integers(8))
-        var = int(rng.random() < relabel_prob)
+        k, static = bank.pick(ri, rng, relabel_prob)
         a = win.agents
         if a.shape[0] > max_agents:
             a = a[rng.choice(a.shape[0], max_agents, replace=False)]
         a = np.concatenate([a[:, :3], dihedral_points(a[:, 3:5], k), dihedral_points(a[:, 5:7], k)], axis=1)
         a = a[rng.permutation(a.shape[0])]
         cur = dihedral_points(win.current_uv, k)
-        static = bank.maps[ri][k][var]
         r = static.shape[-1]
         conds.append(np.concatenate([static, positions_map(cur, r)[None].astype(np.float32)]))
         agents.append((a - mean) / std)
@@ -226,16 +241,18 @@ def _diffusion_batch(
 
 
 def _train_diffusion(
-    data: Sequence[RecordingData], layout_net: LayoutNet, stats: EmitterStats, cfg: DenoiserConfig,
+    data: Sequence[RecordingData], is_crop: Sequence[bool], layout_net: LayoutNet, stats: EmitterStats, cfg: DenoiserConfig,
     scheduler: DDIMScheduler, st: TrainSettings, *, seed: int, device: torch.device, progress: bool,
     max_agents: int,
 ) -> tuple[AgentDenoiser, list[float]]:
     with _seeded(seed + 1):
         net = AgentDenoiser(cfg)
+    idx = [i for pair in cfg.position_pairs for i in pair]
+    net.set_position_stats(torch.tensor([stats.mean[i] for i in idx]), torch.tensor([stats.std[i] for i in idx]))
     net.to(device).train()
     rng = np.random.default_rng(seed + 1)
     gen = torch.Generator().manual_seed(seed + 1)
-    bank = _CondBank(data, layout_net, rng, device)
+    bank = _CondBank(data, is_crop, layout_net, rng, device, st.relabel_prob)
     index = np.array([(i, j) for i, d in enumerate(data) for j in range(len(d.windows))], dtype=np.int64)
     if index.size == 0:
         raise DatasetError("no training window with new agents in the training recordings")
@@ -302,31 +319,42 @@ def train_emitter(
         raise DatasetError("train_emitter: no training recordings")
     t0 = time.perf_counter()
     data = []
+    is_crop: list[bool] = []
+    crop_rng = np.random.default_rng(seed + 2)
     for rec in recordings:
         tracks = rec.tracks if rec.tracks.fps == ecfg.fps else rec.tracks.resample(ecfg.fps)
         n_frames = None
         if rec.scene.length is not None:
             n_frames = math.floor((rec.scene.length - 1) * ecfg.fps / rec.tracks.fps + 1e-9) + 1
             n_frames = max(n_frames, tracks.n_frames)
-        data.append(prepare_recording(
-            rec.name, tracks, rec.scene, resolution=lcfg.resolution, max_population=lcfg.max_population,
-            window_frames=ecfg.window_frames, stride=st.window_stride, blur_cells=ecfg.map_blur_cells,
-            n_frames=n_frames,
-        ))
+        kw = dict(resolution=lcfg.resolution, max_population=lcfg.max_population,
+                  window_frames=ecfg.window_frames, stride=st.window_stride, blur_cells=ecfg.map_blur_cells,
+                  n_frames=n_frames)
+        data.append(prepare_recording(rec.name, tracks, rec.scene, **kw))  # type: ignore[arg-type]
+        is_crop.append(False)
+        for _ in range(st.n_crops):
+            sub, cut = crop_recording(rec.scene, tracks, crop_rng, min_fraction=st.crop_min_fraction)
+            if cut.n_agents == 0 or not sub.walkable.any():  # type: ignore[union-attr]
+                continue
+            data.append(prepare_recording(f"{rec.name}/{sub.name}", cut, sub, **kw))  # type: ignore[arg-type]
+            is_crop.append(True)
     t_prep = time.perf_counter() - t0
     layout_net, l_losses = _train_layout(data, lcfg, st, seed=seed, device=dev, progress=progress)
     t_layout = time.perf_counter() - t0 - t_prep
     stats = _agent_stats(data)
+    full = [d for d, c in zip(data, is_crop, strict=True) if not c]
+    stats = stats.model_copy(update={"density_per_m2": _agent_stats(full).density_per_m2})
     max_agents = max(ecfg.max_agents, 1)
     scheduler = DDIMScheduler(scfg)
     denoiser, d_losses = _train_diffusion(
-        data, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev, progress=progress,
+        data, is_crop, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev, progress=progress,
         max_agents=max_agents,
     )
     t_total = time.perf_counter() - t0
     info = {
         "seed": seed,
-        "recordings": [d.name for d in data],
+        "recordings": [d.name for d, c in zip(data, is_crop, strict=True) if not c],
+        "n_crops": sum(is_crop),
         "n_windows": sum(len(d.windows) for d in data),
         "settings": st.to_dict(),
         "seconds": {"prepare": round(t_prep, 2), "layout": round(t_layout, 2), "total": round(t_total, 2)},
