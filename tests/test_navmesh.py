@@ -67,6 +67,19 @@ def test_homography_maps_vertices() -> None:
     np.testing.assert_allclose(nav_s.vertices, nav_d.vertices)
 
 
+def test_mirroring_homography_y_up() -> None:
+    # world y pointing up (det < 0) mirrors the mesh; lengths are unchanged
+    m = _room_mask()
+    a = NavMesh.from_mask(m, meters_per_pixel=0.1)
+    b = NavMesh.from_mask(m, homography=np.array([[0.1, 0, 0], [0, -0.1, 4.0], [0, 0, 1]]))
+    assert b.area == pytest.approx(a.area, rel=1e-12)
+    S = a.random_points(200, seed=0)
+    G = a.random_points(200, seed=1)
+    mirror = np.array([1.0, -1.0])
+    Lb = b.path_length(S * mirror + [0, 4.0], G * mirror + [0, 4.0])
+    np.testing.assert_allclose(Lb, a.path_length(S, G), rtol=1e-9)
+
+
 def test_simplification_never_cuts_more_than_tolerance() -> None:
     rng = np.random.default_rng(0)
     from scipy.ndimage import gaussian_filter
