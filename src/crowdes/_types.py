@@ -18,7 +18,7 @@ Seed: TypeAlias = "int | np.random.Generator | None"
 def as_generator(seed: int | np.random.Generator | None) -> np.random.Generator:
     """Return a numpy ``Generator`` for ``seed`` (never touches global state).
 
-    >>> as_generator(0).integers(10) == as_generator(0).integers(10)
+    >>> bool(as_generator(0).integers(10) == as_generator(0).integers(10))
     True
     """
     if isinstance(seed, np.random.Generator):

@@ -38,8 +38,7 @@ _INF = np.inf
 # relative slack for comparing a lower bound with a computed DTW value, so that
 # floating-point rounding in a bound can never prune a pair that ties
 _SLACK = 1e-9
-_CHUNK = 8  # points per box of the fine box lower bound
-_COARSE_CHUNK = 32  # points per box of the intermediate one
+_CHUNK = 8  # points per box of the box lower bounds
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -181,19 +180,19 @@ def _box_d2(px: float, py: float, x0: float, x1: float, y0: float, y1: float) ->
 
 
 @nb.njit(cache=True)
-def _boxes(px: FloatArray, py: FloatArray, o: IntArray, cs: int) -> tuple[FloatArray, IntArray, FloatArray]:  # pragma: no cover
-    """Per track: boxes of ``cs`` consecutive points (rows x0, x1, y0, y1), their
+def _boxes(px: FloatArray, py: FloatArray, o: IntArray) -> tuple[FloatArray, IntArray, FloatArray]:  # pragma: no cover
+    """Per track: boxes of _CHUNK consecutive points (rows x0, x1, y0, y1), their
     offsets, and the whole track's box."""
     n = o.size - 1
     co = np.zeros(n + 1, dtype=np.int64)
     for i in range(n):
-        co[i + 1] = co[i] + (o[i + 1] - o[i] + cs - 1) // cs
+        co[i + 1] = co[i] + (o[i + 1] - o[i] + _CHUNK - 1) // _CHUNK
     ch = np.empty((co[n], 4))
     whole = np.empty((n, 4))
     for i in range(n):
         c = co[i]
-        for s in range(o[i], o[i + 1], cs):
-            e = min(s + cs, o[i + 1])
+        for s in range(o[i], o[i + 1], _CHUNK):
+            e = min(s + _CHUNK, o[i + 1])
             ch[c, 0] = px[s:e].min()
             ch[c, 1] = px[s:e].max()
             ch[c, 2] = py[s:e].min()
@@ -276,7 +275,7 @@ def _coarse_bounds(  # pragma: no cover - jitted
 
 @nb.njit(cache=True, nogil=True)
 def _chunk_lb(  # pragma: no cover - jitted
-    n_pts: int, ca: FloatArray, cb: FloatArray, thr_sq: float, suffix: FloatArray, cs: int
+    n_pts: int, ca: FloatArray, cb: FloatArray, thr_sq: float, suffix: FloatArray
 ) -> float:
     """Each point of a chunk of A is at least as far from B as its chunk box is
     from B's nearest chunk box. Fills ``suffix[k]`` (length n_pts + 1) with the
@@ -294,11 +293,11 @@ def _chunk_lb(  # pragma: no cover - jitted
                 best = v
                 if v == 0.0:
                     break
-        hi = min((c + 1) * cs, n_pts)
-        for k in range(hi - 1, c * cs - 1, -1):
+        hi = min((c + 1) * _CHUNK, n_pts)
+        for k in range(hi - 1, c * _CHUNK - 1, -1):
             suffix[k] = suffix[k + 1] + best
-        if suffix[c * cs] > thr_sq:
-            return suffix[c * cs]
+        if suffix[c * _CHUNK] > thr_sq:
+            return suffix[c * _CHUNK]
     return suffix[0]
 
 
@@ -324,8 +323,8 @@ def _point_suffix(  # pragma: no cover - jitted
 @nb.njit(cache=True, parallel=True)
 def _nn_pass(  # pragma: no cover - jitted
     q0: int, q1: int, swap: bool, prune: bool,
-    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray, qch2: FloatArray, qco2: IntArray,
-    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray, tch2: FloatArray, tco2: IntArray,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
+    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
     lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
 ) -> IntArray:
     """Nearest target of queries q0..q1-1 by squared DTW.
@@ -347,7 +346,6 @@ def _nn_pass(  # pragma: no cover - jitted
         ax = qx[sq:eq]
         ay = qy[sq:eq]
         qc = qch[qco[q]:qco[q + 1]]
-        qc2 = qch2[qco2[q]:qco2[q + 1]]
         bnd = np.empty(nt)
         best = _INF
         if prune:
@@ -380,15 +378,10 @@ def _nn_pass(  # pragma: no cover - jitted
                 thr = best * (1.0 + _SLACK) + 1e-300
                 if bnd[t] > thr:
                     break  # sorted: no later target can be as close
-                tc2 = tch2[tco2[t]:tco2[t + 1]]
-                if _chunk_lb(eq - sq, qc2, tc2, thr, suf_q, _COARSE_CHUNK) > thr:
-                    continue
-                if _chunk_lb(et - st, tc2, qc2, thr, suf_t, _COARSE_CHUNK) > thr:
-                    continue
                 tc = tch[tco[t]:tco[t + 1]]
-                if _chunk_lb(eq - sq, qc, tc, thr, suf_q, _CHUNK) > thr:
+                if _chunk_lb(eq - sq, qc, tc, thr, suf_q) > thr:
                     continue
-                if _chunk_lb(et - st, tc, qc, thr, suf_t, _CHUNK) > thr:
+                if _chunk_lb(et - st, tc, qc, thr, suf_t) > thr:
                     continue
             if swap:
                 d = _dtw_sq(bx, by, ax, ay, thr, suf_t)
@@ -469,10 +462,8 @@ def min_pairwise_dtw(
             raise MetricError(f"DTW: a track of set {name} has no points")
     ax, ay = np.ascontiguousarray(pa[:, 0]), np.ascontiguousarray(pa[:, 1])
     bx, by = np.ascontiguousarray(pb[:, 0]), np.ascontiguousarray(pb[:, 1])
-    cha, coa, wa = _boxes(ax, ay, oa, _CHUNK)
-    chb, cob, wb = _boxes(bx, by, ob, _CHUNK)
-    cha2, coa2, _ = _boxes(ax, ay, oa, _COARSE_CHUNK)
-    chb2, cob2, _ = _boxes(bx, by, ob, _COARSE_CHUNK)
+    cha, coa, wa = _boxes(ax, ay, oa)
+    chb, cob, wb = _boxes(bx, by, ob)
     lb, ub = _coarse_bounds(ax, ay, oa, bx, by, ob, wa, wb)
     exact = np.full((na, nb_), np.nan)
     known = np.zeros((na, nb_))
@@ -481,8 +472,8 @@ def min_pairwise_dtw(
     # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
     # reusing every exact value and every bound learnt in pass 1 (transposed views)
     passes = (
-        (False, (ax, ay, oa, cha, coa, cha2, coa2), (bx, by, ob, chb, cob, chb2, cob2), lb, ub, exact, known, na),
-        (True, (bx, by, ob, chb, cob, chb2, cob2), (ax, ay, oa, cha, coa, cha2, coa2), lb.T, ub.T, exact.T, known.T, nb_),
+        (False, (ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, ub, exact, known, na),
+        (True, (bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, ub.T, exact.T, known.T, nb_),
     )
     for swap, qs, ts, lbm, ubm, ex, kn, n_q in passes:
         for q0 in range(0, n_q, block):
@@ -511,7 +502,7 @@ def dtw(a: FloatArray, b: FloatArray) -> float:
     squared point distances over warping paths.
 
     >>> dtw(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[0.0, 1.0]]))
-    1.4142135623730951
+    1.7320508075688772
     """
     aa = np.asarray(a, dtype=np.float64)
     bb = np.asarray(b, dtype=np.float64)
