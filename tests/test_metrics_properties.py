@@ -131,7 +131,17 @@ def test_pruned_dtw_equals_brute_force(seed: int) -> None:
     np.testing.assert_array_equal(m.b_to_a_arg, carg)
     np.testing.assert_allclose(m.a_to_b, rmin, rtol=1e-12)
     np.testing.assert_allclose(m.b_to_a, cmin, rtol=1e-12)
-    assert m.n_evaluated <= u.n_evaluated
+    # a pair abandoned in one direction may be re-run in the other
+    assert m.n_evaluated <= 2 * len(a) * len(b)
+
+
+def test_pruning_skips_far_pairs() -> None:
+    rng = np.random.default_rng(5)
+    tracks = [np.array([10.0 * k, 0.0]) + np.cumsum(rng.normal(0, 0.1, (40, 2)), axis=0) for k in range(20)]
+    other = [t + rng.normal(0, 0.05, t.shape) for t in tracks]
+    m = min_pairwise_dtw(tracks, other)
+    assert m.a_to_b_arg.tolist() == list(range(20)) and m.b_to_a_arg.tolist() == list(range(20))
+    assert m.n_evaluated < 60  # of 400 pairs
 
 
 def test_dtw_matches_dtaidistance() -> None:
