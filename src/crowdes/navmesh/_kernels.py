@@ -116,6 +116,9 @@ def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float) -
                 cand[T[t, (i + 1) % 3]] = True
                 cand[T[t, (i + 2) % 3]] = True
     cv = np.flatnonzero(cand)
+    # candidates sorted by x: each edge only scans those inside its x-range
+    cv = cv[np.argsort(V[cv, 0])]
+    cx = V[cv, 0].copy()
     out = np.empty((2 * F, 3), np.int64)
     m_out = 0
     n_split = 0
@@ -136,7 +139,9 @@ def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float) -
             length = np.sqrt(ll)
             best = -1
             bestd = 2.0
-            for k in range(cv.shape[0]):
+            k0 = np.searchsorted(cx, min(ax, V[b, 0]) - eps)
+            k1 = np.searchsorted(cx, max(ax, V[b, 0]) + eps, side="right")
+            for k in range(k0, k1):
                 m = cv[k]
                 if m == a or m == b or m == c:
                     continue
