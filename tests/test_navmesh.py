@@ -108,6 +108,37 @@ def test_from_polygons_rings_and_shapely() -> None:
     assert d.area == pytest.approx(6.0) and d.n_components == 1
 
 
+def test_nested_island_in_hole_in_room() -> None:
+    # walkable frame > obstacle block > walkable courtyard inside it > pillar in the courtyard
+    m = np.zeros((60, 60), bool)
+    m[2:58, 2:58] = True
+    m[15:45, 15:45] = False
+    m[22:38, 22:38] = True
+    m[28:32, 28:32] = False
+    nav = NavMesh.from_mask(m, meters_per_pixel=1.0, simplify_tolerance=0.0)
+    assert nav.n_components == 2
+    pts = np.array([[5.0, 5.0], [20.0, 20.0], [25.0, 25.0], [30.0, 30.0]])
+    np.testing.assert_array_equal(nav.contains(pts), [True, False, True, False])
+    c = nav.component(pts)
+    assert c[0] != c[2] and c[0] >= 0 and c[2] >= 0
+    assert nav.area == pytest.approx(56**2 - 30**2 + 16**2 - 4**2, rel=0.01)
+
+
+def test_manifold_engine_gives_same_region() -> None:
+    pytest.importorskip("manifold3d")  # the fallback engine (dev extra)
+    from crowdes.navmesh import _build
+
+    poly = box(0, 0, 10, 10).difference(box(3, 3, 5, 5)).difference(box(6, 3, 8, 5))
+    V1, T1, _ = _build._build_arrays([poly], "earcut")
+    V2, T2, _ = _build._build_arrays([poly], "manifold")
+    a = NavMesh(V1, T1)
+    b = NavMesh(V2, T2)
+    assert a.area == pytest.approx(b.area) == pytest.approx(poly.area)
+    S = a.random_points(100, seed=0)
+    G = a.random_points(100, seed=1)
+    np.testing.assert_allclose(a.path_length(S, G), b.path_length(S, G), rtol=1e-9)
+
+
 def test_save_load_roundtrip(tmp_path, room: NavMesh) -> None:  # type: ignore[no-untyped-def]
     p = tmp_path / "mesh.npz"
     room.save(p)

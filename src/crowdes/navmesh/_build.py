@@ -142,8 +142,8 @@ def clean_geometry(geom: BaseGeometry, *, agent_radius: float, tolerance: float)
     return out
 
 
-def triangulate(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
-    """Triangulate polygons with holes (trimesh, engine ``earcut``); CCW triangles."""
+def triangulate(polys: list[Polygon], engine: str = "earcut") -> tuple[np.ndarray, np.ndarray]:
+    """Triangulate polygons with holes with trimesh (``engine`` "earcut" or "manifold")."""
     from trimesh.creation import triangulate_polygon
 
     verts: list[np.ndarray] = []
@@ -151,12 +151,9 @@ def triangulate(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray]:
     off = 0
     for p in polys:
         try:
-            v, f = triangulate_polygon(p, engine="earcut")
+            v, f = triangulate_polygon(p, engine=engine)
         except Exception as exc:  # pragma: no cover - depends on the engine
-            try:
-                v, f = triangulate_polygon(p, engine="manifold")
-            except Exception:
-                raise NavMeshError(f"could not triangulate a walkable polygon: {exc}") from None
+            raise NavMeshError(f"could not triangulate a walkable polygon ({engine}): {exc}") from None
         v = np.asarray(v, dtype=np.float64)[:, :2]
         f = np.asarray(f, dtype=np.int64)
         if len(f) == 0:
@@ -231,8 +228,24 @@ def _repair(V: np.ndarray, T: np.ndarray, eps: float) -> tuple[np.ndarray, np.nd
 
 
 def build_arrays(polys: list[Polygon]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, constrained-Delaunay triangles and neighbours of polygons."""
-    V, T = triangulate(polys)
+    """Vertices, constrained-Delaunay triangles and neighbours of polygons.
+
+    The engine is earcut (fast); should its output be beyond repair, the
+    polygons are triangulated again with manifold3d (robust; an optional
+    dependency) before giving up.
+    """
+    try:
+        return _build_arrays(polys, "earcut")
+    except NavMeshError as first:
+        try:
+            import manifold3d  # noqa: F401
+        except ImportError:
+            raise first from None
+        return _build_arrays(polys, "manifold")
+
+
+def _build_arrays(polys: list[Polygon], engine: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    V, T = triangulate(polys, engine)
     eps = 1e-9 * float(np.ptp(V, axis=0).max())
     area = sum(p.area for p in polys)
     for _ in range(4):
