@@ -80,18 +80,35 @@ def test_mirroring_homography_y_up() -> None:
     np.testing.assert_allclose(Lb, a.path_length(S, G), rtol=1e-9)
 
 
-def test_simplification_never_cuts_more_than_tolerance() -> None:
-    rng = np.random.default_rng(0)
+@pytest.mark.parametrize(("seed", "sigma"), [(0, 3.0), (4, 2.5)])
+def test_simplification_never_cuts_more_than_tolerance(seed: int, sigma: float) -> None:
+    # (seed 4: a mask where GEOS's own simplifiers move a ring by 0.51 px at tolerance 0.35)
     from scipy.ndimage import gaussian_filter
 
-    m = gaussian_filter(rng.random((80, 100)), 3) > 0.5
+    m = gaussian_filter(np.random.default_rng(seed).random((70, 90)), sigma) > 0.5
     exact = NavMesh.from_mask(m, simplify_tolerance=0.0).geometry
-    for tol in (0.5, 1.0, 2.0):
+    ex_pts = shapely.points(shapely.get_coordinates(exact.boundary))
+    n_exact = len(shapely.get_coordinates(exact))
+    for tol in (0.35, 0.5, 1.0, 2.0):
         simp = NavMesh.from_mask(m, simplify_tolerance=tol).geometry
-        # no part of the simplified region is farther than tol from the exact one
+        assert len(shapely.get_coordinates(simp)) < n_exact
+        # no part of either region is farther than tol from the other one
         assert simp.difference(exact.buffer(tol + 1e-9)).area < 1e-9
         assert exact.difference(simp.buffer(tol + 1e-9)).area < 1e-9
-        assert exact.hausdorff_distance(simp) <= tol + 1e-9
+        # every original border point stays within tol of the simplified border
+        assert shapely.distance(simp.boundary, ex_pts).max() <= tol + 1e-9
+
+
+def test_pixel_centres_keep_their_side() -> None:
+    # Marching-squares contours pass >= 0.5/sqrt(2) px from every pixel centre, so a
+    # tolerance below that classifies every pixel centre exactly as the mask does.
+    from scipy.ndimage import gaussian_filter
+
+    m = gaussian_filter(np.random.default_rng(4).random((70, 90)), 2.5) > 0.5
+    nav = NavMesh.from_mask(m, meters_per_pixel=0.05, simplify_tolerance=0.35)
+    rr, cc = np.mgrid[0 : m.shape[0], 0 : m.shape[1]]
+    inside = nav.contains(np.column_stack([cc.ravel(), rr.ravel()]) * 0.05).reshape(m.shape)
+    np.testing.assert_array_equal(inside, m)
 
 
 def test_from_polygons_rings_and_shapely() -> None:

@@ -92,8 +92,53 @@ def mask_geometry(mask: np.ndarray, tolerance_px: float) -> BaseGeometry:
     ]
     geom = MultiPolygon(out) if len(out) > 1 else out[0]
     if tolerance_px > 0:
-        geom = shapely.simplify(geom, tolerance_px, preserve_topology=True)
+        geom = simplify_bounded(geom, tolerance_px)
     return geom
+
+
+def simplify_bounded(geom: BaseGeometry, tol: float) -> BaseGeometry:
+    """Douglas-Peucker on every ring with a hard bound and kept topology.
+
+    Each ring moves by at most ``tol`` (Hausdorff; GEOS's simplifiers do not
+    guarantee this near ring start points, so they are not used for it). A
+    ring whose simplified version would cross or touch another simplified
+    ring or itself, or collapse below a triangle, is kept unsimplified;
+    the originals never touch, so this converges.
+    """
+    polys = polygons_of(geom)
+    rings: list[np.ndarray] = []
+    owner: list[tuple[int, int]] = []  # (polygon, 0 = exterior / k = hole k-1)
+    for pi_, p in enumerate(polys):
+        for k, r in enumerate([p.exterior, *p.interiors]):
+            rings.append(np.asarray(r.coords)[:-1])
+            owner.append((pi_, k))
+    simp: list[np.ndarray] = []
+    for r in rings:
+        keep = K.douglas_peucker_ring(np.ascontiguousarray(r, dtype=np.float64), float(tol))
+        simp.append(r[keep] if keep.sum() >= 3 else r)
+    done = np.array([len(a) == len(b) for a, b in zip(simp, rings, strict=True)])
+    for _ in range(len(rings) + 1):
+        lines = np.array([shapely.linearrings(r) for r in simp], dtype=object)
+        bad = ~np.asarray(shapely.is_simple(lines))
+        tree = shapely.STRtree(lines)
+        ia, ib = tree.query(lines, predicate="intersects")
+        cross = ia != ib
+        bad[ia[cross]] = True
+        bad[ib[cross]] = True
+        bad &= ~done
+        if not bad.any():
+            break
+        for i in np.flatnonzero(bad):
+            simp[i] = rings[i]
+            done[i] = True
+    out: list[Polygon] = []
+    by_poly: dict[int, list[np.ndarray]] = {}
+    for (pi_, _k), r in zip(owner, simp, strict=True):
+        by_poly.setdefault(pi_, []).append(r)
+    for pi_ in range(len(polys)):
+        rs = by_poly[pi_]
+        out.append(Polygon(rs[0], rs[1:]))
+    return MultiPolygon(out) if len(out) > 1 else out[0]
 
 
 def transform_geometry(geom: BaseGeometry, h: np.ndarray) -> BaseGeometry:
@@ -134,7 +179,10 @@ def clean_geometry(geom: BaseGeometry, *, agent_radius: float, tolerance: float)
     scale = max(maxx - minx, maxy - miny, 1e-300)
     if agent_radius > 0:
         geom = geom.buffer(-agent_radius, join_style="mitre", mitre_limit=2.0)
-    geom = shapely.simplify(geom, max(tolerance, 1e-9 * scale), preserve_topology=True)
+    if tolerance > 0:
+        geom = simplify_bounded(geom, tolerance)
+    # drop (nearly) collinear points only
+    geom = shapely.simplify(geom, 1e-9 * scale, preserve_topology=True)
     if not geom.is_valid:
         geom = shapely.make_valid(geom)
     min_area = 1e-12 * scale * scale

@@ -175,6 +175,70 @@ def split_t_junctions(V: np.ndarray, T: np.ndarray, N: np.ndarray, eps: float) -
 
 
 @njit(cache=True)
+def _seg_dist(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
+    dx = bx - ax
+    dy = by - ay
+    ll = dx * dx + dy * dy
+    t = 0.0
+    if ll > 0.0:
+        t = min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / ll))
+    ex = ax + t * dx - px
+    ey = ay + t * dy - py
+    return np.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True)
+def douglas_peucker_ring(P: np.ndarray, tol: float) -> np.ndarray:
+    """Keep-mask of Douglas-Peucker on a closed ring ``P`` (n, 2), no repeated
+    closing point: every dropped vertex is within ``tol`` of the kept chord
+    (segment distance) that replaces it, so the two rings are within ``tol``
+    of each other (Hausdorff)."""
+    n = P.shape[0]
+    keep = np.zeros(n, np.bool_)
+    if n <= 3:
+        keep[:] = True
+        return keep
+    # split the ring at vertex 0 and the vertex farthest from it
+    f = 1
+    best = -1.0
+    for k in range(1, n):
+        d = (P[k, 0] - P[0, 0]) ** 2 + (P[k, 1] - P[0, 1]) ** 2
+        if d > best:
+            best = d
+            f = k
+    keep[0] = True
+    keep[f] = True
+    stack = np.empty((2 * n + 4, 2), np.int64)
+    stack[0, 0] = 0
+    stack[0, 1] = f
+    stack[1, 0] = f
+    stack[1, 1] = n  # n stands for vertex 0 again
+    top = 2
+    while top > 0:
+        top -= 1
+        i = stack[top, 0]
+        j = stack[top, 1]
+        if j - i < 2:
+            continue
+        jj = j % n
+        dmax = -1.0
+        kmax = -1
+        for k in range(i + 1, j):
+            d = _seg_dist(P[k, 0], P[k, 1], P[i, 0], P[i, 1], P[jj, 0], P[jj, 1])
+            if d > dmax:
+                dmax = d
+                kmax = k
+        if dmax > tol:
+            keep[kmax] = True
+            stack[top, 0] = i
+            stack[top, 1] = kmax
+            stack[top + 1, 0] = kmax
+            stack[top + 1, 1] = j
+            top += 2
+    return keep
+
+
+@njit(cache=True)
 def boundary_wedges(V: np.ndarray, T: np.ndarray, N: np.ndarray) -> tuple[np.ndarray, ...]:
     """Corners of the domain: one wedge per boundary vertex (per pinch side).
 
