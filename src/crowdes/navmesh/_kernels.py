@@ -184,7 +184,8 @@ def _seg_dist(px: float, py: float, ax: float, ay: float, bx: float, by: float) 
         t = min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / ll))
     ex = ax + t * dx - px
     ey = ay + t * dy - py
-    return np.sqrt(ex * ex + ey * ey)
+    d: float = np.sqrt(ex * ex + ey * ey)
+    return d
 
 
 @njit(cache=True)
