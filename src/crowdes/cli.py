@@ -25,6 +25,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes._benchmark_cli",
     "crowdes.datasets._cli",
     "crowdes._scenes_cli",
+    "crowdes._generate_cli",
 )
 
 

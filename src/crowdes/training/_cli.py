@@ -16,6 +16,7 @@ __all__ = ["register"]
 _TRAIN_MODULES: tuple[str, ...] = (
     "crowdes.training.simulator",
     "crowdes.training.emitter",
+    "crowdes.training.all",
 )
 
 

@@ -1,0 +1,148 @@
+"""``crowdes generate`` and ``crowdes render``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from crowdes.errors import DataFormatError, ValidationError
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    """Add ``crowdes generate`` and ``crowdes render``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "generate", help="generate a crowd for a scene map (benchmark CSV)",
+        description="Generate DURATION seconds of crowd with the CrowdES model (default: the model "
+        "shipped with the package, on the built-in 'campus' scene). Same seed, machine, versions and "
+        "thread count -> byte-identical output.",
+    )
+    p.add_argument("--scene", default="campus",
+                   help="built-in scene name (crowdes scenes list), a colour-coded semantic PNG or a "
+                   "black/white walkable-mask PNG (default: campus)")
+    p.add_argument("--meters-per-pixel", type=float, default=None, help="scale of a PNG scene (m/px)")
+    p.add_argument("--scene-json", default=None, help="scene.json whose homography calibrates a PNG scene")
+    p.add_argument("--duration", type=float, default=60.0, help="seconds to generate (default 60)")
+    p.add_argument("--fps", type=float, default=5.0, help="output frame rate (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--population", type=int, default=None, help="fixed number of agents in the scene")
+    p.add_argument("--controls", default=None, help="controls.json (fields of crowdes.Controls)")
+    p.add_argument("--coords", choices=("world", "pixel"), default="world",
+                   help="coordinates of the CSV: world metres or pixel (col, row)")
+    p.add_argument("--out", required=True, help="output CSV (benchmark columns; .csv.gz compresses)")
+    p.add_argument("--scene-out", default=None, help="also write the scene's calibration (scene.json)")
+    p.add_argument("--model", default="default", help="checkpoint directory (default: the shipped model)")
+    p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_generate)
+
+    r: argparse.ArgumentParser = sub.add_parser(
+        "render", help="render tracks over the scene map (GIF/MP4) and an occupancy heatmap",
+    )
+    r.add_argument("tracks", help="tracks CSV (benchmark columns)")
+    r.add_argument("--scene", default="campus",
+                   help="built-in scene name, a semantic/walkable PNG, or a scene.json (calibration only)")
+    r.add_argument("--meters-per-pixel", type=float, default=None, help="scale of a PNG scene (m/px)")
+    r.add_argument("--scene-json", default=None, help="scene.json whose homography calibrates a PNG scene")
+    r.add_argument("--coords", choices=("world", "pixel"), default="world", help="coordinates of the CSV")
+    r.add_argument("--fps", type=float, default=5.0, help="frame rate of the CSV (default 5)")
+    r.add_argument("--out", default=None, help="animation to write: .gif or .mp4")
+    r.add_argument("--heatmap", default=None, help="occupancy-density PNG to write")
+    r.add_argument("--trail", type=float, default=2.0, help="trail length in seconds (default 2)")
+    r.add_argument("--speed", type=float, default=1.0, help="playback speed (default real time)")
+    r.add_argument("--max-frames", type=int, default=None, help="render only the first N frames")
+    r.add_argument("--scale", type=float, default=None, help="output pixels per scene pixel")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_render)
+
+
+def _load_scene(args: argparse.Namespace) -> Any:
+    from crowdes import scenes
+    from crowdes.pipeline import resolve_scene
+    from crowdes.scene import Scene
+
+    h = None
+    if args.scene_json:
+        h = Scene.from_json(args.scene_json).homography
+    if h is not None and args.meters_per_pixel is not None:
+        raise ValidationError("give --meters-per-pixel or --scene-json, not both")
+    name = args.scene
+    if name in scenes.available() and not Path(name).exists():
+        return scenes.load(name, meters_per_pixel=args.meters_per_pixel)
+    if name.lower().endswith(".json"):
+        return Scene.from_json(name)
+    if not Path(name).exists():
+        raise DataFormatError(
+            f"no such scene file, and not a built-in scene ({', '.join(scenes.available())})", path=name
+        )
+    return resolve_scene(name, meters_per_pixel=args.meters_per_pixel, homography=h)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from crowdes.params import Controls
+
+    fields: dict[str, Any] = {}
+    if args.controls:
+        p = Path(args.controls)
+        try:
+            fields = json.loads(p.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise DataFormatError(f"cannot read controls file: {exc.strerror}", path=p) from None
+        except json.JSONDecodeError as exc:
+            raise DataFormatError(f"invalid JSON: {exc.msg}", path=p, line=exc.lineno) from None
+        if not isinstance(fields, dict):
+            raise DataFormatError("expected a JSON object of Controls fields", path=p)
+    if args.population is not None:
+        fields.pop("population_schedule", None)
+        fields["population"] = args.population
+    try:
+        controls = Controls(**fields)
+    except Exception as exc:  # pydantic: name the field and why, one line
+        errs = getattr(exc, "errors", None)
+        if callable(errs):
+            e = errs()[0]
+            loc = ".".join(str(x) for x in e.get("loc", ()))
+            raise DataFormatError(e.get("msg", str(exc)), path=args.controls, column=loc or None,
+                                  value=e.get("input") if not isinstance(e.get("input"), dict) else None) from None
+        raise ValidationError(str(exc)) from None
+    scene = _load_scene(args)
+    import torch
+
+    from crowdes.pipeline import CrowdES
+
+    if args.threads is not None:
+        torch.set_num_threads(int(args.threads))
+    model = CrowdES.from_pretrained(args.model).to(args.device)
+    t0 = time.perf_counter()
+    crowd = model.generate(scene, args.duration, controls, seed=args.seed, fps=args.fps, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    out = crowd.to_pixels(scene) if args.coords == "pixel" else crowd
+    out.to_csv(args.out)
+    if args.scene_out:
+        scene.replace(fps=args.fps, length=out.n_frames).to_json(args.scene_out)
+    print(f"{crowd.n_agents} agents, {crowd.n_rows} rows, {crowd.n_frames} frames at {args.fps:g} fps "
+          f"({args.duration:g} s) -> {args.out} in {dt:.1f} s")
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    from crowdes.render import save_animation, save_heatmap
+    from crowdes.scenario import CrowdScenario
+
+    if not args.out and not args.heatmap:
+        raise ValidationError("give --out crowd.gif|crowd.mp4 and/or --heatmap out.png")
+    scene = _load_scene(args)
+    tracks = CrowdScenario.from_csv(args.tracks, fps=args.fps, coords=args.coords)
+    if args.out:
+        save_animation(tracks, scene, args.out, trail_s=args.trail, speed=args.speed, max_frames=args.max_frames,
+                       scale=args.scale, progress=not args.quiet)
+        print(f"animation written to {args.out}")
+    if args.heatmap:
+        save_heatmap(tracks, scene, args.heatmap, scale=args.scale)
+        print(f"heatmap written to {args.heatmap}")
+    return 0

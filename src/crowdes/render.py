@@ -1,0 +1,251 @@
+"""Rendering crowds: animations (GIF / MP4) over the scene map, and occupancy heatmaps.
+
+Frames are drawn with Pillow (fast, one image per frame); encoding uses
+``imageio`` (GIF through Pillow, MP4 through ``imageio-ffmpeg``) and the heatmap
+colour map comes from ``matplotlib``: ``pip install 'crowdes[viz]'``.
+
+Agents are discs coloured by type (pedestrian, rider, vehicle) with fading
+trails; the background is the scene's semantic map in soft colours (or a
+binary walkable map, or plain grey without maps).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crowdes.errors import CrowdESError, ValidationError
+from crowdes.scenario import CrowdScenario
+from crowdes.scene import Scene, SemanticClass
+
+__all__ = [
+    "DISPLAY_PALETTE",
+    "TYPE_COLOURS",
+    "VizDependencyError",
+    "background",
+    "heatmap",
+    "render_frames",
+    "save_animation",
+    "save_heatmap",
+]
+
+
+class VizDependencyError(CrowdESError, ImportError):
+    """An optional rendering dependency is missing (``pip install 'crowdes[viz]'``)."""
+
+
+DISPLAY_PALETTE: dict[SemanticClass, tuple[int, int, int]] = {
+    SemanticClass.BUILDING: (176, 164, 148),
+    SemanticClass.STRUCTURE: (120, 132, 150),
+    SemanticClass.BUSH: (92, 140, 84),
+    SemanticClass.GRASS: (178, 214, 150),
+    SemanticClass.TREE: (120, 180, 104),
+    SemanticClass.SIDEWALK: (232, 228, 218),
+    SemanticClass.ROAD: (150, 150, 156),
+}
+"""Soft display colours of the semantic classes (not the colour-coded input palette)."""
+
+TYPE_COLOURS = {0: (214, 39, 40), 1: (31, 119, 180), 2: (255, 127, 14)}
+"""RGB per agent type: pedestrian red, rider blue, vehicle orange."""
+
+
+def _need(module: str) -> Any:
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise VizDependencyError(
+            f"rendering needs {module.split('.')[0]!r}: pip install 'crowdes[viz]'"
+        ) from None
+
+
+def background(scene: Scene, *, scale: float = 1.0) -> np.ndarray[Any, np.dtype[np.uint8]]:
+    """(H', W', 3) uint8 map image of ``scene`` (nearest-neighbour upscaled by ``scale``)."""
+    if scene.semantic is not None and scene.semantics_known:
+        lut = np.zeros((256, 3), np.uint8)
+        for k, v in DISPLAY_PALETTE.items():
+            lut[int(k)] = v
+        img = lut[scene.semantic]
+    elif scene.walkable is not None:
+        img = np.where(scene.walkable[..., None], np.uint8(235), np.uint8(120)).repeat(3, axis=2).astype(np.uint8)
+    else:
+        img = np.full((scene.height, scene.width, 3), 220, np.uint8)
+    if scale != 1.0:
+        h, w = max(1, round(scene.height * scale)), max(1, round(scene.width * scale))
+        rows = np.minimum((np.arange(h) / scale).astype(np.int64), scene.height - 1)
+        cols = np.minimum((np.arange(w) / scale).astype(np.int64), scene.width - 1)
+        img = img[rows][:, cols]
+    return np.ascontiguousarray(img)
+
+
+def _pixel_tracks(tracks: CrowdScenario, scene: Scene) -> CrowdScenario:
+    return tracks.to_pixels(scene) if tracks.coords == "world" else tracks
+
+
+def render_frames(
+    tracks: CrowdScenario,
+    scene: Scene,
+    *,
+    trail_s: float = 2.0,
+    scale: float | None = None,
+    radius_m: float = 0.35,
+    frames: range | None = None,
+) -> Iterator[np.ndarray[Any, np.dtype[np.uint8]]]:
+    """Yield one (H', W', 3) uint8 image per frame of ``tracks``.
+
+    Args:
+        tracks: World-metre or pixel tracks of the scene.
+        scene: The scene (calibration and map).
+        trail_s: Length of the fading trails in seconds (0: none).
+        scale: Output pixels per scene pixel (default: about 800 px wide at most 2x).
+        radius_m: Agent disc radius in metres (at least 2 output pixels).
+        frames: Frames to draw (default ``range(tracks.n_frames)``).
+    """
+    from PIL import Image, ImageDraw
+
+    px = _pixel_tracks(tracks, scene)
+    if scale is None:
+        scale = float(min(2.0, max(1.0, 800.0 / scene.width)))
+    bg = background(scene, scale=scale)
+    mpp = float(np.sqrt(abs(np.linalg.det(scene.homography[:2, :2])))) or 1.0
+    rad = max(2.0, radius_m / mpp * scale)
+    trail = max(0, round(trail_s * tracks.fps))
+    order = np.argsort(px.frame, kind="stable")
+    fr_sorted = px.frame[order]
+    xy = np.column_stack([px.x, px.y])[order] * scale
+    ids = px.agent_id[order]
+    types = px.agent_type[order]
+    rng = frames if frames is not None else range(px.n_frames)
+    for f in rng:
+        im = Image.fromarray(bg.copy())
+        dr = ImageDraw.Draw(im, "RGBA")
+        if trail:
+            a, b = np.searchsorted(fr_sorted, [f - trail, f + 1])
+            seg_ids = ids[a:b]
+            seg_xy = xy[a:b]
+            seg_fr = fr_sorted[a:b]
+            seg_ty = types[a:b]
+            o = np.lexsort((seg_fr, seg_ids))
+            seg_ids, seg_xy, seg_fr, seg_ty = seg_ids[o], seg_xy[o], seg_fr[o], seg_ty[o]
+            same = (seg_ids[1:] == seg_ids[:-1]) & (seg_fr[1:] == seg_fr[:-1] + 1)
+            for k in np.flatnonzero(same).tolist():
+                age = (f - seg_fr[k + 1]) / max(trail, 1)
+                col = (*TYPE_COLOURS.get(int(seg_ty[k]), (0, 0, 0)), int(200 * (1 - age)))
+                dr.line([tuple(seg_xy[k]), tuple(seg_xy[k + 1])], fill=col, width=max(1, round(rad / 2)))
+        a, b = np.searchsorted(fr_sorted, [f, f + 1])
+        for (x, y), t in zip(xy[a:b].tolist(), types[a:b].tolist(), strict=True):
+            dr.ellipse([x - rad, y - rad, x + rad, y + rad], fill=(*TYPE_COLOURS.get(int(t), (0, 0, 0)), 255),
+                       outline=(30, 30, 30, 255))
+        yield np.asarray(im.convert("RGB"))
+
+
+def save_animation(
+    tracks: CrowdScenario,
+    scene: Scene,
+    path: str | Path,
+    *,
+    trail_s: float = 2.0,
+    speed: float = 1.0,
+    max_frames: int | None = None,
+    scale: float | None = None,
+    progress: bool = False,
+) -> Path:
+    """Write an animated GIF or an MP4 (by the file suffix) of ``tracks`` over the scene.
+
+    Args:
+        tracks: World-metre or pixel tracks.
+        scene: The scene.
+        path: ``*.gif`` or ``*.mp4``.
+        trail_s: Trail length in seconds.
+        speed: Playback speed (1 = real time; GIF frame delays are 10 ms steps).
+        max_frames: Draw at most this many frames from frame 0.
+        scale: Output pixels per scene pixel.
+        progress: Show a progress bar.
+
+    Raises:
+        VizDependencyError: imageio (or imageio-ffmpeg for MP4) missing.
+        ValidationError: unknown suffix or empty tracks.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ValidationError(f"{p}: the animation must be a .gif or .mp4 file")
+    if tracks.n_rows == 0:
+        raise ValidationError("nothing to render: the tracks are empty")
+    if not (math.isfinite(speed) and speed > 0):
+        raise ValidationError(f"speed must be positive, got {speed!r}")
+    iio = _need("imageio.v2")
+    n = tracks.n_frames if max_frames is None else min(tracks.n_frames, int(max_frames))
+    frames = render_frames(tracks, scene, trail_s=trail_s, scale=scale, frames=range(n))
+    from tqdm import tqdm
+
+    it = tqdm(frames, total=n, desc="render", unit="frame", disable=not progress, mininterval=0.5)
+    play_fps = tracks.fps * speed
+    if suffix == ".gif":
+        duration_ms = max(20, round(1000.0 / play_fps / 10) * 10)
+        with iio.get_writer(p, mode="I", duration=duration_ms, loop=0) as wr:
+            for im in it:
+                wr.append_data(im)
+    else:
+        _need("imageio_ffmpeg")
+        with iio.get_writer(p, fps=play_fps, codec="libx264", quality=7, macro_block_size=16) as wr:
+            for im in it:
+                wr.append_data(_pad16(im))
+    return p
+
+
+def _pad16(im: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    h, w = im.shape[:2]
+    ph, pw = (-h) % 16, (-w) % 16
+    return np.pad(im, ((0, ph), (0, pw), (0, 0)), mode="edge") if ph or pw else im
+
+
+def heatmap(tracks: CrowdScenario, scene: Scene, *, sigma_m: float = 0.5) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """(H, W) occupancy density: agent-seconds per square metre, Gaussian-smoothed.
+
+    Each row of ``tracks`` counts ``1 / fps`` seconds at its pixel; the map is
+    divided by the pixel area so that it integrates (over m^2) to the total
+    agent-seconds inside the image.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    px = _pixel_tracks(tracks, scene)
+    col = np.floor(px.x + 0.5).astype(np.int64)
+    row = np.floor(px.y + 0.5).astype(np.int64)
+    ok = (col >= 0) & (row >= 0) & (col < scene.width) & (row < scene.height)
+    counts = np.zeros((scene.height, scene.width))
+    np.add.at(counts, (row[ok], col[ok]), 1.0 / tracks.fps)
+    area = float(abs(np.linalg.det(scene.homography[:2, :2]))) or 1.0  # m^2 per pixel (nadir)
+    mpp = math.sqrt(area)
+    if sigma_m > 0:
+        counts = gaussian_filter(counts, sigma_m / mpp, mode="constant")
+    out: np.ndarray[Any, np.dtype[np.float64]] = counts / area
+    return out
+
+
+def save_heatmap(tracks: CrowdScenario, scene: Scene, path: str | Path, *, sigma_m: float = 0.5,
+                 scale: float | None = None) -> Path:
+    """Write a PNG of the occupancy density (``magma`` colour map, log scale) over the map."""
+    mpl = _need("matplotlib")
+    from PIL import Image
+
+    d = heatmap(tracks, scene, sigma_m=sigma_m)
+    v = np.log1p(d / max(float(np.percentile(d[d > 0], 50)) if (d > 0).any() else 1.0, 1e-12))
+    v = v / max(float(v.max()), 1e-12)
+    rgba = mpl.colormaps["magma"](v)
+    bg = background(scene).astype(np.float64) / 255.0
+    alpha = np.clip(v * 1.5, 0.0, 0.85)[..., None]
+    img = (1 - alpha) * bg + alpha * rgba[..., :3]
+    out = Image.fromarray((img * 255).astype(np.uint8))
+    if scale is None:
+        scale = float(min(2.0, max(1.0, 800.0 / scene.width)))
+    if scale != 1.0:
+        out = out.resize((round(scene.width * scale), round(scene.height * scale)), Image.Resampling.NEAREST)
+    p = Path(path)
+    out.save(p, format="PNG")
+    return p
