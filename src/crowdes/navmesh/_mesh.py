@@ -489,7 +489,7 @@ class NavMesh:
             rows_dg[mi] = dg
             rows_last[mi] = last
             for k, u in enumerate(mi):
-                self._goal_cache[G_u[u].tobytes()] = (dg[k], last[k])
+                self._goal_cache[G_u[u].tobytes()] = (dg[k].copy(), last[k].copy())  # no views: free the batch
             while len(self._goal_cache) > self._goal_cache_max:
                 self._goal_cache.popitem(last=False)
         scomp = self.triangle_components[TS]
