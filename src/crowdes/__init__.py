@@ -33,6 +33,7 @@ __all__ = [
 ]
 
 _LAZY = {"CrowdES": "crowdes.pipeline"}
+_SUBMODULES = frozenset({"scenes", "metrics", "navmesh", "datasets", "render", "pipeline"})
 
 
 def __getattr__(name: str) -> Any:
@@ -43,6 +44,10 @@ def __getattr__(name: str) -> Any:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    if name in _SUBMODULES:  # ``crowdes.scenes`` etc. without an explicit import
+        import importlib
+
+        return importlib.import_module(f"crowdes.{name}")
     raise AttributeError(f"module 'crowdes' has no attribute {name!r}")
 
 

@@ -1,0 +1,56 @@
+"""The examples run (with short durations) and print what they promise."""
+
+from __future__ import annotations
+
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():  # type: ignore[no-untyped-def]
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _run(name: str, *args: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> str:
+    monkeypatch.setattr(sys, "argv", [name, *args])
+    runpy.run_path(str(EXAMPLES / name), run_name="__main__")
+    return capsys.readouterr().out
+
+
+def test_quickstart(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("quickstart.py", "--duration", "10", "--out", str(tmp_path / "c.csv"),
+               monkeypatch=monkeypatch, capsys=capsys)
+    assert "agents over 10 s" in out and (tmp_path / "c.csv").stat().st_size > 0
+
+
+def test_controls(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("controls.py", "--duration", "40", monkeypatch=monkeypatch, capsys=capsys)
+    assert "the explicit visitor: start (1.0, 28.5) m at 5 s" in out
+    types = out.split("types (pedestrian, rider, vehicle): ")[1].splitlines()[0]
+    assert types.endswith(", 0]")  # the hook removed vehicles
+
+
+def test_metrics_on_your_tracks(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("metrics_on_your_tracks.py", "--duration", "20", monkeypatch=monkeypatch, capsys=capsys)
+    for key in ("density", "dtw", "diversity", "collision"):
+        assert f"{key:>20}:" in out
+
+
+def test_streaming_loop(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("streaming_loop.py", "--steps", "11", monkeypatch=monkeypatch, capsys=capsys)
+    assert out.count("closest to robot") == 3
+
+
+def test_render(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("render.py", "--duration", "4", "--out-dir", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    assert "crowd.gif" in out and (tmp_path / "crowd.gif").stat().st_size > 0
+    assert (tmp_path / "heatmap.png").stat().st_size > 0
