@@ -1,0 +1,148 @@
+"""The full benchmark (``crowdes benchmark --emitter learned``): CrowdES vs SE-ORCA on a split.
+
+Published protocol: for every test recording, generate a crowd as long as the
+test video with the split's own model (emitter + simulator trained on the
+split's training recordings), ``trials`` seeds, compare with the ground truth
+by :func:`crowdes.metrics.evaluate`, flat mean (and std) over (recording,
+trial). Comparison rate: the native frame rate for ETH/UCY (as the published
+evaluation), 5 fps for SDD/GCS/EDIN (the paper's stated protocol), or ``fps``.
+
+SE-ORCA (surface emitter + ORCA) gets the same learned population
+distribution P (the split emitter's layout of the test scene) and the
+training paces; ORCA is deterministic given its seed, so it is run once per
+(recording, trial seed) like CrowdES.
+
+Per-split checkpoints are read from ``ROOT/SPLIT/emitter`` and
+``ROOT/SPLIT/simulator`` and trained there first when missing (small
+settings, a few minutes each on 2 CPU cores).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crowdes.errors import ValidationError
+
+__all__ = ["learned_benchmark"]
+
+_ETH_UCY = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def _split_model(split: str, sp: Any, root: Path, *, data_dir: Any, device: str, say: Callable[[str], None],
+                 train_missing: bool) -> Any:
+    from crowdes.emitter import Emitter
+    from crowdes.pipeline import CrowdES
+    from crowdes.simulator import Simulator
+
+    ed, sd = root / split / "emitter", root / split / "simulator"
+    if not (ed / "config.json").is_file():
+        if not train_missing:
+            raise ValidationError(f"no emitter checkpoint at {ed} (train one with crowdes train emitter)")
+        from crowdes.training.emitter import MAX_POPULATION, TrainSettings, train_emitter
+
+        say(f"training the {split} emitter into {ed} ...")
+        em, _ = train_emitter(sp.train, seed=0, device=device,
+                              max_population=MAX_POPULATION.get(sp.train[0].dataset, 128),
+                              settings=TrainSettings(diffusion_steps=600), progress=False)
+        em.save_pretrained(ed)
+    if not (sd / "config.json").is_file():
+        if not train_missing:
+            raise ValidationError(f"no simulator checkpoint at {sd} (train one with crowdes train simulator)")
+        from crowdes.training.simulator import (
+            SimulatorTrainConfig,
+            split_recordings,
+            train_simulator,
+        )
+
+        say(f"training the {split} simulator into {sd} ...")
+        res = train_simulator(split_recordings(split, data_dir), train_config=SimulatorTrainConfig(max_steps=800),
+                              device=device, progress=False, log=say)
+        res.simulator.save_pretrained(sd, extra={"split": split})
+    return CrowdES(Emitter.from_pretrained(ed), Simulator.from_pretrained(sd)).to(device)
+
+
+def learned_benchmark(
+    split: str,
+    *,
+    data_dir: str | Path | None,
+    checkpoints: str | Path = "checkpoints",
+    trials: int = 20,
+    seed: int = 0,
+    device: str = "cpu",
+    fps: float | None = None,
+    methods: tuple[str, ...] = ("crowdes", "se_orca"),
+    train_missing: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the benchmark with the learned emitter on ``split``.
+
+    Returns:
+        ``{method: {metric: mean}}`` for each method (``MetricReport`` keys),
+        plus ``"std"``: ``{method: {metric: std}}`` and ``"protocol"``.
+    """
+    from crowdes.datasets import benchmark_split
+    from crowdes.metrics import evaluate
+
+    say = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    if trials < 1:
+        raise ValidationError(f"--trials must be >= 1, got {trials}")
+    sp = benchmark_split(split, data_dir=data_dir)
+    if not sp.test:
+        raise ValidationError(f"split {split!r} has no test recordings (missing: {', '.join(sp.missing)})")
+    model = _split_model(split, sp, Path(checkpoints), data_dir=data_dir, device=device, say=say,
+                         train_missing=train_missing)
+    se = None
+    if "se_orca" in methods:
+        from crowdes.baselines import SEOrca, SurfaceEmitter
+
+        se = SEOrca(SurfaceEmitter.fit([r.tracks for r in sp.train], window=model.window_frames))
+    reps: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
+    for rec in sp.test:
+        eval_fps = fps if fps is not None else (rec.native_fps if split in _ETH_UCY else 5.0)
+        ref = rec.at_fps(eval_fps).tracks if eval_fps != rec.native_fps else rec.tracks
+        duration = ref.n_frames / eval_fps
+        scene = rec.scene
+        nav = model.navmesh(scene)
+        probs = model.emitter.layout(scene, navmesh=nav).population_probs
+        say(f"{rec.name}: {ref.n_agents} agents, {duration:.0f} s, compared at {eval_fps:g} fps")
+        for k in range(trials):
+            s = seed + k
+            if "crowdes" in methods:
+                t0 = time.perf_counter()
+                gen = model.generate(scene, duration, seed=s, fps=eval_fps, progress=False)
+                r = evaluate(gen, ref, scene=scene).to_dict()
+                reps["crowdes"].append(r)
+                say(f"  crowdes trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
+            if se is not None:
+                t0 = time.perf_counter()
+                n5 = math.ceil(duration * 5.0)
+                gen_o = se.generate(scene, nav, n_frames=n5, seed=s,
+                                    population_sampler=lambda rng, p=probs: int(rng.choice(p.size, p=p)))
+                gen_o = gen_o.resample(eval_fps).slice_frames(0, ref.n_frames)
+                r = evaluate(gen_o, ref, scene=scene).to_dict()
+                reps["se_orca"].append(r)
+                say(f"  se_orca trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
+    out: dict[str, Any] = {}
+    std: dict[str, dict[str, float]] = {}
+    for m, rs in reps.items():
+        out[m] = {key: float(np.mean([r[key] for r in rs])) for key in rs[0]}
+        std[m] = {key: float(np.std([r[key] for r in rs])) for key in rs[0]}
+    out["std"] = std
+    out["protocol"] = {"split": split, "trials": trials, "seed": seed,
+                       "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0)}
+    return out
+
+
+_SHORT = {"density": "Dens.", "frequency": "Freq.", "coverage": "Cov.", "population": "Pop.",
+          "kinematics": "Kinem.", "dtw": "DTW", "diversity": "Div.", "collision": "Col."}
+
+
+def _fmt(rep: dict[str, float]) -> str:
+    return ", ".join(f"{_SHORT[k]} {rep[k]:.3f}" for k in _SHORT if k in rep)
