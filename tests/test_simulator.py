@@ -226,19 +226,21 @@ def test_rollout_rules(trained, scene: Scene, nav: NavMesh) -> None:
         AgentParams(pace=1.0, start_time=1.4, start=(19.0, 8.0), end=(1.0, 8.0), agent_id=1),
         # starts inside the block: projected onto the walkable area
         AgentParams(pace=1.0, start_time=0.0, start=(10.0, 5.0), end=(1.0, 1.0), agent_id=2),
-        # goal = start: stands, must be removed by the stall / lifetime rules
+        # goal = start
         AgentParams(pace=0.5, start_time=0.0, start=(5.0, 5.0), end=(5.0, 5.0), agent_id=3),
+        # goal in the other lane, behind the block: must still leave (arrival, stall or lifetime)
+        AgentParams(pace=1.0, start_time=0.0, start=(9.0, 1.0), end=(10.0, 9.5), agent_id=4),
     ]
     out = sim.simulate(agents, scene, nav, n_frames=400, generator=torch.Generator().manual_seed(0))
     assert nav.contains(out.xy).all()
     frames = {t.agent_id: t.frames for t in out.agents()}
     assert frames[1][0] == 7  # 1.4 s x 5 fps: enters at its own frame
     assert frames[0][0] == 0
-    assert set(frames) == {0, 1, 2, 3}
+    assert set(frames) == {0, 1, 2, 3, 4}
     for aid, fr in frames.items():
         assert fr[-1] < 399, f"agent {aid} never left"  # nobody lives forever
         np.testing.assert_array_equal(np.diff(fr), 1)
-    assert frames[3].size <= 10.0 * 5 + 5
+    assert frames[3].size <= 2  # goal = start: expected travel time 0, it leaves at once
     # resampling to another rate keeps the time span
     r = sim.simulate(agents[:1], scene, nav, n_frames=50, generator=torch.Generator().manual_seed(0), fps=25.0)
     assert r.fps == 25.0
@@ -283,3 +285,35 @@ def test_min_separation_and_smoothing(trained, scene: Scene, nav: NavMesh) -> No
     assert raw.n_rows == smooth.n_rows
     acc = lambda s: np.abs(np.diff(s.xy, 2, axis=0)).mean()  # noqa: E731
     assert acc(smooth) < acc(raw)
+
+
+def test_arrival_rules_without_network(trained, scene: Scene, nav: NavMesh) -> None:
+    """Step over the goal / walk past it / stand: the leave rules on hand-made segments."""
+    sim = trained.simulator
+    st = sim.init_state(scene)
+    agents = [
+        AgentParams(pace=7.5, start_time=0.0, start=(2.0, 2.0), end=(6.0, 2.0), agent_id=0),
+        AgentParams(pace=5.0, start_time=0.0, start=(2.0, 8.0), end=(6.0, 9.0), agent_id=1),
+    ]
+    sim.add_agents(st, agents, nav)
+    tf = sim.config.future
+
+    class Scripted:
+        """Replaces the network: walk +x at 1.5 m/frame (agent 0 steps over its goal) or 1 m/frame."""
+
+        def __call__(self, s, idx, nav_, gen):
+            for i in idx.tolist():
+                step = 1.5 if s.ids[i] == 0 else 1.0
+                s.plan[i] = s.hist[i, -1] + np.outer(np.arange(1, tf + 1), [step, 0.0])
+                s.plan_out[i] = False
+                s.plan_pos[i] = 0
+
+    sim._plan = Scripted()  # type: ignore[method-assign]
+    sim.step(st, nav, n_frames=12)
+    sc = st.to_scenario()
+    tr = {t.agent_id: t for t in sc.agents()}
+    # agent 0: 2.0 -> 3.5 -> 5.0 -> 6.5 steps over x = 6 (closest approach 0) and leaves there
+    assert tr[0].frames.size == 4
+    # agent 1 passes 1 m beside its goal: leaves when the distance grows again (pass radius)
+    assert 4 <= tr[1].frames.size <= 6
+    assert np.linalg.norm(tr[1].xy[-1] - np.array([6.0, 9.0])) < 2.0

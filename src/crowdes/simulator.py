@@ -19,7 +19,10 @@ step boundary): each agent has its own phase, so one :meth:`Simulator.step`
 Rules (:class:`RolloutRules`): positions are projected onto the navmesh
 (``nearest_walkable``, no pixel snapping) after pushing apart agents closer
 than ``min_separation`` (0.3 m); an agent leaves when it comes within
-``goal_radius`` of its goal (after having been farther than that), or when its
+``goal_radius`` of its goal, passes by it (closest approach on its last step
+within ``goal_radius``, or moving away from it again within ``pass_radius``) - once
+it has been farther than that or has walked its expected travel time
+(path length / pace) - or when its
 raw predicted position leaves the scene image; it is removed when it made less
 than ``stall_distance`` metres of progress along its path during ``stall_s``
 seconds, or when it outlives ``max(min_lifetime_s, lifetime_factor x path
@@ -82,13 +85,24 @@ class RolloutRules(BaseModel):
         default=0.5, gt=0, description="Softmax temperature of the transition (<1: more typical states)."
     )
     goal_radius: float = Field(default=0.5, ge=0, description="Leave within this distance of the goal (m).")
+    pass_radius: float = Field(
+        default=2.0, ge=0, description="Leave when moving away from the goal again within this distance (m)."
+    )
     stall_s: float = Field(default=20.0, gt=0, description="Progress window for the stall rule (s).")
     stall_distance: float = Field(default=1.0, ge=0, description="Progress needed per window (m).")
     lifetime_factor: float = Field(default=3.0, gt=0, description="Lifetime cap / expected travel time.")
-    min_lifetime_s: float = Field(default=30.0, gt=0, description="Lifetime cap floor (s).")
+    min_lifetime_s: float = Field(default=10.0, gt=0, description="Lifetime cap floor (s).")
     max_lifetime_s: float = Field(default=600.0, gt=0, description="Absolute lifetime cap (s).")
     smoothing_s: float = Field(
         default=0.2, ge=0, description="Gaussian smoothing (sigma, s) of each output track (0: off)."
+    )
+    pace_control: float = Field(
+        default=0.0, ge=0,
+        description="Rescale a walking segment towards the agent's pace, by at most this fraction (0: off).",
+    )
+    warm_start: bool = Field(
+        default=True,
+        description="Give entering agents a history of walking at their pace towards c_nav (else one masked frame).",
     )
     min_separation: float = Field(
         default=0.3, ge=0, description="Agents closer than this (m) are pushed apart each frame (0: off)."
@@ -167,6 +181,7 @@ class SimulationState:
     best_remaining: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0))
     last_progress: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
     max_life: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    expected: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
     params: dict[int, AgentParams] = field(default_factory=dict)
     rows: list[tuple[np.ndarray[Any, Any], ...]] = field(default_factory=list)
 
@@ -348,6 +363,7 @@ class Simulator:
         state.best_remaining = cat(state.best_remaining, plen_f)
         state.last_progress = cat(state.last_progress, entry)
         state.max_life = cat(state.max_life, np.ceil(life_s * fps).astype(np.int64))
+        state.expected = cat(state.expected, np.ceil(plen_f / pace * fps).astype(np.int64))
 
     def step(
         self,
@@ -392,7 +408,7 @@ class Simulator:
     def _frame(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None) -> None:
         f = st.frame
         r = self.rules
-        _th, tf = st.history, st.future
+        th, tf = st.history, st.future
         walking = np.flatnonzero(st.status == _ACTIVE)
         # 1) agents in the middle of a segment take its next point
         if walking.size:
@@ -412,16 +428,40 @@ class Simulator:
             st.hist_mask[new] = False
             st.hist_mask[new, -1] = True
             st.plan_pos[new] = tf
+            if r.warm_start:
+                # the agent arrives walking: a straight history at its pace towards its control point
+                c = self.config
+                s0 = st.start[new]
+                cp = np.asarray(nav.control_points(s0, st.goal[new], st.pace[new] * c.nav_horizon_s), np.float64)
+                d = cp - s0
+                u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+                back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
+                st.hist[new] = s0[:, None, :] - back[None, :, None] * (st.pace[new] / c.fps)[:, None, None] * u[:, None, :]
+                st.hist_mask[new] = True
         act = np.flatnonzero(st.status == _ACTIVE)
         if act.size:
             self._settle(st, act, nav)
             p = st.hist[act, -1]
             st.rows.append((st.ids[act].copy(), st.types[act].copy(), np.full(act.size, f, np.int64), p[:, 0].copy(), p[:, 1].copy()))
             # 3) arrival, lifetime
-            dgoal = np.linalg.norm(st.goal[act] - p, axis=1)
-            arrived = st.armed[act] & (dgoal < r.goal_radius)
-            st.armed[act] |= dgoal > r.goal_radius
-            too_old = (f - st.entry[act]) >= st.max_life[act]
+            g = st.goal[act]
+            dgoal = np.linalg.norm(g - p, axis=1)
+            age = f - st.entry[act]
+            has_prev = st.hist_mask[act, -2] if th >= 2 else np.zeros(act.size, bool)
+            q = st.hist[act, -2] if th >= 2 else p
+            # closest approach on the last step (a fast agent may step over the goal disc)
+            seg = p - q
+            tt = np.clip(((g - q) * seg).sum(axis=1) / np.maximum((seg**2).sum(axis=1), 1e-12), 0.0, 1.0)
+            dseg = np.where(has_prev, np.linalg.norm(q + tt[:, None] * seg - g, axis=1), dgoal)
+            dprev = np.where(has_prev, np.linalg.norm(g - q, axis=1), np.inf)
+            # armed once it has been away from the goal, or has walked its expected travel time
+            armed = st.armed[act] | (age >= st.expected[act])
+            arrived = armed & (
+                (dseg < r.goal_radius)
+                | ((dprev < r.pass_radius) & (dgoal > dprev + 0.01) & (2 * age >= st.expected[act]))  # passed by
+            )
+            st.armed[act] = armed | (dgoal > r.goal_radius)
+            too_old = age >= st.max_life[act]
             st.status[act[arrived | too_old]] = _DONE
         # 4) new segments for agents that need one (one batch)
         need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf))
@@ -519,6 +559,14 @@ class Simulator:
         # sample on the CPU so that one CPU generator drives any device
         state = torch.multinomial(prob.cpu(), 1, generator=gen).squeeze(1).to(dev)
         fut = self.net.decode(ctx, state, batch.scale).double().cpu().numpy()
+        if r.pace_control > 0:
+            # the network under-reads paces far from its training data: pull the speed of
+            # walking segments (> half the pace) towards the pace; standing segments stay
+            steps = np.diff(np.concatenate([np.zeros((fut.shape[0], 1, 2)), fut], axis=1), axis=1)
+            v = np.linalg.norm(steps, axis=-1).mean(axis=1) * c.fps
+            lim = 1.0 + r.pace_control
+            k = np.where(v > 0.5 * pace, np.clip(pace / np.maximum(v, 1e-9), 1.0 / lim, lim), 1.0)
+            fut = fut * k[:, None, None]
         world = to_world(fut, fr)  # (n, T_f, 2)
         flat = world.reshape(-1, 2)
         px = st.scene.world_to_pixels(flat)

@@ -78,7 +78,7 @@ class OrcaParams(BaseModel):
     stall_s: float = Field(default=20.0, gt=0, description="Progress window of the stall rule (s).")
     stall_distance: float = Field(default=1.0, ge=0, description="Progress needed per window (m).")
     lifetime_factor: float = Field(default=3.0, gt=0)
-    min_lifetime_s: float = Field(default=30.0, gt=0)
+    min_lifetime_s: float = Field(default=10.0, gt=0)
     max_lifetime_s: float = Field(default=600.0, gt=0)
 
     def radius(self, t: int) -> float:
@@ -121,6 +121,7 @@ class OrcaSimulator:
         self._last: list[int] = []
         self._life: list[int] = []
         self._armed: list[bool] = []
+        self._expected: list[int] = []
         self._rows: list[tuple[np.ndarray[Any, Any], ...]] = []
         self.params_of: dict[int, AgentParams] = {}
 
@@ -168,6 +169,7 @@ class OrcaSimulator:
             life = float(np.clip(p.lifetime_factor * plen[i] / a.pace, p.min_lifetime_s, p.max_lifetime_s))
             self._life.append(int(np.ceil(life * p.fps)))
             self._armed.append(bool(np.linalg.norm(goal[i] - start[i]) > p.goal_radius))
+            self._expected.append(int(np.ceil(plen[i] / a.pace * p.fps)))
 
     def step(self, n_frames: int) -> None:
         """Simulate ``n_frames`` frames."""
@@ -198,9 +200,11 @@ class OrcaSimulator:
         goal = np.array([self._goal[i] for i in act])
         pace = np.array([self._pace[i] for i in act])
         dgoal = np.linalg.norm(goal - pos, axis=1)
-        armed = np.array([self._armed[i] for i in act]) | (dgoal > p.goal_radius)
-        arrived = armed & (dgoal < p.goal_radius)
         age = f - np.array([self._entry[i] for i in act])
+        # armed once away from the goal or after the expected travel time (same rule as the learned one)
+        armed = np.array([self._armed[i] for i in act]) | (age >= np.array([self._expected[i] for i in act]))
+        arrived = armed & (dgoal < p.goal_radius)
+        armed |= dgoal > p.goal_radius
         old = age >= np.array([self._life[i] for i in act])
         # stall rule, checked once per second of simulated time
         stalled = np.zeros(len(act), bool)
