@@ -388,10 +388,28 @@ class _Engine:
         crowd = np.flatnonzero((st.status == _ACTIVE) & (st.ids >= 0))
         warm = self.window == 0
         t_out = max(start / self.fps - self.offset_s, 0.0)
+        layout = self._population_layout(t_out)
+        cur = st.hist[crowd, -1]
         new = em.emit(
-            self.scene, self._population_layout(t_out), st.hist[crowd, -1], start, self.w,
+            self.scene, layout, cur, start, self.w,
             generator=self.g_em, warmup=warm, current_goals=st.goal[crowd], current_paces=st.pace[crowd],
         )
+        cap = int(em.config.max_agents)
+        if len(new) >= cap and self.controls.target_population(t_out) is not None:
+            # a fixed/scheduled target above the emitter's per-call padding: emit the rest in
+            # further calls, each conditioned on the agents already placed
+            target = float(np.argmax(layout.population_probs))
+            if warm:
+                target = math.ceil(target / 2)
+            left = int(target) - self._n_staying(cur, st.goal[crowd], st.pace[crowd]) - len(new)
+            while left > 0:
+                placed = np.concatenate([cur, np.array([a.start for a in new], np.float64)])
+                more = em.emit(self.scene, layout, placed, start, self.w, generator=self.g_em,
+                               n_agents=min(left, cap))
+                if not more:
+                    break
+                new.extend(more)
+                left -= len(more)
         new = self._apply_controls(new)
         lo, hi = start / self.fps, (start + self.w - 1) / self.fps
         # ids are the facade's (always fresh); the hook may move times: keep them inside this window
@@ -399,6 +417,14 @@ class _Engine:
                   for a in new]
         self._add(agents)
         self.window += 1
+
+    def _n_staying(self, pos: FloatArray, goals: FloatArray, paces: FloatArray) -> int:
+        """Agents whose remaining path outlasts the window (the emitter's own staying rule)."""
+        if pos.shape[0] == 0:
+            return 0
+        length = self.nav.path_length(pos, goals, snap=True)
+        length = np.where(np.isfinite(length), length, np.linalg.norm(goals - pos, axis=1))
+        return int(np.sum(length / paces > self.w / self.fps))
 
     def step(self, n_frames: int) -> None:
         sim = self.model.simulator
