@@ -38,6 +38,7 @@ import torch
 
 from crowdes.datasets import benchmark_split
 from crowdes.emitter import Emitter
+from crowdes.training._emit_data import layout_labels
 from crowdes.training._emit_eval import (
     agent_set_from_tracks,
     emitter_emds,
@@ -65,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps-seeds", type=int, default=3, help="seeds per DDIM step count (0 = skip)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", default=None, help="write all numbers here")
+    ap.add_argument("--oracle-population", action="store_true",
+                    help="diagnostic: replace P by the held-out recording's true count histogram")
     ap.add_argument("--paper-rule", action="store_true",
                     help="population rule counts all current agents (default: those still present at the window end)")
     args = ap.parse_args(argv)
@@ -83,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
         ms: dict[str, list[float]] = {"diffusion": [], "no_diffusion": []}
         for rec in sp.test:
             real, n_frames = _real(rec, fps)
+            if args.oracle_population:
+                _, _, hist = layout_labels(rec.tracks.resample(fps), rec.scene, resolution=em.layout_net.config.resolution,
+                                           max_population=em.layout_net.config.max_population)
+                em._layouts[rec.scene] = em.layout(rec.scene).with_probs(hist)
             for seed in range(args.seeds):
                 for mode, flag in (("diffusion", True), ("no_diffusion", False)):
                     gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=seed, diffusion=flag,

@@ -372,6 +372,7 @@ class Emitter:
         m = torch.sigmoid(maps[0]).cpu().numpy().astype(np.float64)
         probs = logp[0].exp().cpu().numpy().astype(np.float64)
         if navmesh is None:
+            assert scene.walkable is not None  # checked by scene_input_maps
             navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
         lay = Layout(
             scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),

@@ -132,6 +132,10 @@ class AgentDenoiser(nn.Module):
         (2, 5, 7)
     """
 
+    pos_mean: torch.Tensor
+    pos_std: torch.Tensor
+    local_proj: nn.Module | None
+
     def __init__(self, config: DenoiserConfig | None = None) -> None:
         super().__init__()
         cfg = config or DenoiserConfig()
@@ -148,7 +152,7 @@ class AgentDenoiser(nn.Module):
         self.in_proj = nn.Sequential(nn.Linear(in_feats, d), nn.GELU(), nn.Linear(d, d))
         n_pairs = len(cfg.position_pairs)
         if cfg.local_features and n_pairs:
-            self.local_proj: nn.Module | None = nn.Sequential(
+            self.local_proj = nn.Sequential(
                 nn.Linear(n_pairs * (d + cfg.cond_channels), d), nn.GELU(), nn.Linear(d, d)
             )
         else:

@@ -106,9 +106,11 @@ class LayoutNet(nn.Module):
         cb = chans[-1]
         # population head: pooled bottleneck features + scene scalars -> (log density, log dispersion)
         self.pop_head = nn.Sequential(nn.Linear(2 * cb + N_SCENE_SCALARS, 64), nn.GELU(), nn.Linear(64, 2))
+        last = self.pop_head[-1]
+        assert isinstance(last, nn.Linear)
         with torch.no_grad():
-            self.pop_head[-1].weight.mul_(0.1)
-            self.pop_head[-1].bias.copy_(torch.tensor([-2.0, 1.0]))
+            last.weight.mul_(0.1)
+            last.bias.copy_(torch.tensor([-2.0, 1.0]))
 
     def forward(self, x: torch.Tensor, scene_scalars: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Predict the layout.

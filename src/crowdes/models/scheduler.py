@@ -16,7 +16,7 @@ of steps ``1 <= S <= M`` (``eta = 1`` with ``S = M`` is ancestral DDPM sampling)
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -177,7 +177,7 @@ class AgentDiffusionPipeline:
     """
 
     def __init__(self, denoiser: torch.nn.Module, scheduler: DDIMScheduler) -> None:
-        self.denoiser = denoiser
+        self.denoiser: Any = denoiser
         self.scheduler = scheduler
 
     @torch.no_grad()

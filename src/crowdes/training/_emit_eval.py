@@ -186,7 +186,7 @@ def rollout(
             paces = np.array([params[i].pace for i in alive.tolist()])
         else:
             cur, g, paces = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-        extra = {} if paper_rule else {"current_goals": g, "current_paces": paces}
+        extra: dict[str, Any] = {} if paper_rule else {"current_goals": g, "current_paces": paces}
         t0 = time.perf_counter()
         new = emitter.emit(scene, lay, cur, k * w, w, generator=gen, warmup=(k == 0), diffusion=diffusion,
                            num_inference_steps=num_inference_steps, **extra)

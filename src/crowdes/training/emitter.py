@@ -64,7 +64,9 @@ class TrainSettings:
         diffusion_lr: AdamW peak learning rate of the denoiser (cosine decay).
         window_stride: Frames between the starts of consecutive training windows.
         relabel_prob: Probability of a random 7-class relabelling of a binary map.
-        n_crops: Random crops added per training recording (new layouts, new scales).
+        n_crops: Random crops added per training recording (new layouts, new
+            scales); 0 by default: on ETH/UCY 8 crops made the held-out EMDs
+            worse (see docs/emitter.md).
         crop_min_fraction: Smallest crop side, as a fraction of the image side.
     """
 
@@ -77,7 +79,7 @@ class TrainSettings:
         self.diffusion_lr = 1e-3
         self.window_stride = 5
         self.relabel_prob = 0.3
-        self.n_crops = 8
+        self.n_crops = 0
         self.crop_min_fraction = 0.5
         for k, v in kw.items():
             if not hasattr(self, k):
@@ -382,6 +384,7 @@ def register_train(sub: Any) -> None:
     p.add_argument("--layout-steps", type=int, default=None, help="layout-net optimiser steps")
     p.add_argument("--diffusion-steps", type=int, default=None, help="denoiser optimiser steps")
     p.add_argument("--batch-size", type=int, default=None, help="denoiser windows per batch")
+    p.add_argument("--crops", type=int, default=None, help="random crops per training recording (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
@@ -400,6 +403,8 @@ def _run(args: argparse.Namespace) -> int:
         kw["diffusion_steps"] = args.diffusion_steps
     if args.batch_size is not None:
         kw["diffusion_batch"] = args.batch_size
+    if args.crops is not None:
+        kw["n_crops"] = args.crops
     em, info = train_emitter(
         split.train, seed=args.seed, device=args.device, max_population=MAX_POPULATION.get(family, 128),
         settings=TrainSettings(**kw), progress=not args.quiet,
