@@ -317,3 +317,30 @@ def test_arrival_rules_without_network(trained, scene: Scene, nav: NavMesh) -> N
     # agent 1 passes 1 m beside its goal: leaves when the distance grows again (pass radius)
     assert 4 <= tr[1].frames.size <= 6
     assert np.linalg.norm(tr[1].xy[-1] - np.array([6.0, 9.0])) < 2.0
+
+
+def test_benchmark_cli_ground_truth(trained, data_dir, tmp_path) -> None:
+    """``crowdes benchmark --emitter ground-truth`` end to end on HOTEL (ORCA, 1 trial) + error path.
+
+    (The learned method runs the same code path with a checkpoint; a tiny model on a
+    whole real test scene is too slow for the unit tests.)
+    """
+    from crowdes.baselines import orca_available
+    from crowdes.cli import main
+
+    trained.simulator.save_pretrained(tmp_path / "sim")
+    out = tmp_path / "res.json"
+    if orca_available():
+        rc = main(["benchmark", "--split", "hotel", "--emitter", "ground-truth", "--trials", "2",
+                   "--data-dir", str(data_dir), "--methods", "se_orca", "--json", str(out)])
+        assert rc == 0
+        res = json.loads(out.read_text())
+        assert set(res) == {"se_orca"}
+        keys = {"density", "frequency", "coverage", "population", "kinematics", "dtw", "diversity", "collision",
+                "travel_velocity", "travel_acceleration", "travel_distance", "travel_time"}
+        assert set(res["se_orca"]) == keys
+        assert all(np.isfinite(v) for v in res["se_orca"].values())
+        assert res["se_orca"]["kinematics"] > 0 and res["se_orca"]["dtw"] > 0
+    assert main(["benchmark", "--split", "hotel", "--trials", "0", "--data-dir", str(data_dir),
+                 "--simulator", str(tmp_path / "sim")]) == 2  # one-line error, exit code 2
+    assert main(["benchmark", "--split", "hotel", "--methods", "nope", "--data-dir", str(data_dir)]) == 2

@@ -44,6 +44,7 @@ def ground_truth_benchmark(
     seed: int = 0,
     device: str = "cpu",
     methods: tuple[str, ...] = ("crowdes", "se_orca"),
+    rules: dict[str, Any] | None = None,
     log: Any = None,
 ) -> dict[str, dict[str, float]]:
     """Ground-truth-emitter benchmark of the learned simulator and ORCA on ``split``.
@@ -54,6 +55,7 @@ def ground_truth_benchmark(
         simulator_dir: Simulator checkpoint (needed for ``"crowdes"``).
         trials: Seeded trials per test recording (seeds ``seed .. seed + trials - 1``).
         methods: Subset of ``("crowdes", "se_orca")``.
+        rules: Overrides of the learned simulator's :class:`~crowdes.simulator.RolloutRules`.
 
     Returns:
         ``{method: {metric: mean value}}`` with the keys of ``MetricReport.to_dict()``.
@@ -76,7 +78,14 @@ def ground_truth_benchmark(
 
         if simulator_dir is None:
             raise ValidationError("the crowdes method needs --simulator DIR (a trained checkpoint)")
+        from crowdes.simulator import RolloutRules
+
         sim = Simulator.from_pretrained(simulator_dir, device=device)
+        if rules:
+            try:
+                sim.rules = RolloutRules(**{**sim.rules.model_dump(), **rules})
+            except Exception as exc:  # pydantic -> one line
+                raise ValidationError(f"invalid rollout rule: {exc}".splitlines()[0]) from None
     orca = None
     if "se_orca" in methods:
         from crowdes.baselines import OrcaSimulator
@@ -140,6 +149,9 @@ def register(sub: Any) -> None:
     p.add_argument("--methods", default="crowdes,se_orca", help="comma list of crowdes, se_orca")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="write {method: {metric: value}} here")
+    p.add_argument("--temperature", type=float, default=None, help="override the state-sampling temperature")
+    p.add_argument("--smoothing", type=float, default=None, help="override the output smoothing (s)")
+    p.add_argument("--goal-radius", type=float, default=None, help="override the arrival radius (m)")
     p.set_defaults(func=_run)
 
 
@@ -153,6 +165,8 @@ def _run(args: argparse.Namespace) -> int:
     res = ground_truth_benchmark(
         args.split, data_dir=args.data_dir, simulator_dir=sim_dir if "crowdes" in methods else None,
         trials=args.trials, seed=args.seed, device=args.device, methods=methods,
+        rules={k: v for k, v in (("temperature", args.temperature), ("smoothing_s", args.smoothing),
+                                          ("goal_radius", args.goal_radius)) if v is not None},
     )
     print(format_table(args.split, res))
     print(f"({args.trials} trials, emitter {args.emitter}, {time.perf_counter() - t0:.0f} s)")

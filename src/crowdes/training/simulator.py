@@ -39,7 +39,9 @@ class SimulatorTrainConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     epochs: float = Field(default=6.0, gt=0, description="Passes over the training samples.")
-    max_steps: int | None = Field(default=None, ge=1, description="Cap on optimiser steps.")
+    max_steps: int | None = Field(
+        default=1500, ge=1, description="Cap on optimiser steps (keeps a run within minutes on 2 CPU cores)."
+    )
     batch_size: int = Field(default=512, ge=2)
     lr: float = Field(default=2e-3, gt=0, description="AdamW peak learning rate (cosine decay).")
     weight_decay: float = Field(default=1e-4, ge=0)
@@ -271,7 +273,7 @@ def register_train(sub: Any) -> None:
     p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
     p.add_argument("--out", required=True, help="output checkpoint directory")
     p.add_argument("--epochs", type=float, default=SimulatorTrainConfig().epochs)
-    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--max-steps", type=int, default=SimulatorTrainConfig().max_steps, help="cap on optimiser steps")
     p.add_argument("--batch-size", type=int, default=512)
     p.add_argument("--lr", type=float, default=SimulatorTrainConfig().lr)
     p.add_argument("--seed", type=int, default=0)
