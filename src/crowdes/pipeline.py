@@ -221,6 +221,7 @@ class _Engine:
         self.rng = np.random.default_rng(e_seed)  # controls' own draws follow the emitter seed
         self.state: SimulationState = sim.init_state(scene)
         self.keep_params = keep_params
+        self.align = bool(model.align_segments)
         self.params: dict[int, AgentParams] = {}
         self.next_id = 0
         self.window = 0  # emitter windows done (0 = warm-up next)
@@ -428,12 +429,40 @@ class _Engine:
 
     def step(self, n_frames: int) -> None:
         sim = self.model.simulator
-        if self.ext_ids.size == 0:
+        if self.ext_ids.size == 0 and not self.align:
             sim.step(self.state, self.nav, generator=self.g_sim, n_frames=n_frames)
             return
-        for _ in range(n_frames):  # external agents are re-placed every frame
-            self._place_external()
+        for _ in range(n_frames):
+            if self.ext_ids.size:
+                self._place_external()  # external agents are re-placed every frame
             sim.step(self.state, self.nav, generator=self.g_sim, n_frames=1)
+            if self.align:
+                self._align_phases()
+
+    def _align_phases(self) -> None:
+        """Make agents that just got a new segment off-phase replan at the next multiple of T_f.
+
+        Each agent enters at its own frame and then replans every T_f frames, so
+        with N agents the network runs on up to N small batches per T_f. An
+        agent whose segment was planned at frame f with f % T_f != 0 keeps the
+        first k = T_f - f % T_f points of it (the plan is shifted so that it
+        ends after k frames): from then on it replans together with everyone
+        at frames divisible by T_f, in one batch. Only the first segment after
+        entering is shortened; the trajectory is the network's own.
+        """
+        st = self.state
+        f = st.frame - 1  # the frame just simulated
+        tf = st.future
+        phase = f % tf
+        if phase == 0:
+            return
+        idx = np.flatnonzero((st.plan_pos == 0) & (st.status == _ACTIVE) & (st.ids >= 0))
+        if idx.size == 0:
+            return
+        k = tf - phase
+        st.plan[idx, tf - k :] = st.plan[idx, :k].copy()
+        st.plan_out[idx, tf - k :] = st.plan_out[idx, :k].copy()
+        st.plan_pos[idx] = tf - k
 
     # ---------------------------------------------------------------- externals
     def set_external(self, positions: FloatArray, velocities: FloatArray | None) -> None:
@@ -548,6 +577,8 @@ class CrowdES:
         self.simulator = simulator
         self.info = dict(info or {})
         self._navmeshes: weakref.WeakKeyDictionary[Scene, NavMesh] = weakref.WeakKeyDictionary()
+        self.align_segments = True
+        """Replan all agents together every T_f frames (see ``_Engine._align_phases``): ~2x faster."""
 
     def navmesh(self, scene: Scene) -> NavMesh:
         """The walkable navmesh of ``scene`` (built once per scene object, then cached)."""
