@@ -565,8 +565,8 @@ class Simulator:
             steps = np.diff(np.concatenate([np.zeros((fut.shape[0], 1, 2)), fut], axis=1), axis=1)
             v = np.linalg.norm(steps, axis=-1).mean(axis=1) * c.fps
             lim = 1.0 + r.pace_control
-            k = np.where(v > 0.5 * pace, np.clip(pace / np.maximum(v, 1e-9), 1.0 / lim, lim), 1.0)
-            fut = fut * k[:, None, None]
+            gain = np.where(v > 0.5 * pace, np.clip(pace / np.maximum(v, 1e-9), 1.0 / lim, lim), 1.0)
+            fut = fut * gain[:, None, None]
         world = to_world(fut, fr)  # (n, T_f, 2)
         flat = world.reshape(-1, 2)
         px = st.scene.world_to_pixels(flat)

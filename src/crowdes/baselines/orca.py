@@ -318,7 +318,7 @@ class SurfaceEmitter:
             first = sc.frame.min() if sc.frame.size else 0
             counts.append(c[first:])
         probs = np.array([len(paces[t]) for t in range(3)], np.float64)
-        return cls(paces={k: np.array(v) for k, v in paces.items()}, type_probs=probs,
+        return cls(paces={k: np.array(v) for k, v in paces.items()}, type_probs=probs.tolist(),
                    population=np.concatenate(counts), window=window, fps=fps)
 
     def sample_window(

@@ -352,7 +352,8 @@ def population_map(
     blur = gaussian_filter(hist, sigma_px)
     blur = np.log1p(blur / max(blur.mean(), 1e-12))
     m = blur.max()
-    return (blur / m if m > 0 else blur).astype(np.float32)
+    out: np.ndarray[Any, np.dtype[np.float32]] = (blur / m if m > 0 else blur).astype(np.float32)
+    return out
 
 
 def track_pace(xy: FloatArray, fps: float, *, min_speed: float = 0.1) -> float:

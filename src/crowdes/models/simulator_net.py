@@ -216,7 +216,8 @@ class SimulatorNet(nn.Module):
     def decode(self, ctx: torch.Tensor, state: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
         """(N, T_f, 2) future positions in the agent frame (metres) for states (N,)."""
         r = self.dec(torch.cat([ctx, self.state_embed(state)], dim=-1)).view(-1, self.config.future, 2)
-        anchor = self.anchors[state] * scale.view(-1, 1, 1)
+        anchors: torch.Tensor = self.anchors  # type: ignore[assignment]
+        anchor = anchors[state] * scale.view(-1, 1, 1)
         return anchor + r * _POS_SCALE  # type: ignore[no-any-return]
 
     def forward(self, x: SimBatch, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

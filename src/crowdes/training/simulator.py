@@ -176,6 +176,7 @@ def train_simulator(
         raise ValidationError(f"only {(~is_val).sum()} training samples; need at least {cfg.n_states}")
     centres, anchors = fit_state_model(ss, cfg, seed=int(rng.integers(2**31)))
     train, val = ss.subset(np.flatnonzero(~is_val)), ss.subset(np.flatnonzero(is_val))
+    assert train.state is not None
     say(f"simulator: {len(train)} training / {len(val)} validation samples from {len(recordings)} recordings "
         f"({time.perf_counter() - t0:.1f} s to build); state sizes {np.bincount(train.state, minlength=cfg.n_states).tolist()}")
     gen = torch.Generator().manual_seed(tc.seed)
