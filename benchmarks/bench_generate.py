@@ -28,10 +28,15 @@ import torch
 
 from crowdes import Controls, CrowdES, scenes
 
+_CPU: list[float] = []
+
 
 def _timed(fn):  # type: ignore[no-untyped-def]
-    t0 = time.perf_counter()
+    """(result, wall seconds); the process CPU seconds go to ``_CPU`` (what an idle core would take,
+    with one thread: the machine these numbers come from is shared)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn()
+    _CPU.append(time.process_time() - c0)
     return out, time.perf_counter() - t0
 
 
@@ -55,7 +60,7 @@ def main() -> None:
     print(f"[1] ETH/UCY scale: {args.duration:g} s, {sc.n_agents} agents, {per_frame:.1f} at a time: "
           f"{dt:.1f} s = {per_hour:.1f} s per hour ({args.duration / dt:.0f}x real time); "
           f"target <= 10 s/h: {'MET' if per_hour <= 10 else 'NOT MET'} ({per_hour / 10:.1f}x the target; "
-          f"paper: 48 s/h on an RTX 4090)")
+          f"paper: 48 s/h on an RTX 4090); CPU time {_CPU[-1] * 3600.0 / args.duration:.1f} s per hour")
     if not args.skip_orca:
         from crowdes.baselines import SEOrca, SurfaceEmitter, orca_available
 
@@ -65,7 +70,8 @@ def main() -> None:
             nav = model.navmesh(scene)
             n = round(args.duration * 5)
             _, dto = _timed(lambda: se.generate(scene, nav, n_frames=n, seed=0))
-            print(f"    SE-ORCA, same population and length: {dto:.1f} s -> CrowdES / SE-ORCA = {dt / dto:.2f}x")
+            print(f"    SE-ORCA, same population and length: {dto:.1f} s (CPU {_CPU[-1]:.1f} s) -> "
+                  f"CrowdES / SE-ORCA = {dt / dto:.2f}x wall, {_CPU[-2] / _CPU[-1]:.2f}x CPU")
         else:
             print("    (SE-ORCA reference skipped: pip install 'crowdes[orca]')")
 
@@ -74,7 +80,8 @@ def main() -> None:
     c = np.bincount(g.frame)
     print(f"[2] GCS scale: {args.gcs_duration:g} s, {c[50:].mean():.0f} agents at a time (max {c.max()}): "
           f"{dg:.1f} s = {args.gcs_duration / dg:.1f}x real time; target >= 20x: "
-          f"{'MET' if args.gcs_duration / dg >= 20 else 'NOT MET'}")
+          f"{'MET' if args.gcs_duration / dg >= 20 else 'NOT MET'}; CPU time {_CPU[-1]:.1f} s = "
+          f"{args.gcs_duration / _CPU[-1]:.1f}x real time")
 
     s = model.stream(scene, Controls(population=20), seed=0)
     n_windows = round(args.stream_minutes * 60 / 10)
