@@ -123,7 +123,8 @@ def resolve_scene(
             raise SceneError(f"cannot read a scene map from an array of shape {arr.shape}")
     if scene.walkable is None or not scene.walkable.any():
         raise SceneError(f"scene {scene.name or ''}: no walkable pixel")
-    return scene
+    out: Scene = scene
+    return out
 
 
 def _scene_from_png(path: Path, **kw: Any) -> Scene:
@@ -211,7 +212,7 @@ class _Engine:
         self._layouts: dict[int, Layout] = {}
         base = controls.seed if seed is None else seed
         if base is None:
-            base = int(np.random.SeedSequence().entropy % (2**63))
+            base = int(np.random.SeedSequence().entropy) % (2**63)  # type: ignore[arg-type]
         ss = np.random.SeedSequence(int(base))
         e_seed, s_seed = (int(c.generate_state(1, np.uint64)[0] % (2**63)) for c in ss.spawn(2))
         e_seed = e_seed if controls.emitter_seed is None else int(controls.emitter_seed)
@@ -280,6 +281,7 @@ class _Engine:
                 f"{(sc.height, sc.width)}"
             )
         inside = region.contains(sc.pixels_to_world(pix), world_to_pixel=sc.world_to_pixels)
+        assert sc.walkable is not None
         w = (inside.reshape(sc.height, sc.width) & sc.walkable).astype(np.float64)
         if w.sum() <= 0:
             raise ValidationError(f"Controls.{what} covers no walkable pixel of the scene")
@@ -312,7 +314,8 @@ class _Engine:
         w = island * region if region is not None and (island * region).sum() > 0 else island
         if w.sum() <= 0:  # an island thinner than a pixel: stay where the start is
             w = np.ones_like(island)
-        return self.nav.random_points(1, seed=self.rng, weights=w)[0]
+        pt: FloatArray = self.nav.random_points(1, seed=self.rng, weights=w)[0]
+        return pt
 
     # ---------------------------------------------------------------- controls
     def _population_layout(self, t_s: float) -> Layout:
@@ -332,9 +335,9 @@ class _Engine:
             return self._layouts[key]
         n = round(target * (1.0 if m is None else m))
         if n not in self._layouts:
-            p = np.zeros(n + 1)
-            p[n] = 1.0
-            self._layouts[n] = self.layout.with_probs(p)
+            onehot = np.zeros(n + 1)
+            onehot[n] = 1.0
+            self._layouts[n] = self.layout.with_probs(onehot)
         return self._layouts[n]
 
     def _pace_for(self, t: int) -> float:
@@ -525,7 +528,7 @@ class _Engine:
     def take_rows(self) -> list[tuple[np.ndarray[Any, Any], ...]]:
         rows = self.state.rows
         self.state.rows = []
-        out = []
+        out: list[tuple[np.ndarray[Any, Any], ...]] = []
         for ids, types, fr, x, y in rows:
             keep = ids >= 0
             if fr.size and fr[0] < self.w:
