@@ -37,7 +37,9 @@ def register(sub: Any) -> None:
     p.add_argument("--scene-out", default=None, help="also write the scene's calibration (scene.json)")
     p.add_argument("--model", default="default", help="checkpoint directory (default: the shipped model)")
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: the networks run on small batches, where more "
+                   "threads only add overhead; 0 = torch's default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_generate)
 
@@ -115,7 +117,9 @@ def _generate(args: argparse.Namespace) -> int:
 
     from crowdes.pipeline import CrowdES
 
-    if args.threads is not None:
+    if args.threads < 0:
+        raise ValidationError(f"--threads must be >= 0, got {args.threads}")
+    if args.threads > 0:
         torch.set_num_threads(int(args.threads))
     model = CrowdES.from_pretrained(args.model).to(args.device)
     t0 = time.perf_counter()
