@@ -26,7 +26,7 @@ from crowdes.errors import ValidationError
 
 __all__ = ["EMITTERS", "ground_truth_benchmark", "register"]
 
-EMITTERS = ("ground-truth",)
+EMITTERS = ("learned", "ground-truth")
 """Emitter modes of ``crowdes benchmark`` (the facade adds ``learned``)."""
 
 _ORDER = ("density", "frequency", "coverage", "population", "kinematics", "dtw", "diversity", "collision",
@@ -140,8 +140,12 @@ def register(sub: Any) -> None:
     """Add ``crowdes benchmark``."""
     p: argparse.ArgumentParser = sub.add_parser("benchmark", help="run the paper's benchmark on a split")
     p.add_argument("--split", required=True, help="eth, hotel, univ, zara1, zara2, sdd, gcs, edin")
-    p.add_argument("--emitter", choices=EMITTERS, default="ground-truth",
-                   help="who decides when/where agents enter (ground-truth: the real test agents)")
+    p.add_argument("--emitter", choices=EMITTERS, default="learned",
+                   help="who decides when/where agents enter: learned (the full CrowdES pipeline, the "
+                        "paper's protocol; default) or ground-truth (the real test agents)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="comparison frame rate for --emitter learned (default: native for ETH/UCY, 5 for "
+                        "SDD/GCS/EDIN)")
     p.add_argument("--trials", type=int, default=20, help="seeded trials per test recording")
     p.add_argument("--seed", type=int, default=0, help="first trial seed")
     p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
@@ -162,8 +166,22 @@ def _run(args: argparse.Namespace) -> int:
     bad = [m for m in methods if m not in ("crowdes", "se_orca")]
     if bad or not methods:
         raise ValidationError(f"--methods must be a comma list of crowdes, se_orca; got {args.methods!r}")
-    sim_dir = args.simulator or str(Path(args.checkpoints) / args.split / "simulator")
+    if args.trials < 1:
+        raise ValidationError(f"--trials must be >= 1, got {args.trials}")
     t0 = time.perf_counter()
+    if args.emitter == "learned":
+        from crowdes._benchmark_learned import learned_benchmark
+
+        learned = learned_benchmark(
+            args.split, data_dir=args.data_dir, checkpoints=args.checkpoints, trials=args.trials,
+            seed=args.seed, device=args.device, fps=args.fps, methods=methods,
+        )
+        print(format_table(args.split, {m: learned[m] for m in methods}))
+        print(f"({args.trials} trials, emitter learned, {time.perf_counter() - t0:.0f} s)")
+        if args.json:
+            Path(args.json).write_text(json.dumps(learned, indent=1), encoding="utf-8")
+        return 0
+    sim_dir = args.simulator or str(Path(args.checkpoints) / args.split / "simulator")
     res = ground_truth_benchmark(
         args.split, data_dir=args.data_dir, simulator_dir=sim_dir if "crowdes" in methods else None,
         trials=args.trials, seed=args.seed, device=args.device, methods=methods,
