@@ -39,6 +39,9 @@ _INF = np.inf
 # floating-point rounding in a bound can never prune a pair that ties
 _SLACK = 1e-9
 _CHUNK = 8  # points per box of the box lower bounds
+# queries whose DP tables (length x mean target length) exceed this many cells are
+# searched with their candidates in parallel rather than beside other queries
+_WIDE_CELLS = 1_000_000
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -320,73 +323,93 @@ def _point_suffix(  # pragma: no cover - jitted
         out[k] = out[k + 1] + best
 
 
+@nb.njit(cache=True, nogil=True)
+def _eval_pair(  # pragma: no cover - jitted
+    q: int, t: int, swap: bool, prune: bool, thr: float,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
+    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
+) -> float:
+    """Squared DTW of query q and target t if it is at most ``thr``; inf if the DP
+    was abandoned above ``thr``; -1 if a box bound already exceeds ``thr``. The DP
+    always runs with A as rows (``swap`` says the queries are B), so both passes
+    give bit-identical values."""
+    sq = oq[q]
+    eq = oq[q + 1]
+    st = ot[t]
+    et = ot[t + 1]
+    suf_q = np.zeros(eq - sq + 1)
+    suf_t = np.zeros(et - st + 1)
+    if prune:
+        qc = qch[qco[q]:qco[q + 1]]
+        tc = tch[tco[t]:tco[t + 1]]
+        if _chunk_lb(eq - sq, qc, tc, thr, suf_q) > thr:
+            return -1.0
+        if _chunk_lb(et - st, tc, qc, thr, suf_t) > thr:
+            return -1.0
+    if swap:
+        return _dtw_sq(tx[st:et], ty[st:et], qx[sq:eq], qy[sq:eq], thr, suf_t)
+    return _dtw_sq(qx[sq:eq], qy[sq:eq], tx[st:et], ty[st:et], thr, suf_q)
+
+
+@nb.njit(cache=True, nogil=True)
+def _query_bounds(  # pragma: no cover - jitted
+    q: int, prune: bool, lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray
+) -> tuple[FloatArray, float]:
+    """Best lower bound per target (exact value where known) and the starting
+    threshold (smallest upper bound or known exact value)."""
+    nt = lb.shape[1]
+    bnd = np.empty(nt)
+    best = _INF
+    if prune:
+        for t in range(nt):
+            if ub[q, t] < best:
+                best = ub[q, t]
+    for t in range(nt):
+        v = lb[q, t]
+        if known[q, t] > v:
+            v = known[q, t]
+        e = exact[q, t]
+        if e == e:  # already exact
+            v = e
+            if e < best:
+                best = e
+        bnd[t] = v
+    return bnd, best
+
+
 @nb.njit(cache=True, parallel=True)
 def _nn_pass(  # pragma: no cover - jitted
-    q0: int, q1: int, swap: bool, prune: bool,
+    queries: IntArray, swap: bool, prune: bool,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
     lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
 ) -> IntArray:
-    """Nearest target of queries q0..q1-1 by squared DTW.
+    """Nearest target of each query (queries in parallel) by squared DTW.
 
-    ``lb[q, t]`` is a lower bound, ``exact[q, t]`` the exact squared DTW where
-    known (NaN otherwise) and ``known[q, t]`` a lower bound learnt from an
+    ``lb[q, t]`` / ``ub[q, t]`` bound the squared DTW, ``exact[q, t]`` holds it
+    where known (NaN otherwise) and ``known[q, t]`` a lower bound learnt from an
     abandoned DP; both are updated in place. Per query, targets are visited in
     increasing bound order, so the search stops at the first bound above the
-    best distance so far. The DP always runs with A as rows (``swap`` says the
-    queries are B), so both passes give bit-identical values. Returns the DP
-    count per query.
+    best distance so far. Returns the DP count per query.
     """
     nt = ot.size - 1
-    counts = np.zeros(q1 - q0, dtype=np.int64)
-    for r in nb.prange(q1 - q0):
-        q = q0 + r
-        sq = oq[q]
-        eq = oq[q + 1]
-        ax = qx[sq:eq]
-        ay = qy[sq:eq]
-        qc = qch[qco[q]:qco[q + 1]]
-        bnd = np.empty(nt)
-        best = _INF
-        if prune:
-            for t in range(nt):
-                if ub[q, t] < best:
-                    best = ub[q, t]
-        for t in range(nt):
-            v = lb[q, t]
-            if known[q, t] > v:
-                v = known[q, t]
-            e = exact[q, t]
-            if e == e:  # already exact
-                v = e
-                if e < best:
-                    best = e
-            bnd[t] = v
+    counts = np.zeros(queries.size, dtype=np.int64)
+    for r in nb.prange(queries.size):
+        q = queries[r]
+        bnd, best = _query_bounds(q, prune, lb, ub, exact, known)
         order = np.argsort(bnd, kind="mergesort")
-        suf_q = np.zeros(eq - sq + 1)
         for k in range(nt):
             t = order[k]
             if exact[q, t] == exact[q, t]:
                 continue
-            st = ot[t]
-            et = ot[t + 1]
-            bx = tx[st:et]
-            by = ty[st:et]
             thr = _INF
-            suf_t = np.zeros(et - st + 1)
             if prune:
                 thr = best * (1.0 + _SLACK) + 1e-300
                 if bnd[t] > thr:
                     break  # sorted: no later target can be as close
-                tc = tch[tco[t]:tco[t + 1]]
-                if _chunk_lb(eq - sq, qc, tc, thr, suf_q) > thr:
-                    continue
-                if _chunk_lb(et - st, tc, qc, thr, suf_t) > thr:
-                    continue
-            if swap:
-                d = _dtw_sq(bx, by, ax, ay, thr, suf_t)
-            else:
-                d = _dtw_sq(ax, ay, bx, by, thr, suf_q if prune else suf_t)
+            d = _eval_pair(q, t, swap, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco)
+            if d < 0.0:
+                continue
             counts[r] += 1
             if d == _INF:
                 known[q, t] = thr  # abandoned: the exact value exceeds thr
@@ -395,6 +418,53 @@ def _nn_pass(  # pragma: no cover - jitted
                 if d < best:
                     best = d
     return counts
+
+
+@nb.njit(cache=True, parallel=True)
+def _nn_wide(  # pragma: no cover - jitted
+    q: int, swap: bool, prune: bool, batch: int,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
+    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
+    lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
+) -> int:
+    """Like :func:`_nn_pass` for one (long) query, with its candidates evaluated
+    ``batch`` at a time in parallel. Each batch uses the threshold of its start,
+    so the outcome does not depend on thread timing."""
+    nt = ot.size - 1
+    bnd, best = _query_bounds(q, prune, lb, ub, exact, known)
+    order = np.argsort(bnd, kind="mergesort")
+    cand = np.empty(batch, dtype=np.int64)
+    res = np.empty(batch)
+    count = 0
+    k = 0
+    while k < nt:
+        thr = best * (1.0 + _SLACK) + 1e-300 if prune else _INF
+        c = 0
+        while k < nt and c < batch:
+            t = order[k]
+            k += 1
+            if exact[q, t] == exact[q, t]:
+                continue
+            if prune and bnd[t] > thr:
+                k = nt  # sorted: no later target can be as close
+                break
+            cand[c] = t
+            c += 1
+        for r in nb.prange(c):
+            res[r] = _eval_pair(q, cand[r], swap, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco)
+        for r in range(c):
+            d = res[r]
+            t = cand[r]
+            if d < 0.0:
+                continue
+            count += 1
+            if d == _INF:
+                known[q, t] = thr
+            else:
+                exact[q, t] = d
+                if d < best:
+                    best = d
+    return count
 
 
 @dataclass(frozen=True)
@@ -475,12 +545,22 @@ def min_pairwise_dtw(
         (False, (ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, ub, exact, known, na),
         (True, (bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, ub.T, exact.T, known.T, nb_),
     )
+    threads = nb.get_num_threads()
     for swap, qs, ts, lbm, ubm, ex, kn, n_q in passes:
-        for q0 in range(0, n_q, block):
-            q1 = min(q0 + block, n_q)
-            cnt = _nn_pass(q0, q1, swap, prune, *qs, *ts, lbm, ubm, ex, kn)
+        lens = np.diff(qs[2])
+        # long queries dominate: give each of them all threads (candidate batches)
+        wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS if threads > 1 else np.zeros(n_q, bool)
+        narrow = np.flatnonzero(~wide)
+        for q0 in range(0, narrow.size, block):
+            chunk = narrow[q0:q0 + block]
+            cnt = _nn_pass(chunk, swap, prune, *qs, *ts, lbm, ubm, ex, kn)
             n_eval += int(cnt.sum())
-            done += q1 - q0
+            done += chunk.size
+            if progress is not None:
+                progress(done)
+        for q in np.flatnonzero(wide):
+            n_eval += int(_nn_wide(int(q), swap, prune, 2 * threads, *qs, *ts, lbm, ubm, ex, kn))
+            done += 1
             if progress is not None:
                 progress(done)
     filled = np.where(np.isnan(exact), np.inf, exact)
