@@ -459,7 +459,11 @@ class _Engine:
         phase = f % tf
         if phase == 0:
             return
-        idx = np.flatnonzero((st.plan_pos == 0) & (st.status == _ACTIVE) & (st.ids >= 0))
+        sel = (st.plan_pos == 0) & (st.status == _ACTIVE) & (st.ids >= 0)
+        fin = getattr(st, "finishing", None)
+        if isinstance(fin, np.ndarray) and fin.shape == sel.shape:
+            sel &= ~fin  # a final straight walk to the goal (RolloutRules.finish_at_goal) is not a segment
+        idx = np.flatnonzero(sel)
         if idx.size == 0:
             return
         k = tf - phase
@@ -716,7 +720,7 @@ class CrowdES:
         rows: list[tuple[np.ndarray[Any, Any], ...]] = []
         from tqdm import tqdm
 
-        with torch.no_grad():
+        with torch.inference_mode():
             for _ in tqdm(range(n_windows), desc="generate", unit="window", disable=not progress,
                           mininterval=0.5):
                 eng.emit_window()  # the first window is the warm-up (half population, discarded)
@@ -803,7 +807,7 @@ class CrowdStream(Iterator[CrowdWindow]):
         self._removed: list[int] = []
         self._pending_arrivals: dict[int, AgentParams] = {}
         # warm-up window: emitted and simulated before the first chunk, then discarded
-        with torch.no_grad():
+        with torch.inference_mode():
             engine.emit_window()
             engine.step(w)
         engine.take_rows()
@@ -837,11 +841,11 @@ class CrowdStream(Iterator[CrowdWindow]):
         eng = self._eng
         st = eng.state
         if (st.frame % eng.w) == 0:
-            with torch.no_grad():
+            with torch.inference_mode():
                 eng.emit_window()
         f0 = st.frame
         before = {int(i): int(s) for i, s in zip(st.ids.tolist(), st.status.tolist(), strict=True) if i >= 0}
-        with torch.no_grad():
+        with torch.inference_mode():
             eng.step(self.chunk_frames)
         rows = eng.take_rows()
         ids_now = st.ids
