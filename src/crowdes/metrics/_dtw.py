@@ -12,13 +12,25 @@ on disk after the first call.
 
 Pruning never changes a result. For every pair (i, j) we need D(i, j) exactly
 only if it can be the minimum (or tie for the minimum) of row i or of column
-j. With upper bounds ``U_row[i] >= min_j D(i, j)`` and ``U_col[j]``, a pair
-whose lower bound exceeds ``max(U_row[i], U_col[j])`` is skipped, and a DP is
-abandoned as soon as every cell of a DP row exceeds that threshold (the path
-cost only grows). Lower bound: every point of one track is matched to at least
-one point of the other, and the first and last points are matched to each
-other, so ``D^2 >= d(a_0, b_0)^2 + d(a_-1, b_-1)^2 + sum_inner dist(a_k, box(b))^2``
-(and the same with the roles swapped).
+j. Each track searches its nearest neighbour in increasing lower-bound order
+with the best value so far as threshold; a pair whose lower bound exceeds it
+is skipped and a DP that must exceed it is abandoned. The bounds, cheapest
+first:
+
+1. end cells + every inner point's distance to the other track's bounding box
+   (both ways), from boxes of _CHUNK consecutive points (all pairs);
+2. each chunk box's distance to the other track's nearest chunk box (both ways);
+3. a DP over (point of the longer track, chunk box of the shorter one) with
+   moves inside a chunk free (:func:`_future_table`); it also gives, for every
+   DP cell, a bound on what the rest of the path costs, so the exact DP
+   (:func:`_dtw_sq`) drops every cell that cannot lead to a path under the
+   threshold.
+
+DTW is symmetric bit for bit (the same minima of the same sums in either
+orientation), so the DP always runs with the longer track as rows and both
+search directions share exact values. The exact DP computes two rows at a
+time (the second one column behind) so that the CPU overlaps their
+dependency chains; the arithmetic of every cell is unchanged.
 """
 
 from __future__ import annotations
@@ -39,128 +51,354 @@ _INF = np.inf
 # floating-point rounding in a bound can never prune a pair that ties
 _SLACK = 1e-9
 _CHUNK = 8  # points per box of the box lower bounds
+# the future bounds of the DP are used shrunk by this factor, so that their rounding
+# (relative n x 1e-16) can never make a cell on the optimal path look dead
+_KEEP = 1.0 - 1e-9
 # queries whose DP tables (length x mean target length) exceed this many cells are
 # searched with their candidates in parallel rather than beside other queries
 _WIDE_CELLS = 1_000_000
+_WIDE_THREADS = 3  # ... when at least this many threads run (with 2, longest first balances better)
+_SEEDS = 4  # straight-path upper bounds tried per query (of its best-bounded targets)
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def _dtw_sq(  # pragma: no cover - jitted
-    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, thr_sq: float, suffix: FloatArray
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, thr_sq: float, lims: FloatArray
 ) -> float:
     """Squared DTW cost of track a (rows) against track b (columns).
 
-    Returns inf as soon as the cost must exceed ``thr_sq``. ``suffix[k]``
-    lower-bounds what rows k.. cost on any path, with ``suffix[k] - suffix[k+1]``
-    at most every cell cost of row k (``suffix[n] == 0``). A cell whose prefix
-    cost plus ``suffix[i + 1]`` exceeds ``thr_sq`` is dead: no path through it
-    stays below the threshold, so each row is computed only over the column
-    range its live predecessors reach. Live cells keep their exact values (a
-    dead predecessor can only be the minimum of a cell that is dead as well),
-    so a result at or below ``thr_sq`` is the exact DTW cost.
+    Returns inf as soon as the cost must exceed ``thr_sq``. ``lims[i, J]``
+    (from :func:`_future_table`) is ``thr_sq`` minus a lower bound of what a
+    path still costs after a cell of row i in column block J. A cell whose
+    prefix cost exceeds that limit is dead and left out, and so is a cell reached only
+    through dead ones, so each row is computed only over the column range its
+    live predecessors reach. Every computed value is the cost of a real path,
+    so it is at least the exact one; if the DTW is at most ``thr_sq`` no cell
+    of an optimal path is dead, so those cells, and the result, are exact.
+    Rows are computed two at a time (see :func:`_rows2`).
     """
     n = ax.size
     m = bx.size
     if thr_sq == _INF:
         return _dtw_sq_full(ax, ay, bx, by)
     prev = np.empty(m)
-    cur = np.empty(m)
+    c1 = np.empty(m)
+    c2 = np.empty(m)
+    lim1 = lims[0]
     x = ax[0]
     y = ay[0]
-    lim = thr_sq - suffix[1]
     acc = 0.0
     hi = -1
     for j in range(m):
         dx = x - bx[j]
         dy = y - by[j]
         acc += dx * dx + dy * dy
-        if acc > lim:
-            break
+        if acc > lim1[j // _CHUNK]:
+            break  # every later cell of row 0 is reached through this dead one
         prev[j] = acc
         hi = j
     if hi < 0:
         return _INF
     lo = 0
-    for i in range(1, n):
-        x = ax[i]
-        y = ay[i]
-        lim = thr_sq - suffix[i + 1]
-        new_lo = -1
-        new_hi = -1
-        # column lo: only the vertical predecessor (left neighbour is dead)
-        dx = x - bx[lo]
-        dy = y - by[lo]
-        v = prev[lo] + (dx * dx + dy * dy)
-        if v > lim:
-            v = _INF
+    i = 1
+    while i < n:
+        if i + 1 < n:
+            lo, hi = _rows2(ax[i], ay[i], ax[i + 1], ay[i + 1], bx, by, prev, c1, c2, lo, hi, lims[i], lims[i + 1])
+            prev, c1, c2 = c2, prev, c1
+            i += 2
         else:
-            new_lo = lo
-            new_hi = lo
-        cur[lo] = v
-        left = v
-        for j in range(lo + 1, hi + 1):  # inside the previous live range
-            p = prev[j - 1]
-            q = prev[j]
-            d = p if p < q else q
-            if left < d:
-                d = left
-            dx = x - bx[j]
-            dy = y - by[j]
-            v = d + (dx * dx + dy * dy)
-            if v > lim:
-                v = _INF
-            else:
-                if new_lo < 0:
-                    new_lo = j
-                new_hi = j
-            cur[j] = v
-            left = v
-        # beyond it: the diagonal from prev[hi] once, then only the horizontal chain
-        j = hi + 1
-        if j < m:
-            d = prev[hi] if prev[hi] < left else left
-            while j < m and d != _INF:
-                dx = x - bx[j]
-                dy = y - by[j]
-                v = d + (dx * dx + dy * dy)
-                if v > lim:
-                    break
-                if new_lo < 0:
-                    new_lo = j
-                new_hi = j
-                cur[j] = v
-                d = v
-                j += 1
-        if new_lo < 0:
+            lo, hi = _row1(ax[i], ay[i], bx, by, prev, c1, lo, hi, lims[i])
+            prev, c1 = c1, prev
+            i += 1
+        if lo < 0:
             return _INF
-        lo = new_lo
-        hi = new_hi
-        prev, cur = cur, prev
     if hi != m - 1:
         return _INF
     return prev[m - 1]
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
+def _row1(  # pragma: no cover - jitted
+    x: float, y: float, bx: FloatArray, by: FloatArray, prev: FloatArray, cur: FloatArray,
+    lo: int, hi: int, lim: FloatArray,
+) -> tuple[int, int]:
+    """One DP row (point (x, y)) from the previous row ``prev``, live on
+    columns lo..hi; cells above ``lim[block]`` are dead. Returns the new live
+    range ((-1, -1) if none)."""
+    m = bx.size
+    new_lo = -1
+    new_hi = -1
+    # column lo: only the vertical predecessor (left neighbour is dead)
+    dx = x - bx[lo]
+    dy = y - by[lo]
+    v = prev[lo] + (dx * dx + dy * dy)
+    if v > lim[lo // _CHUNK]:
+        v = _INF
+    else:
+        new_lo = lo
+        new_hi = lo
+    cur[lo] = v
+    left = v
+    for j in range(lo + 1, hi + 1):  # inside the previous live range
+        p = prev[j - 1]
+        q = prev[j]
+        d = p if p < q else q
+        if left < d:
+            d = left
+        dx = x - bx[j]
+        dy = y - by[j]
+        v = d + (dx * dx + dy * dy)
+        if v > lim[j // _CHUNK]:
+            v = _INF
+        else:
+            if new_lo < 0:
+                new_lo = j
+            new_hi = j
+        cur[j] = v
+        left = v
+    # beyond it: the diagonal from prev[hi] once, then only the horizontal chain
+    j = hi + 1
+    if j < m:
+        d = prev[hi] if prev[hi] < left else left
+        while j < m and d != _INF:
+            dx = x - bx[j]
+            dy = y - by[j]
+            v = d + (dx * dx + dy * dy)
+            if v > lim[j // _CHUNK]:
+                break
+            if new_lo < 0:
+                new_lo = j
+            new_hi = j
+            cur[j] = v
+            d = v
+            j += 1
+    return new_lo, new_hi
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _rows2(  # pragma: no cover - jitted
+    x1: float, y1: float, x2: float, y2: float, bx: FloatArray, by: FloatArray,
+    prev: FloatArray, c1: FloatArray, c2: FloatArray, lo: int, hi: int, lim1: FloatArray, lim2: FloatArray,
+) -> tuple[int, int]:
+    """Two DP rows at once, as :func:`_row1` twice: the second row runs one
+    column behind the first, so the two dependency chains (each cell waits for
+    its left neighbour) overlap in the CPU. Same operations on the same values,
+    so bit-identical. Returns the live range of the second row."""
+    m = bx.size
+    lo1 = -1
+    dx = x1 - bx[lo]
+    dy = y1 - by[lo]
+    v1 = prev[lo] + (dx * dx + dy * dy)
+    if v1 > lim1[lo // _CHUNK]:
+        v1 = _INF
+    else:
+        lo1 = lo
+    c1[lo] = v1
+    left1 = v1
+    up = v1  # row 1 at the column row 2 computes next
+    dg = _INF  # row 1 one column before that
+    left2 = _INF
+    lo2 = -1
+    hi2 = -1
+    for j in range(lo + 1, hi + 1):
+        # row 1, column j
+        p = prev[j - 1]
+        q = prev[j]
+        d = p if p < q else q
+        if left1 < d:
+            d = left1
+        dx = x1 - bx[j]
+        dy = y1 - by[j]
+        v1 = d + (dx * dx + dy * dy)
+        if v1 > lim1[j // _CHUNK]:
+            v1 = _INF
+        elif lo1 < 0:
+            lo1 = j
+        c1[j] = v1
+        left1 = v1
+        # row 2, column j - 1
+        e = dg if dg < up else up
+        if left2 < e:
+            e = left2
+        dx = x2 - bx[j - 1]
+        dy = y2 - by[j - 1]
+        v2 = e + (dx * dx + dy * dy)
+        if v2 > lim2[(j - 1) // _CHUNK]:
+            v2 = _INF
+        else:
+            if lo2 < 0:
+                lo2 = j - 1
+            hi2 = j - 1
+        c2[j - 1] = v2
+        left2 = v2
+        dg = up
+        up = v1
+    # row 1 beyond hi: the diagonal from prev[hi] once, then the horizontal chain
+    e1 = hi  # last column of row 1 written
+    j = hi + 1
+    if j < m:
+        d = prev[hi] if prev[hi] < left1 else left1
+        while j < m and d != _INF:
+            dx = x1 - bx[j]
+            dy = y1 - by[j]
+            v1 = d + (dx * dx + dy * dy)
+            if v1 > lim1[j // _CHUNK]:
+                break
+            if lo1 < 0:
+                lo1 = j
+            c1[j] = v1
+            d = v1
+            e1 = j
+            j += 1
+    if lo1 < 0:
+        return -1, -1
+    # row 2 from column hi on (row 1 is dead beyond e1)
+    j = hi
+    while j < m:
+        e = dg if dg < up else up
+        if left2 < e:
+            e = left2
+        if e == _INF and j > e1:
+            break
+        dx = x2 - bx[j]
+        dy = y2 - by[j]
+        v2 = e + (dx * dx + dy * dy)
+        if v2 > lim2[j // _CHUNK]:
+            if j > e1:
+                break  # later cells are reached only through this dead one
+            v2 = _INF
+        else:
+            if lo2 < 0:
+                lo2 = j
+            hi2 = j
+        c2[j] = v2
+        left2 = v2
+        dg = up
+        up = c1[j + 1] if j + 1 <= e1 else _INF
+        j += 1
+    return lo2, hi2
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
+def _future_table(  # pragma: no cover - jitted
+    ax: FloatArray, ay: FloatArray, cb: FloatArray, m: int, thr_sq: float, floor: FloatArray, out: FloatArray
+) -> float:
+    """Limits for the cells of :func:`_dtw_sq`, from lower bounds on what a
+    warping path still costs after each cell.
+
+    Rows are the n points of a, columns the m points of b in blocks of _CHUNK
+    with boxes ``cb``. Every cell of a path is either the first cell of its row
+    or a horizontal step; a path that enters row i + 1 in a later block than
+    it was in on row i walks every block in between along row i. Bounding each
+    cell cost by the squared distance from a's point to the box of b's block,
+    with moves inside a block free, gives a DP over (row, block) for ``F(i, J)``,
+    a bound on what a path costs after a cell of row i in block J (the rest of
+    row i and rows i + 1..; row n - 1 must still walk to column m - 1).
+    ``out[i, J] = thr_sq - F(i, J)`` (F shrunk by _KEEP against rounding).
+
+    ``floor[k]`` (length n + 1, non-increasing, ``floor[n] == 0``) bounds what
+    rows k.. cost, so rows 0..i-1 cost at least ``floor[0] - floor[i]``: the
+    table is abandoned once that plus the best bound of rows i.. exceeds
+    ``thr_sq``. Returns a lower bound of the whole squared DTW (above
+    ``thr_sq`` if abandoned, ``out`` then unusable). Costs about 1/_CHUNK of the DP.
+    """
+    n = ax.size
+    nc = cb.shape[0]
+    nxt = np.empty(nc)  # bound on rows i+1.. given their first cell is in block J
+    x = ax[n - 1]
+    y = ay[n - 1]
+    walk = 0.0
+    low = _INF
+    for c in range(nc - 1, -1, -1):
+        d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+        out[n - 1, c] = thr_sq - _KEEP * walk
+        nxt[c] = d + walk
+        low = min(low, d + walk)
+        walk += min(_CHUNK, m - c * _CHUNK) * d
+    for i in range(n - 2, -1, -1):
+        if low + _KEEP * (floor[0] - floor[i + 1]) > thr_sq:
+            return low + _KEEP * (floor[0] - floor[i + 1])
+        x = ax[i]
+        y = ay[i]
+        far = _INF  # enter row i+1 in a block after c (walking the ones in between)
+        low = _INF
+        for c in range(nc - 1, -1, -1):
+            d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+            f = nxt[c]
+            e = f if f < far else far
+            out[i, c] = thr_sq - _KEEP * e
+            w = min(_CHUNK, m - c * _CHUNK) * d + far
+            far = f if f < w else w
+            nxt[c] = d + e
+            low = min(low, d + e)
+    return nxt[0]
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
 def _dtw_sq_full(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray) -> float:  # pragma: no cover
-    """Plain squared DTW (no threshold), same arithmetic as the pruned DP."""
+    """Plain squared DTW (no threshold), same arithmetic as the pruned DP, two
+    rows at a time (the second one column behind, for instruction-level
+    parallelism)."""
     n = ax.size
     m = bx.size
     prev = np.empty(m)
-    cur = np.empty(m)
+    c1 = np.empty(m)
+    c2 = np.empty(m)
     acc = 0.0
     for j in range(m):
         dx = ax[0] - bx[j]
         dy = ay[0] - by[j]
         acc += dx * dx + dy * dy
         prev[j] = acc
-    for i in range(1, n):
+    i = 1
+    while i + 1 < n:
+        x1 = ax[i]
+        y1 = ay[i]
+        x2 = ax[i + 1]
+        y2 = ay[i + 1]
+        dx = x1 - bx[0]
+        dy = y1 - by[0]
+        v1 = prev[0] + (dx * dx + dy * dy)
+        c1[0] = v1
+        left1 = v1
+        up = v1
+        dg = _INF
+        left2 = _INF
+        for j in range(1, m):
+            p = prev[j - 1]
+            q = prev[j]
+            d = p if p < q else q
+            if left1 < d:
+                d = left1
+            dx = x1 - bx[j]
+            dy = y1 - by[j]
+            v1 = d + (dx * dx + dy * dy)
+            c1[j] = v1
+            left1 = v1
+            e = dg if dg < up else up
+            if left2 < e:
+                e = left2
+            dx = x2 - bx[j - 1]
+            dy = y2 - by[j - 1]
+            left2 = e + (dx * dx + dy * dy)
+            c2[j - 1] = left2
+            dg = up
+            up = v1
+        e = dg if dg < up else up
+        if left2 < e:
+            e = left2
+        dx = x2 - bx[m - 1]
+        dy = y2 - by[m - 1]
+        c2[m - 1] = e + (dx * dx + dy * dy)
+        prev, c2 = c2, prev
+        i += 2
+    if i < n:
         x = ax[i]
         y = ay[i]
         dx = x - bx[0]
         dy = y - by[0]
         left = prev[0] + (dx * dx + dy * dy)
-        cur[0] = left
+        c1[0] = left
         for j in range(1, m):
             p = prev[j - 1]
             q = prev[j]
@@ -170,15 +408,16 @@ def _dtw_sq_full(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray)
             dx = x - bx[j]
             dy = y - by[j]
             left = d + (dx * dx + dy * dy)
-            cur[j] = left
-        prev, cur = cur, prev
+            c1[j] = left
+        prev = c1
     return prev[m - 1]
 
 
 @nb.njit(cache=True, nogil=True)
 def _box_d2(px: float, py: float, x0: float, x1: float, y0: float, y1: float) -> float:  # pragma: no cover
-    ex = x0 - px if px < x0 else (px - x1 if px > x1 else 0.0)
-    ey = y0 - py if py < y0 else (py - y1 if py > y1 else 0.0)
+    # branch-free (x0 <= x1): the distance per axis is the positive one of the two gaps
+    ex = max(max(x0 - px, px - x1), 0.0)
+    ey = max(max(y0 - py, py - y1), 0.0)
     return ex * ex + ey * ey
 
 
@@ -246,34 +485,51 @@ def _linear_path_sq(ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArr
     return s
 
 
+@nb.njit(cache=True, nogil=True)
+def _box_lb(  # pragma: no cover - jitted
+    ax: FloatArray, ay: FloatArray, ca: FloatArray, w: FloatArray
+) -> float:
+    """What the inner points of track a (its chunk boxes ``ca``) cost at least
+    against any track inside the box ``w`` (x0, x1, y0, y1): each point is at
+    least as far from ``w`` as its chunk box is."""
+    n = ax.size
+    s = 0.0
+    for c in range(ca.shape[0]):
+        k = min(_CHUNK, n - c * _CHUNK)  # points in this chunk
+        if c == 0:
+            k -= 1  # the first point is an end cell, counted exactly
+        if (c + 1) * _CHUNK >= n and n > 1:
+            k -= 1  # so is the last one
+        if k > 0:
+            ex = max(max(w[0] - ca[c, 1], ca[c, 0] - w[1]), 0.0)
+            ey = max(max(w[2] - ca[c, 3], ca[c, 2] - w[3]), 0.0)
+            s += k * (ex * ex + ey * ey)
+    return s
+
+
 @nb.njit(cache=True, parallel=True)
 def _coarse_bounds(  # pragma: no cover - jitted
-    ax: FloatArray, ay: FloatArray, oa: IntArray, bx: FloatArray, by: FloatArray, ob: IntArray,
-    wa: FloatArray, wb: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """(N_A, N_B) lower and upper bounds of squared DTW. Lower: the end cells plus
-    every inner point's squared distance to the other track's bounding box (both
-    ways, max). Upper: the cost of the straight-line warping path."""
+    ax: FloatArray, ay: FloatArray, oa: IntArray, cha: FloatArray, coa: IntArray, wa: FloatArray,
+    bx: FloatArray, by: FloatArray, ob: IntArray, chb: FloatArray, cob: IntArray, wb: FloatArray,
+) -> FloatArray:
+    """(N_A, N_B) lower bounds of squared DTW: the two end cells every warping
+    path contains, plus what every inner point costs at least against the other
+    track's bounding box (both ways, the larger)."""
     na = oa.size - 1
     nb_ = ob.size - 1
     lb = np.empty((na, nb_))
-    ub = np.empty((na, nb_))
     for i in nb.prange(na):
         sa = oa[i]
         ea = oa[i + 1]
+        ca = cha[coa[i]:coa[i + 1]]
         for j in range(nb_):
             sb = ob[j]
             eb = ob[j + 1]
             base = _ends_d2(ax[sa:ea], ay[sa:ea], bx[sb:eb], by[sb:eb])
-            s1 = base
-            for k in range(sa + 1, ea - 1):
-                s1 += _box_d2(ax[k], ay[k], wb[j, 0], wb[j, 1], wb[j, 2], wb[j, 3])
-            s2 = base
-            for k in range(sb + 1, eb - 1):
-                s2 += _box_d2(bx[k], by[k], wa[i, 0], wa[i, 1], wa[i, 2], wa[i, 3])
+            s1 = base + _box_lb(ax[sa:ea], ay[sa:ea], ca, wb[j])
+            s2 = base + _box_lb(bx[sb:eb], by[sb:eb], chb[cob[j]:cob[j + 1]], wa[i])
             lb[i, j] = s1 if s1 > s2 else s2
-            ub[i, j] = _linear_path_sq(ax[sa:ea], ay[sa:ea], bx[sb:eb], by[sb:eb])
-    return lb, ub
+    return lb
 
 
 @nb.njit(cache=True, nogil=True)
@@ -305,65 +561,75 @@ def _chunk_lb(  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True, nogil=True)
-def _point_suffix(  # pragma: no cover - jitted
-    ax: FloatArray, ay: FloatArray, cb: FloatArray, out: FloatArray
-) -> None:
-    """out[k] = sum over points i >= k of a of the squared distance to the nearest
-    chunk box of b (out[n] = 0): what rows k.. of a DP must at least cost."""
-    n = ax.size
-    out[n] = 0.0
-    for k in range(n - 1, -1, -1):
-        best = _INF
-        for e in range(cb.shape[0]):
-            v = _box_d2(ax[k], ay[k], cb[e, 0], cb[e, 1], cb[e, 2], cb[e, 3])
-            if v < best:
-                best = v
-                if v == 0.0:
-                    break
-        out[k] = out[k + 1] + best
+def _buf_size(q: int, oq: IntArray, ot: IntArray) -> int:  # pragma: no cover - jitted
+    """Scratch floats :func:`_eval_pair` needs for query q against any target."""
+    lq = oq[q + 1] - oq[q]
+    need = 0
+    for t in range(ot.size - 1):
+        lt = ot[t + 1] - ot[t]
+        n = max(lq, lt) + 1
+        v = n * ((min(lq, lt) + _CHUNK - 1) // _CHUNK + 1)
+        if v > need:
+            need = v
+    return need
 
 
 @nb.njit(cache=True, nogil=True)
 def _eval_pair(  # pragma: no cover - jitted
-    q: int, t: int, swap: bool, prune: bool, thr: float,
+    q: int, t: int, prune: bool, thr: float,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-) -> float:
-    """Squared DTW of query q and target t if it is at most ``thr``; inf if the DP
-    was abandoned above ``thr``; -1 if a box bound already exceeds ``thr``. The DP
-    always runs with A as rows (``swap`` says the queries are B), so both passes
-    give bit-identical values."""
+    buf: FloatArray,
+) -> tuple[float, float]:
+    """Squared DTW of query q and target t if it is at most ``thr``.
+
+    Returns ``(d, lb)``: d is the squared DTW, inf if the DP was abandoned above
+    ``thr``, or -1 if a lower bound already exceeds ``thr``; lb is the best
+    lower bound found (0 if none). The DP runs with the longer track as rows
+    (DTW is symmetric bit for bit: the same minima of the same sums). ``buf``
+    is scratch space of at least :func:`_buf_size` floats.
+    """
     sq = oq[q]
     eq = oq[q + 1]
     st = ot[t]
     et = ot[t + 1]
-    suf_q = np.zeros(eq - sq + 1)
-    suf_t = np.zeros(et - st + 1)
-    if prune:
-        qc = qch[qco[q]:qco[q + 1]]
-        tc = tch[tco[t]:tco[t + 1]]
-        if _chunk_lb(eq - sq, qc, tc, thr, suf_q) > thr:
-            return -1.0
-        if _chunk_lb(et - st, tc, qc, thr, suf_t) > thr:
-            return -1.0
-    if swap:
-        return _dtw_sq(tx[st:et], ty[st:et], qx[sq:eq], qy[sq:eq], thr, suf_t)
-    return _dtw_sq(qx[sq:eq], qy[sq:eq], tx[st:et], ty[st:et], thr, suf_q)
+    qc = qch[qco[q]:qco[q + 1]]
+    tc = tch[tco[t]:tco[t + 1]]
+    if eq - sq >= et - st:
+        ax, ay, ach, bx, by, bch = qx[sq:eq], qy[sq:eq], qc, tx[st:et], ty[st:et], tc
+    else:
+        ax, ay, ach, bx, by, bch = tx[st:et], ty[st:et], tc, qx[sq:eq], qy[sq:eq], qc
+    if not prune:
+        return _dtw_sq_full(ax, ay, bx, by), 0.0
+    floor = buf[:ax.size + 1]
+    lbv = _chunk_lb(bx.size, bch, ach, thr, floor)  # what the columns cost at least
+    if lbv > thr:
+        return -1.0, lbv
+    v = _chunk_lb(ax.size, ach, bch, thr, floor)  # the rows (floor kept for the table)
+    if v > lbv:
+        lbv = v
+    if lbv > thr:
+        return -1.0, lbv
+    fut = buf[ax.size + 1:ax.size + 1 + ax.size * bch.shape[0]].reshape((ax.size, bch.shape[0]))
+    v = _future_table(ax, ay, bch, bx.size, thr, floor, fut)
+    if v > lbv:
+        lbv = v
+    if lbv > thr:
+        return -1.0, lbv
+    return _dtw_sq(ax, ay, bx, by, thr, fut), lbv
 
 
 @nb.njit(cache=True, nogil=True)
 def _query_bounds(  # pragma: no cover - jitted
-    q: int, prune: bool, lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray
-) -> tuple[FloatArray, float]:
-    """Best lower bound per target (exact value where known) and the starting
-    threshold (smallest upper bound or known exact value)."""
+    q: int, prune: bool, lb: FloatArray, exact: FloatArray, known: FloatArray,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, tx: FloatArray, ty: FloatArray, ot: IntArray,
+) -> tuple[FloatArray, IntArray, float]:
+    """Best lower bound per target (exact value where known), the targets in
+    increasing bound order, and the starting threshold: the smallest known
+    exact value or straight-path upper bound of the first few targets."""
     nt = lb.shape[1]
     bnd = np.empty(nt)
     best = _INF
-    if prune:
-        for t in range(nt):
-            if ub[q, t] < best:
-                best = ub[q, t]
     for t in range(nt):
         v = lb[q, t]
         if known[q, t] > v:
@@ -374,15 +640,24 @@ def _query_bounds(  # pragma: no cover - jitted
             if e < best:
                 best = e
         bnd[t] = v
-    return bnd, best
+    order = np.argsort(bnd, kind="mergesort")
+    if prune:
+        sq = oq[q]
+        eq = oq[q + 1]
+        for k in range(min(_SEEDS, nt)):
+            t = order[k]
+            v = _linear_path_sq(qx[sq:eq], qy[sq:eq], tx[ot[t]:ot[t + 1]], ty[ot[t]:ot[t + 1]])
+            if v < best:
+                best = v
+    return bnd, order, best
 
 
 @nb.njit(cache=True, parallel=True)
 def _nn_pass(  # pragma: no cover - jitted
-    queries: IntArray, swap: bool, prune: bool,
+    queries: IntArray, prune: bool,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-    lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
+    lb: FloatArray, exact: FloatArray, known: FloatArray,
 ) -> IntArray:
     """Nearest target of each query (queries in parallel) by squared DTW.
 
@@ -396,8 +671,8 @@ def _nn_pass(  # pragma: no cover - jitted
     counts = np.zeros(queries.size, dtype=np.int64)
     for r in nb.prange(queries.size):
         q = queries[r]
-        bnd, best = _query_bounds(q, prune, lb, ub, exact, known)
-        order = np.argsort(bnd, kind="mergesort")
+        bnd, order, best = _query_bounds(q, prune, lb, exact, known, qx, qy, oq, tx, ty, ot)
+        buf = np.empty(_buf_size(q, oq, ot))
         for k in range(nt):
             t = order[k]
             if exact[q, t] == exact[q, t]:
@@ -407,7 +682,9 @@ def _nn_pass(  # pragma: no cover - jitted
                 thr = best * (1.0 + _SLACK) + 1e-300
                 if bnd[t] > thr:
                     break  # sorted: no later target can be as close
-            d = _eval_pair(q, t, swap, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco)
+            d, lbv = _eval_pair(q, t, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, buf)
+            if lbv > known[q, t]:
+                known[q, t] = lbv
             if d < 0.0:
                 continue
             counts[r] += 1
@@ -422,19 +699,20 @@ def _nn_pass(  # pragma: no cover - jitted
 
 @nb.njit(cache=True, parallel=True)
 def _nn_wide(  # pragma: no cover - jitted
-    q: int, swap: bool, prune: bool, batch: int,
+    q: int, prune: bool, batch: int,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-    lb: FloatArray, ub: FloatArray, exact: FloatArray, known: FloatArray,
+    lb: FloatArray, exact: FloatArray, known: FloatArray,
 ) -> int:
     """Like :func:`_nn_pass` for one (long) query, with its candidates evaluated
     ``batch`` at a time in parallel. Each batch uses the threshold of its start,
     so the outcome does not depend on thread timing."""
     nt = ot.size - 1
-    bnd, best = _query_bounds(q, prune, lb, ub, exact, known)
-    order = np.argsort(bnd, kind="mergesort")
+    bnd, order, best = _query_bounds(q, prune, lb, exact, known, qx, qy, oq, tx, ty, ot)
     cand = np.empty(batch, dtype=np.int64)
     res = np.empty(batch)
+    resl = np.empty(batch)
+    bufs = np.empty((batch, _buf_size(q, oq, ot)))
     count = 0
     k = 0
     while k < nt:
@@ -451,10 +729,12 @@ def _nn_wide(  # pragma: no cover - jitted
             cand[c] = t
             c += 1
         for r in nb.prange(c):
-            res[r] = _eval_pair(q, cand[r], swap, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco)
+            res[r], resl[r] = _eval_pair(q, cand[r], prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, bufs[r])
         for r in range(c):
             d = res[r]
             t = cand[r]
+            if resl[r] > known[q, t]:
+                known[q, t] = resl[r]
             if d < 0.0:
                 continue
             count += 1
@@ -534,7 +814,7 @@ def min_pairwise_dtw(
     bx, by = np.ascontiguousarray(pb[:, 0]), np.ascontiguousarray(pb[:, 1])
     cha, coa, wa = _boxes(ax, ay, oa)
     chb, cob, wb = _boxes(bx, by, ob)
-    lb, ub = _coarse_bounds(ax, ay, oa, bx, by, ob, wa, wb)
+    lb = _coarse_bounds(ax, ay, oa, cha, coa, wa, bx, by, ob, chb, cob, wb)
     exact = np.full((na, nb_), np.nan)
     known = np.zeros((na, nb_))
     n_eval = 0
@@ -542,27 +822,34 @@ def min_pairwise_dtw(
     # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
     # reusing every exact value and every bound learnt in pass 1 (transposed views)
     passes = (
-        (False, (ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, ub, exact, known, na),
-        (True, (bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, ub.T, exact.T, known.T, nb_),
+        ((ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, exact, known),
+        ((bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, exact.T, known.T),
     )
     threads = nb.get_num_threads()
-    for swap, qs, ts, lbm, ubm, ex, kn, n_q in passes:
+    for qs, ts, lbm, ex, kn in passes:
         lens = np.diff(qs[2])
-        # long queries dominate: give each of them all threads (candidate batches)
-        wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS if threads > 1 else np.zeros(n_q, bool)
+        # a long query can dominate a pass: with enough threads, give it all of them
+        # (candidate batches); with two, longest first keeps both busy
+        wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
+        if threads < _WIDE_THREADS:
+            wide[:] = False
         narrow = np.flatnonzero(~wide)
-        for q0 in range(0, narrow.size, block):
-            chunk = narrow[q0:q0 + block]
-            cnt = _nn_pass(chunk, swap, prune, *qs, *ts, lbm, ubm, ex, kn)
-            n_eval += int(cnt.sum())
-            done += chunk.size
-            if progress is not None:
-                progress(done)
-        for q in np.flatnonzero(wide):
-            n_eval += int(_nn_wide(int(q), swap, prune, 2 * threads, *qs, *ts, lbm, ubm, ex, kn))
-            done += 1
-            if progress is not None:
-                progress(done)
+        # longest first, handed out one at a time: the threads finish together
+        narrow = narrow[np.argsort(-lens[narrow], kind="stable")]
+        step = block if progress is not None else max(narrow.size, 1)
+        with nb.parallel_chunksize(1):
+            for q0 in range(0, narrow.size, step):
+                chunk = narrow[q0:q0 + step]
+                cnt = _nn_pass(chunk, prune, *qs, *ts, lbm, ex, kn)
+                n_eval += int(cnt.sum())
+                done += chunk.size
+                if progress is not None:
+                    progress(done)
+            for q in np.flatnonzero(wide):
+                n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
+                done += 1
+                if progress is not None:
+                    progress(done)
     filled = np.where(np.isnan(exact), np.inf, exact)
     row_arg = np.argmin(filled, axis=1)
     row_min = filled[np.arange(na), row_arg]
@@ -590,4 +877,4 @@ def dtw(a: FloatArray, b: FloatArray) -> float:
         raise MetricError(f"dtw expects two non-empty (L, 2) arrays, got shapes {aa.shape} and {bb.shape}")
     sx, sy = np.ascontiguousarray(aa[:, 0]), np.ascontiguousarray(aa[:, 1])
     tx, ty = np.ascontiguousarray(bb[:, 0]), np.ascontiguousarray(bb[:, 1])
-    return float(np.sqrt(_dtw_sq(sx, sy, tx, ty, _INF, np.zeros(aa.shape[0] + 1))))
+    return float(np.sqrt(_dtw_sq_full(sx, sy, tx, ty)))
