@@ -70,6 +70,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="diagnostic: replace P by the held-out recording's true count histogram")
     ap.add_argument("--paper-rule", action="store_true",
                     help="population rule counts all current agents (default: those still present at the window end)")
+    ap.add_argument("--population-correlation", type=float, default=None,
+                    help="override EmitterConfig.population_correlation (0 = redraw N_P every window, the paper)")
+    ap.add_argument("--guidance", type=int, default=None,
+                    help="override EmitterConfig.guidance_candidates (appearance-map guidance; 1 = off)")
+    ap.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps of the main comparison")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     results: dict[str, dict[str, object]] = {}
@@ -78,6 +83,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         ck = Path(args.checkpoints) / split / "emitter"
         em = Emitter.from_pretrained(ck)
+        if args.population_correlation is not None:
+            em.config = em.config.model_copy(update={"population_correlation": args.population_correlation})
+        if args.guidance is not None:
+            em.config = em.config.model_copy(update={"guidance_candidates": args.guidance})
+        if args.ddim_steps is not None:
+            em.config = em.config.model_copy(update={"num_inference_steps": args.ddim_steps})
         fps = em.config.fps
         sp = benchmark_split(split, data_dir=args.data_dir)
         lay_rows = [evaluate_layout(em, rec) for rec in sp.test]
@@ -141,6 +152,19 @@ def main(argv: list[str] | None = None) -> int:
             print("DDIM steps: " + "  ".join(
                 f"{s}: joint {r['joint']:.3f} pop {r['population']:.2f} ({r['ms_per_window']:.1f} ms/win)"
                 for s, r in steps_rows.items()))
+    print("\n| split | joint diff / abl | start | pace | inter-arrival | population | P mean pred / true | "
+          "realised pop diff / abl | ms/window diff / abl |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for split, r in results.items():
+        e, lay, ms_ = r["emds"], r["layout"], r["ms_per_window"]  # type: ignore[index]
+        cells = []
+        for k in KEYS:
+            a, b = e["diffusion"][k], e["no_diffusion"][k]  # type: ignore[index]
+            fa, fb = (f"{a:.2f}", f"{b:.2f}")
+            cells.append(f"**{fa}** / {fb}" if a < b else f"{fa} / **{fb}**")
+        print(f"| {split} | " + " | ".join(cells) + f" | {lay['pop_mean_pred']:.1f} / {lay['pop_mean_true']:.1f} | "  # type: ignore[index]
+              f"{e['diffusion']['pop_mean_gen']:.1f} / {e['no_diffusion']['pop_mean_gen']:.1f} | "  # type: ignore[index]
+              f"{ms_['diffusion']:.1f} / {ms_['no_diffusion']:.1f} |")  # type: ignore[index]
     n = len(args.splits)
     print(f"\ndiffusion better than no-diffusion: joint (start, end) EMD on {wins['joint']}/{n} splits, "
           f"population EMD on {wins['population']}/{n} splits (target >= 4/5)")

@@ -124,7 +124,8 @@ def test_padded_agents_cannot_influence_real_ones() -> None:
     assert not torch.allclose(a[0, 0], c[0, 0])
     # the same holds when the padded set is evaluated alone (batch of one, no padding)
     with torch.no_grad():
-        alone = net(x[:1, :2], t[:1], mask[:1, :2], type(tok)(*(v[:1] for v in tok)), glob[:1])
+        alone = net(x[:1, :2], t[:1], mask[:1, :2], tok._replace(tokens=tok.tokens[:1], features=tok.features[:1],
+                                                                maps=tok.maps[:1]), glob[:1])
     assert torch.allclose(alone[0], a[0, :2], atol=1e-5)
 
 
@@ -162,3 +163,27 @@ def test_pipeline_determinism_with_generator() -> None:
     c = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(4))
     assert torch.equal(a, b)
     assert not torch.allclose(a, c)
+
+
+def test_cached_condition_gives_the_same_noise_prediction() -> None:
+    """The sampling loop's cached cross-attention keys/values change nothing but the speed."""
+    net = _net()
+    cond, x, t, glob = _inputs()
+    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    with torch.no_grad():
+        tok = net.encode_condition(cond)
+        a = net(x, t, mask, tok, glob)
+        b = net(x, t, mask, net.cache_condition(tok), glob)
+    assert torch.allclose(a, b, atol=1e-6)
+    assert torch.all(b[0, 3:] == 0)
+
+
+def test_pipeline_num_samples_shares_the_condition() -> None:
+    net = _net()
+    pipe = AgentDiffusionPipeline(net, DDIMScheduler())
+    cond, _, _, glob = _inputs(b=1)
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    one = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(3))
+    many = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(3), num_samples=3)
+    assert one.shape == (1, 4, 7) and many.shape == (3, 4, 7)
+    assert not torch.allclose(many[1], many[2])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from crowdes.emitter import Emitter, EmitterConfig
+from crowdes.emitter import Emitter, EmitterConfig, PopulationState
 from crowdes.errors import CheckpointError, ValidationError
 from crowdes.models.denoiser import DenoiserConfig
 from crowdes.models.layout import LayoutNetConfig
@@ -151,12 +151,120 @@ def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
     assert em.sample_population(l5, 0, generator=g, warmup=True) == 3  # half, rounded up
     assert em.sample_population(lay.with_probs(delta(30)), 0, generator=g) == em.config.max_agents
     cur = np.array([[8.0, 6.0], [3.0, 6.0], [8.0, 1.0]])
-    assert len(em.emit(rec.scene, l5, cur, 0, generator=g)) == 2
+    assert len(em.emit(rec.scene, l5, cur, 0, generator=g, population_state=PopulationState())) == 2
     # with goals and paces, agents that leave within the window (25 frames = 5 s) are not counted
     goals = np.array([[8.5, 6.0], [15.0, 6.0], [8.0, 11.0]])
     paces = np.array([1.0, 1.0, 0.2])  # remaining: 0.5 s, 12 s, 50 s
-    assert len(em.emit(rec.scene, l5, cur, 0, generator=g, current_goals=goals, current_paces=paces)) == 3
+    out = em.emit(rec.scene, l5, cur, 0, generator=g, current_goals=goals, current_paces=paces,
+                  population_state=PopulationState())
+    assert len(out) == 3
     assert em.emit(rec.scene, lay.with_probs(delta(0)), cur, 0, generator=g) == []
+    # the within-window departure correction: with half the new agents leaving early, ask for twice as many
+    st = PopulationState()
+    assert em.sample_population(l5, 3, generator=g, state=st, warmup=True) == 1  # new stream: half of 2
+    st.leave_fraction = 0.5
+    assert em.sample_population(l5, 3, generator=g, state=st) == 4
+
+
+def test_population_target_persists_and_follows_p(trained) -> None:  # type: ignore[no-untyped-def]
+    """The target N_P is a slowly mixing Markov chain with stationary law P."""
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    k = lay.population_probs.size
+    p = np.zeros(k)
+    p[[2, 6, 12]] = [0.5, 0.3, 0.2]
+    lp = lay.with_probs(p)
+    g = torch.Generator().manual_seed(0)
+    st = PopulationState()
+    targets = []
+    for i in range(8000):
+        em.sample_population(lp, 0, generator=g, state=st, warmup=(i == 0))
+        targets.append(st.target)
+    t = np.asarray(targets)
+    share = np.array([(t == v).mean() for v in (2, 6, 12)])
+    assert np.allclose(share, [0.5, 0.3, 0.2], atol=0.06)  # stationary law P
+    changes = float((t[1:] != t[:-1]).mean())
+    assert 0.02 < changes < 0.3  # kept across windows, but it mixes
+    # without a state N_P is redrawn every window (the paper)
+    n = [em.sample_population(lp, 0, generator=g) for _ in range(400)]
+    assert float((np.diff(n) != 0).mean()) > 0.4
+    # the same seed and a scaled P follow the same quantile path
+    p1, q = np.zeros(k), np.zeros(k)
+    p1[[1, 3, 9]] = q[[3, 9, 27]] = [0.5, 0.3, 0.2]
+    paths = []
+    for probs in (p1, q):
+        g, st = torch.Generator().manual_seed(5), PopulationState()
+        lpp = lay.with_probs(probs)
+        paths.append([(em.sample_population(lpp, 0, generator=g, state=st, warmup=(i == 0)), st.target)[1]
+                      for i in range(50)])
+    assert [3 * v for v in paths[0]] == paths[1]
+
+
+def test_population_does_not_ratchet_above_p(trained) -> None:  # type: ignore[no-untyped-def]
+    """Agents living 4 windows: a redraw every window ratchets the population up; the persistent target does not."""
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    p = np.zeros(lay.population_probs.size)
+    p[[2, 10]] = 0.5  # mean 6
+
+    def realised(state: PopulationState | None) -> float:
+        g = torch.Generator().manual_seed(1)
+        alive: list[int] = []  # windows left per agent
+        pops = []
+        for i in range(3000):
+            staying = sum(1 for a in alive if a > 1)
+            n = em.sample_population(lay.with_probs(p) if i == 0 else lp, staying, generator=g, state=state,
+                                     warmup=(i == 0))
+            alive = [a - 1 for a in alive if a > 1] + [4] * n
+            pops.append(len(alive))
+        return float(np.mean(pops[10:]))
+
+    lp = lay.with_probs(p)
+    ratchet = realised(None)
+    assert ratchet > 8.0  # mostly at the upper value
+    assert abs(realised(PopulationState()) - 6.0) < 0.5 * (ratchet - 6.0)
+
+
+def test_generator_keeps_the_stream_state(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    g = torch.Generator().manual_seed(4)
+    em.emit(rec.scene, lay, np.zeros((0, 2)), 0, generator=g, warmup=True)
+    st = em._pop_states[g]
+    assert st.target is not None
+    first = st.target
+    em.emit(rec.scene, lay, np.zeros((0, 2)), 25, generator=g)
+    assert em._pop_states[g] is st and st.rng is not None and st.target is not None
+    del first
+
+
+def test_appearance_guidance_emits_valid_agents(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, rec = trained
+    em2 = Emitter(em.layout_net, em.denoiser, em.scheduler, em.stats,
+                  em.config.model_copy(update={"guidance_candidates": 4}))
+    lay = em2.layout(rec.scene)
+    agents = em2.emit(rec.scene, lay, np.zeros((0, 2)), 50, 25, generator=torch.Generator().manual_seed(0),
+                      n_agents=12)
+    assert len(agents) == 12
+    _check_valid(em2, rec, agents, 50, 25)
+    # the selection: per agent slot, candidates are kept in proportion to M_A(start) x M_A(end)
+    ma = lay.appearance * (lay.scene_maps[0] > 0)
+    r = ma.shape[0]
+    hi = np.unravel_index(np.argmax(ma), ma.shape)
+    good = np.array([(hi[1] + 0.5) / r, (hi[0] + 0.5) / r])
+    raw = np.tile(np.array([0.0, 0.5, 1.2, 0.0, 0.0, 0.0, 0.0]), (4, 12, 1))
+    raw[..., 3:7] = -0.5  # off the image: weight 1e-6
+    raw[2, :, 3:5] = raw[2, :, 5:7] = good  # candidate 2 starts and ends at the M_A peak
+    z = (raw - em2._mean) / em2._std
+
+    class _Stub:
+        def __call__(self, *a: object, num_samples: int = 1, **k: object) -> torch.Tensor:
+            assert num_samples == 4
+            return torch.from_numpy(z.astype(np.float32))
+
+    em2.pipeline = _Stub()  # type: ignore[assignment]
+    out = em2._sample_diffusion(lay, np.zeros((0, 2)), 12, torch.Generator().manual_seed(0), 5, 0.0)
+    assert np.allclose(out[:, 3:5], good, atol=1e-5)
 
 
 def test_layout_is_cached_and_sane(trained) -> None:  # type: ignore[no-untyped-def]

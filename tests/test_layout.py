@@ -177,3 +177,24 @@ def test_crop_recording_cuts_tracks_at_the_crop_border() -> None:
             assert np.all(np.diff(a.frames) == 1)
         inside = (px[:, 0] >= off[0, 0]) & (px[:, 0] < off[0, 0] + sub.width)
         assert inside.all() and cut.n_rows <= tr.n_rows
+
+
+def test_population_head_relative_to_the_training_median() -> None:
+    """``training_median`` scale: the head's correction is added to the stored log median count,
+    so an untrained (zero) correction predicts the median whatever the scene's area."""
+    net = LayoutNet(LayoutNetConfig(resolution=32, base_channels=8, max_population=64)).eval()
+    net.set_population_scale(math.log(7.0))
+    assert net.config.population_scale == "training_median"
+    last = net.pop_head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.0, 3.0]))
+    x = torch.rand(1, 9, 32, 32)
+    means = []
+    for area in (50.0, 500.0):
+        _, lp = net(x, LayoutNet.scene_scalars(area, 2 * area)[None])
+        means.append(float((lp.exp() * torch.arange(64)).sum()))
+    assert means == pytest.approx([7.0, 7.0], abs=0.05)
+    twin = LayoutNet(net.config)
+    twin.load_state_dict(net.state_dict())  # the offset is a saved buffer
+    assert float(twin.pop_offset) == pytest.approx(math.log(7.0))

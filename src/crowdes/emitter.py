@@ -54,6 +54,7 @@ __all__ = [
     "EmitterConfig",
     "EmitterStats",
     "Layout",
+    "PopulationState",
     "cell_areas",
     "global_condition",
     "positions_map",
@@ -70,6 +71,8 @@ _N_SEM = len(SemanticClass)
 _WEIGHTS = "emitter.pt"
 _CONFIG = "config.json"
 _DEFAULT_PACE_RANGE = {0: (0.05, 3.5), 1: (0.5, 10.0), 2: (0.5, 20.0)}
+_MAX_LEAVE = 0.5  # cap of the within-window departure correction (at most 2x the agents)
+_LEAVE_RATE = 0.2  # update rate of the running leave fraction
 
 
 class EmitterConfig(BaseModel):
@@ -82,6 +85,18 @@ class EmitterConfig(BaseModel):
         num_inference_steps: Default DDIM steps.
         eta: Default DDIM stochasticity (0 = deterministic DDIM).
         map_blur_cells: Gaussian sigma (cells) of the M_A / M_P labels.
+        population_correlation: Per-window correlation ``rho`` of the latent
+            Gaussian behind the stream's target population ``N_P`` (its law
+            is P for any value in [0, 1)); 0 = an independent draw every window
+            (the paper), which ratchets the realised population above P because
+            agents outlive a window (see :class:`PopulationState`).
+        guidance_candidates: Appearance-map guidance of the diffusion model:
+            draw this many candidate sets per window (one batch, the
+            condition encoded once) and keep, for each agent slot, one
+            candidate with probability proportional to M_A at its start times
+            M_A at its end. This samples the product of the diffusion model's
+            distribution and the layout's appearance likelihood; every start
+            and end is still the diffusion model's. 1 = off.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -92,6 +107,48 @@ class EmitterConfig(BaseModel):
     num_inference_steps: int = Field(default=10, ge=1)
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
+    population_correlation: float = Field(default=0.9, ge=0.0, lt=1.0)
+    guidance_candidates: int = Field(default=1, ge=1, le=32)
+
+
+@dataclass
+class PopulationState:
+    """The population rule's memory of one stream (one generation run).
+
+    The paper draws ``N_P ~ Categorical(P)`` afresh every window and emits
+    ``max(N_P - N_current, 0)``. Agents live longer than a window, so a low
+    draw cannot remove anyone while a high draw adds agents at once: the
+    realised population ratchets towards the upper quantiles of P (measured on
+    the ETH split: P's mean 15.5, realised 19.5). Here the target is a slowly
+    mixing Markov chain whose stationary law is P: ``N_P = F_P^-1(Phi(z))``
+    (the P-quantile of a latent Gaussian) with ``z`` an AR(1) process,
+    ``z' = rho z + sqrt(1 - rho^2) eps`` (``rho`` =
+    ``EmitterConfig.population_correlation`` per window). Each window's target
+    is distributed exactly as P, so the time-average follows P, but it moves
+    gradually, so the population can fall to a lower target by departures
+    instead of being held up by the agents of an earlier high draw. ``z`` has
+    its own generator (seeded once per stream from the caller's), so two runs
+    with the same seed and different P (a population multiplier, a schedule)
+    follow the same quantile path.
+
+    New agents appear spread over the window and a short trip can end before
+    the window does; the rule targets the population at the window's end, so
+    the number asked from the model is ``(N_P - N_staying) / (1 - f)``
+    (stochastically rounded), where ``f`` is the running share of recently
+    emitted agents whose trip (navmesh length / pace) ended inside their own
+    window.
+
+    Attributes:
+        z: The latent Gaussian (None = start a new stream at the next window).
+        target: The last target ``N_P``.
+        leave_fraction: Running share ``f`` of new agents leaving within their window.
+        rng: The stream's own generator for ``z`` and the rounding.
+    """
+
+    z: float | None = None
+    target: int | None = None
+    leave_fraction: float = 0.0
+    rng: torch.Generator | None = field(default=None, repr=False)
 
 
 class EmitterStats(BaseModel):
@@ -275,6 +332,10 @@ class Emitter:
         self._mean = np.asarray(stats.mean, dtype=np.float64)
         self._std = np.asarray(stats.std, dtype=np.float64)
         self._layouts: weakref.WeakKeyDictionary[Scene, Layout] = weakref.WeakKeyDictionary()
+        # population-rule state per stream, keyed by the stream's generator (see emit)
+        self._pop_states: weakref.WeakKeyDictionary[torch.Generator, PopulationState] = (
+            weakref.WeakKeyDictionary()
+        )
 
     # -------------------------------------------------------------- persistence
     def to(self, device: str | torch.device) -> Emitter:
@@ -384,14 +445,38 @@ class Emitter:
     # ---------------------------------------------------------------- emission
     def sample_population(
         self, layout: Layout, n_current: int, *, generator: torch.Generator | None = None,
-        warmup: bool = False,
+        warmup: bool = False, state: PopulationState | None = None,
     ) -> int:
-        """Number of agents to emit in a window: ``max(N_P - N_current, 0)`` with
-        ``N_P ~ Categorical(P)``; half (rounded up) in the warm-up window; at most
-        ``config.max_agents``."""
+        """Number of agents to emit in a window: ``max(N_P - N_current, 0)``.
+
+        ``N_P ~ Categorical(P)``, drawn afresh without a ``state`` (the paper);
+        with a ``state`` the target is the stream's slowly mixing chain with
+        stationary law P and the count makes up for new agents expected to
+        leave within the window (see :class:`PopulationState`; a new stream
+        starts at ``warmup=True``). Half (rounded up) in the warm-up window; at
+        most ``config.max_agents``.
+        """
         probs = torch.as_tensor(layout.population_probs, dtype=torch.float64)
-        n_p = int(torch.multinomial(probs, 1, generator=generator).item())
-        n = max(n_p - int(n_current), 0)
+        if state is None:
+            n_p = int(torch.multinomial(probs, 1, generator=generator).item())
+            n = max(n_p - int(n_current), 0)
+        else:
+            if warmup or state.z is None or state.rng is None:  # a new stream
+                seed = int(torch.randint(0, 2**62, (1,), generator=generator).item())
+                state.rng = torch.Generator().manual_seed(seed)
+                state.z = float(torch.randn((), generator=state.rng, dtype=torch.float64))
+                state.leave_fraction = 0.0
+            else:
+                rho = float(self.config.population_correlation)
+                eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
+                state.z = rho * state.z + math.sqrt(max(1.0 - rho * rho, 0.0)) * eps
+            u = 0.5 * math.erfc(-state.z / math.sqrt(2.0))  # Phi(z)
+            cdf = np.cumsum(layout.population_probs)
+            state.target = int(min(np.searchsorted(cdf, u * cdf[-1], side="left"), cdf.size - 1))
+            n = max(state.target - int(n_current), 0)
+            # ask for more to make up for new agents that will leave before the window ends
+            v = float(torch.rand((), generator=state.rng, dtype=torch.float64))
+            n = math.floor(n / (1.0 - min(state.leave_fraction, _MAX_LEAVE)) + v)
         if warmup:
             n = (n + 1) // 2
         return min(n, self.config.max_agents)
@@ -413,6 +498,7 @@ class Emitter:
         eta: float | None = None,
         current_goals: Any = None,
         current_paces: Any = None,
+        population_state: PopulationState | None = None,
     ) -> list[AgentParams]:
         """Emit the agents entering during one window.
 
@@ -437,6 +523,12 @@ class Emitter:
                 that agents about to leave are replaced in time and the population
                 follows P instead of settling below it. Without them, all current
                 agents count (the paper's rule).
+            population_state: The stream's :class:`PopulationState` (the
+                persistent target ``N_P``). Default: one kept per ``generator``
+                object (a stream = one generator, reset by ``warmup=True``), so
+                a caller that passes the same generator window after window gets
+                the persistent target without passing anything; with
+                ``generator=None`` and no state, ``N_P`` is redrawn every window.
 
         Returns:
             Validated :class:`AgentParams`, world metres, ``start_time`` in seconds,
@@ -457,11 +549,17 @@ class Emitter:
             raise ValidationError(
                 f"current_positions must be a finite (N, 2) array of world metres, got shape {cur.shape}"
             )
+        state = None
         if n_agents is None:
             n_count = cur.shape[0]
             if current_goals is not None or current_paces is not None:
                 n_count = self._n_staying(layout, cur, current_goals, current_paces, w / self.config.fps)
-            n = self.sample_population(layout, n_count, generator=generator, warmup=warmup)
+            state = population_state
+            if state is None and generator is not None:
+                state = self._pop_states.get(generator)
+                if state is None:
+                    state = self._pop_states[generator] = PopulationState()
+            n = self.sample_population(layout, n_count, generator=generator, warmup=warmup, state=state)
         else:
             if isinstance(n_agents, bool) or int(n_agents) != n_agents or n_agents < 0:
                 raise ValidationError(f"n_agents must be a non-negative integer, got {n_agents!r}")
@@ -475,7 +573,16 @@ class Emitter:
                                          self.config.eta if eta is None else float(eta))
         else:
             raw = self._sample_ablation(layout, n, generator)
-        return self._postprocess(scene, layout, raw, int(window_start), w, generator)
+        out = self._postprocess(scene, layout, raw, int(window_start), w, generator)
+        if state is not None and out:
+            st = np.array([a.start for a in out])
+            en = np.array([a.end for a in out])
+            length = layout.navmesh.path_length(st, en, snap=True)
+            length = np.where(np.isfinite(length), length, np.linalg.norm(en - st, axis=1))
+            t_end = (int(window_start) + w) / self.config.fps
+            gone = np.array([a.start_time for a in out]) + length / np.array([a.pace for a in out]) < t_end
+            state.leave_fraction += _LEAVE_RATE * (float(gone.mean()) - state.leave_fraction)
+        return out
 
     # --------------------------------------------------------------- internals
     @staticmethod
@@ -515,8 +622,28 @@ class Emitter:
         g = global_condition(layout.extent_m[0], layout.extent_m[1], n, cur_uv.shape[0])
         gc = torch.from_numpy(g.astype(np.float32))[None].to(self.device)
         mask = torch.ones((1, n), dtype=torch.bool, device=self.device)
-        z = self.pipeline(cond, gc, mask, num_inference_steps=steps, eta=eta, generator=generator)
-        return z[0].cpu().numpy().astype(np.float64) * self._std + self._mean
+        k = int(self.config.guidance_candidates)
+        z = self.pipeline(cond, gc, mask, num_inference_steps=steps, eta=eta, generator=generator,
+                          num_samples=k)
+        raw = z.cpu().numpy().astype(np.float64) * self._std + self._mean  # (k, n, 7)
+        if k == 1:
+            return raw[0]
+        w = self._appearance_at(layout, raw[..., 3:5]) * self._appearance_at(layout, raw[..., 5:7])  # (k, n)
+        pick = torch.multinomial(torch.as_tensor(w.T), 1, generator=generator)[:, 0].numpy()
+        return raw[pick, np.arange(n)]
+
+    @staticmethod
+    def _appearance_at(layout: Layout, uv: FloatArray) -> FloatArray:
+        """M_A (restricted to walkable cells, floored at 1e-3) at the cells of (..., 2) normalised points."""
+        cache = layout._centroids
+        if "ma" not in cache:
+            cache["ma"] = np.maximum(layout.appearance * (layout.scene_maps[0] > 0), 1e-3)
+        ma = cache["ma"]
+        r = ma.shape[0]
+        ij = np.floor(np.nan_to_num(uv, nan=-1.0) * r).astype(np.int64)
+        ok = np.all((ij >= 0) & (ij < r), axis=-1)
+        ij = np.clip(ij, 0, r - 1)
+        return np.where(ok, ma[ij[..., 1], ij[..., 0]], 1e-3)
 
     def _sample_cells(self, weights: FloatArray, n: int, generator: torch.Generator | None) -> FloatArray:
         r = weights.shape[0]

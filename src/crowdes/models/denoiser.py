@@ -69,11 +69,16 @@ class ConditionEncoding(NamedTuple):
         tokens: (B, T, d_model) map tokens for cross-attention.
         features: (B, d_model, R/4, R/4) the CNN feature map (local look-up).
         maps: (B, C, R, R) the raw condition maps (local look-up).
+        kv: Optional per-block cross-attention keys and values, each
+            (B, heads, T, d_model / heads), precomputed by
+            :meth:`AgentDenoiser.cache_condition` so that the sampling loop
+            does not project the same tokens again at every diffusion step.
     """
 
     tokens: torch.Tensor
     features: torch.Tensor
     maps: torch.Tensor
+    kv: tuple[tuple[torch.Tensor, torch.Tensor], ...] | None = None
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
@@ -98,9 +103,27 @@ def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.T
     return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
 
 
+def _heads(x: torch.Tensor, n_heads: int) -> torch.Tensor:
+    """(B, N, d) -> (B, heads, N, d / heads)."""
+    b, n, d = x.shape
+    return x.view(b, n, n_heads, d // n_heads).transpose(1, 2)
+
+
+def _merge(x: torch.Tensor) -> torch.Tensor:
+    """(B, heads, N, d / heads) -> (B, N, d)."""
+    b, h, n, e = x.shape
+    return x.transpose(1, 2).reshape(b, n, h * e)
+
+
 class _Block(nn.Module):
+    """One transformer block. The attention layers keep ``nn.MultiheadAttention``'s
+    parameters (and state-dict names) but are evaluated with
+    ``F.scaled_dot_product_attention`` directly (same maths, batch-first, no
+    dropout), which lets the cross-attention keys/values be cached per window."""
+
     def __init__(self, d: int, heads: int, ff_mult: int) -> None:
         super().__init__()
+        self.n_heads = heads
         self.n1 = nn.LayerNorm(d)
         self.self_attn = nn.MultiheadAttention(d, heads, batch_first=True)
         self.n2 = nn.LayerNorm(d)
@@ -109,10 +132,32 @@ class _Block(nn.Module):
         self.mod = nn.Linear(d, 2 * d)
         self.ff = nn.Sequential(nn.Linear(d, ff_mult * d), nn.GELU(), nn.Linear(ff_mult * d, d))
 
-    def forward(self, h: torch.Tensor, pad: torch.Tensor, tokens: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        q = self.n1(h)
-        h = h + self.self_attn(q, q, q, key_padding_mask=pad, need_weights=False)[0]
-        h = h + self.cross_attn(self.n2(h), tokens, tokens, need_weights=False)[0]
+    def cross_kv(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keys and values (B, heads, T, d / heads) of the condition tokens."""
+        d = tokens.shape[-1]
+        a = self.cross_attn
+        w, b = a.in_proj_weight, a.in_proj_bias
+        assert w is not None and b is not None
+        k, v = F.linear(tokens, w[d:], b[d:]).chunk(2, dim=-1)
+        return _heads(k, self.n_heads), _heads(v, self.n_heads)
+
+    def forward(
+        self, h: torch.Tensor, keep: torch.Tensor, tokens: torch.Tensor, c: torch.Tensor,
+        kv: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
+        """``keep``: (B, 1, 1, N) bool, True = a key that may be attended to (a real agent)."""
+        d = h.shape[-1]
+        sa = self.self_attn
+        assert sa.in_proj_weight is not None and sa.in_proj_bias is not None
+        q, k, v = F.linear(self.n1(h), sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
+        nh = self.n_heads
+        att = F.scaled_dot_product_attention(_heads(q, nh), _heads(k, nh), _heads(v, nh), attn_mask=keep)
+        h = h + sa.out_proj(_merge(att))
+        ca = self.cross_attn
+        assert ca.in_proj_weight is not None and ca.in_proj_bias is not None
+        ck, cv = kv if kv is not None else self.cross_kv(tokens)
+        cq = F.linear(self.n2(h), ca.in_proj_weight[:d], ca.in_proj_bias[:d])
+        h = h + ca.out_proj(_merge(F.scaled_dot_product_attention(_heads(cq, nh), ck, cv)))
         scale, shift = self.mod(c).unsqueeze(1).chunk(2, dim=-1)
         return h + self.ff(self.n3(h) * (1.0 + scale) + shift)
 
@@ -181,6 +226,12 @@ class AgentDenoiser(nn.Module):
         pos = self.token_pos(_grid_features(h, w, 4, cond_maps.device))
         return ConditionEncoding(self.token_norm(tok + pos.unsqueeze(0)), f, cond_maps)
 
+    def cache_condition(self, cond: ConditionEncoding) -> ConditionEncoding:
+        """``cond`` with every block's cross-attention keys/values precomputed
+        (for a sampling loop that reuses one condition over many steps)."""
+        kv = tuple(blk.cross_kv(cond.tokens) for blk in self.blocks)  # type: ignore[operator]
+        return cond._replace(kv=kv)
+
     def _local(self, x: torch.Tensor, cond: ConditionEncoding) -> torch.Tensor:
         """Features of the condition at each agent's current (noisy) start and end."""
         idx = [i for pair in self.config.position_pairs for i in pair]
@@ -235,6 +286,7 @@ class AgentDenoiser(nn.Module):
         h = self.in_proj(self._fourier(x)) + c.unsqueeze(1)
         if self.local_proj is not None:
             h = h + self.local_proj(self._local(x, cond))
-        for blk in self.blocks:
-            h = blk(h, pad, cond.tokens, c) * fm
+        keep = (~pad)[:, None, None, :]
+        for i, blk in enumerate(self.blocks):
+            h = blk(h, keep, cond.tokens, c, None if cond.kv is None else cond.kv[i]) * fm
         return self.out(self.out_norm(h)) * fm

@@ -20,6 +20,7 @@ a new scene.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -41,6 +42,14 @@ class LayoutNetConfig(BaseModel):
         base_channels: Width of the first encoder level (doubles per level).
         n_levels: Encoder levels (each halves the resolution).
         max_population: K, the population distribution covers 0..K-1 agents.
+        population_scale: What the population head's log-mean is relative to:
+            ``"walkable_area"`` (density per walkable m^2 x the scene's walkable
+            area; version-1 checkpoints) or ``"training_median"`` (a correction
+            to the training recordings' median count, stored in the buffer
+            ``pop_offset``). On ETH/UCY a per-m^2 density does not transfer
+            (leave-one-out: the training median count alone is closer on the
+            held-out scenes than density x area, border length x crossing time
+            or M_A mass), so the trainer fits the latter.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -50,6 +59,7 @@ class LayoutNetConfig(BaseModel):
     base_channels: int = Field(default=12, ge=4)
     n_levels: int = Field(default=3, ge=1, le=6)
     max_population: int = Field(default=128, ge=2)
+    population_scale: Literal["walkable_area", "training_median"] = "walkable_area"
 
 
 def population_logits(log_mean: torch.Tensor, log_disp: torch.Tensor, k: int) -> torch.Tensor:
@@ -94,6 +104,8 @@ class LayoutNet(nn.Module):
         ((1, 2, 32, 32), (1, 16))
     """
 
+    pop_offset: torch.Tensor
+
     def __init__(self, config: LayoutNetConfig | None = None) -> None:
         super().__init__()
         cfg = config or LayoutNetConfig()
@@ -111,6 +123,35 @@ class LayoutNet(nn.Module):
         with torch.no_grad():
             last.weight.mul_(0.1)
             last.bias.copy_(torch.tensor([-2.0, 1.0]))
+        if cfg.population_scale == "training_median":
+            self.register_buffer("pop_offset", torch.zeros(()))
+
+    def set_population_scale(self, log_count: float) -> None:
+        """Switch the population head to ``"training_median"`` with offset ``log_count``
+        (the log of the training recordings' median mean count); the head
+        itself is then refitted by the trainer."""
+        self.config = self.config.model_copy(update={"population_scale": "training_median"})
+        if "pop_offset" not in self._buffers:
+            self.register_buffer("pop_offset", torch.zeros((), device=next(self.parameters()).device))
+        with torch.no_grad():
+            self.pop_offset.fill_(float(log_count))
+
+    def encode(self, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """U-Net encoder: per-level features and the pooled (B, 2 x C_bottleneck) summary."""
+        feats = [self.stem(x)]
+        for blk in self.down:
+            feats.append(blk(F.avg_pool2d(feats[-1], 2)))
+        h = feats[-1]
+        return feats, torch.cat([h.mean(dim=(2, 3)), h.amax(dim=(2, 3))], dim=1)
+
+    def population(self, pooled: torch.Tensor, scene_scalars: torch.Tensor) -> torch.Tensor:
+        """(B, K) log-probabilities of P from pooled features and scene scalars."""
+        out = self.pop_head(torch.cat([pooled, scene_scalars.to(pooled.dtype)], dim=1))
+        if self.config.population_scale == "training_median":
+            log_mean = out[:, 0] + self.pop_offset.to(out.dtype)
+        else:
+            log_mean = out[:, 0] + scene_scalars[:, 0].to(out.dtype)  # density per m^2 x walkable area
+        return population_logits(log_mean, out[:, 1], self.config.max_population)
 
     def forward(self, x: torch.Tensor, scene_scalars: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Predict the layout.
@@ -123,19 +164,12 @@ class LayoutNet(nn.Module):
             (maps, pop): (B, 2, R, R) logits of M_A (channel 0) and M_P
             (channel 1); (B, K) log-probabilities of P.
         """
-        feats = [self.stem(x)]
-        for blk in self.down:
-            feats.append(blk(F.avg_pool2d(feats[-1], 2)))
+        feats, pooled = self.encode(x)
         h = feats[-1]
-        pooled = torch.cat([h.mean(dim=(2, 3)), h.amax(dim=(2, 3))], dim=1)
         for i in range(len(self.up) - 1, -1, -1):
             h = F.interpolate(h, size=feats[i].shape[-2:], mode="bilinear", align_corners=False)
             h = self.up[i](torch.cat([h, feats[i]], dim=1))
-        maps = self.map_head(h)
-        out = self.pop_head(torch.cat([pooled, scene_scalars.to(pooled.dtype)], dim=1))
-        log_mean = out[:, 0] + scene_scalars[:, 0].to(out.dtype)  # density per m^2 x walkable area
-        pop = population_logits(log_mean, out[:, 1], self.config.max_population)
-        return maps, pop
+        return self.map_head(h), self.population(pooled, scene_scalars)
 
     @staticmethod
     def scene_scalars(walkable_m2: float, image_m2: float) -> torch.Tensor:

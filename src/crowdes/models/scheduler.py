@@ -180,7 +180,7 @@ class AgentDiffusionPipeline:
         self.denoiser: Any = denoiser
         self.scheduler = scheduler
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def __call__(
         self,
         cond_maps: torch.Tensor,
@@ -190,6 +190,7 @@ class AgentDiffusionPipeline:
         num_inference_steps: int = 10,
         eta: float = 0.0,
         generator: torch.Generator | None = None,
+        num_samples: int = 1,
     ) -> torch.Tensor:
         """Sample clean (z-scored) agent vectors.
 
@@ -200,15 +201,28 @@ class AgentDiffusionPipeline:
             num_inference_steps: DDIM steps S (1..M).
             eta: DDIM stochasticity.
             generator: CPU ``torch.Generator`` for the initial noise (and ``eta > 0``).
+            num_samples: Independent samples per condition (the condition is
+                encoded once and shared).
 
         Returns:
-            (B, N, D) samples in the z-scored space; padded rows are zero.
+            (B * num_samples, N, D) samples in the z-scored space (rows
+            ``i * num_samples .. (i + 1) * num_samples - 1`` belong to batch
+            item ``i``); padded rows are zero.
         """
         net = self.denoiser
         dev = cond_maps.device
+        k = int(num_samples)
+        if k < 1:
+            raise ValidationError(f"num_samples must be >= 1, got {num_samples!r}")
+        cond = net.encode_condition(cond_maps)
+        if k > 1:
+            cond = type(cond)(*(f.repeat_interleave(k, dim=0) if isinstance(f, torch.Tensor) else f for f in cond))
+            global_cond = global_cond.repeat_interleave(k, dim=0)
+            mask = mask.repeat_interleave(k, dim=0)
+        if hasattr(net, "cache_condition"):
+            cond = net.cache_condition(cond)
         b, n = mask.shape
         d = int(net.config.agent_dim)
-        cond = net.encode_condition(cond_maps)
         x = torch.randn((b, n, d), generator=generator, dtype=torch.float32, device="cpu").to(dev)
         fmask = mask.to(x.dtype).unsqueeze(-1)
         x = x * fmask

@@ -35,7 +35,7 @@ from crowdes.emitter import (
 )
 from crowdes.errors import DatasetError, ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
-from crowdes.models.layout import LayoutNet, LayoutNetConfig
+from crowdes.models.layout import LayoutNet, LayoutNetConfig, population_logits
 from crowdes.models.scheduler import DDIMScheduler, SchedulerConfig
 from crowdes.training._emit_data import (
     RecordingData,
@@ -174,6 +174,107 @@ def _train_layout(
         if step % 10 == 0:
             bar.set_postfix(bce=f"{float(bce.detach()):.4f}", ce=f"{float(ce.detach()):.3f}")
     return net.eval(), losses
+
+
+_SHRINK_CANDIDATES = (0.0, 1.0, 10.0, math.inf)
+"""Penalties (per squared log-unit) pulling the population head's correction to
+the training median count; ``inf`` = the median itself (only the dispersion
+is learned). Chosen per split by leave-one-map-out cross-validation."""
+
+
+def _population_bank(
+    data: Sequence[RecordingData], net: LayoutNet, rng: np.random.Generator, device: torch.device,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, np.ndarray[Any, Any]]:
+    """Frozen pooled features of every recording x 8 flips x (binary, relabelled)."""
+    feats, scal, hist, rec = [], [], [], []
+    for i, d in enumerate(data):
+        s = LayoutNet.scene_scalars(d.walkable_m2, d.image_m2)
+        for k in range(8):
+            for relabel in (False, True):
+                x = dihedral_maps(relabel_semantics(d.scene_maps, rng) if relabel else d.scene_maps, k)
+                with torch.no_grad():
+                    _, pooled = net.encode(torch.from_numpy(x.astype(np.float32))[None].to(device))
+                feats.append(pooled[0].cpu())
+                scal.append(s)
+                hist.append(torch.from_numpy(d.population_hist.astype(np.float32)))
+                rec.append(i)
+    return torch.stack(feats), torch.stack(scal), torch.stack(hist), np.asarray(rec)
+
+
+def _fit_head(
+    net: LayoutNet, feats: torch.Tensor, scal: torch.Tensor, hist: torch.Tensor, shrink: float, *,
+    seed: int, steps: int,
+) -> torch.nn.Module:
+    """A fresh population head fitted on frozen features (CE + shrink x correction^2)."""
+    with _seeded(seed):
+        head = type(net.pop_head)(*[type(m)(m.in_features, m.out_features) if isinstance(m, torch.nn.Linear)
+                                    else type(m)() for m in net.pop_head])
+        last = head[-1]
+        with torch.no_grad():
+            last.weight.mul_(0.1)
+            last.bias.zero_()
+    opt = torch.optim.Adam(head.parameters(), lr=3e-3)
+    x = torch.cat([feats, scal], dim=1)
+    off = net.pop_offset.cpu()
+    k = net.config.max_population
+    for _ in range(steps):
+        out = head(x)
+        corr = out[:, 0] * (0.0 if math.isinf(shrink) else 1.0)
+        logp = population_logits(off + corr, out[:, 1], k)
+        loss = -(hist * logp).sum(dim=1).mean()
+        if not math.isinf(shrink) and shrink > 0:
+            loss = loss + shrink * (corr**2).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    if math.isinf(shrink):
+        with torch.no_grad():  # the correction is fixed at 0: the median itself
+            last.weight[0].zero_()
+            last.bias[0] = 0.0
+    return head.eval()
+
+
+def _fit_population_head(
+    data: Sequence[RecordingData], net: LayoutNet, *, seed: int, device: torch.device, steps: int = 300,
+) -> dict[str, Any]:
+    """Refit the layout net's population head relative to the training median count.
+
+    The U-Net is frozen (the maps, hence the diffusion model's conditions, are
+    those of stage 1); only the head changes. Its log-mean is ``log(median
+    training count) + correction``, with a penalty ``shrink x correction^2``;
+    ``shrink`` is chosen by leave-one-map-out cross-validation on the training
+    recordings (recordings of the same map form one fold, as the held-out scene
+    of a benchmark split is a map the head has not seen).
+
+    Returns:
+        Information for ``training_info`` (offset, CV scores, chosen shrink).
+    """
+    counts = np.array([d.mean_count for d in data])
+    net.set_population_scale(math.log(max(float(np.median(counts)), 0.1)))
+    rng = np.random.default_rng(seed + 3)
+    feats, scal, hist, rec = _population_bank(data, net, rng, device)
+    maps = [np.round(d.scene_maps[0], 3).tobytes() for d in data]
+    group = np.array([maps.index(m) for m in maps])[rec]
+    folds = np.unique(group)
+    cv: dict[str, float] = {}
+    if folds.size >= 3:
+        for shrink in _SHRINK_CANDIDATES:
+            scores = []
+            for g in folds.tolist():
+                tr, te = group != g, group == g
+                head = _fit_head(net, feats[tr], scal[tr], hist[tr], shrink, seed=seed, steps=steps)
+                with torch.no_grad():
+                    out = head(torch.cat([feats[te], scal[te]], dim=1))
+                    corr = out[:, 0] * (0.0 if math.isinf(shrink) else 1.0)
+                    logp = population_logits(net.pop_offset.cpu() + corr, out[:, 1], net.config.max_population)
+                scores.append(float(-(hist[te] * logp).sum(dim=1).mean()))
+            cv[str(shrink)] = float(np.mean(scores))
+        best = min(_SHRINK_CANDIDATES, key=lambda v: cv[str(v)])
+    else:
+        best = math.inf
+    net.pop_head = _fit_head(net, feats, scal, hist, best, seed=seed, steps=steps).to(device)
+    return {"population_offset_count": float(math.exp(float(net.pop_offset))), "population_cv": cv,
+            "population_shrink": str(best)}
 
 
 class _CondBank:
@@ -342,6 +443,8 @@ def train_emitter(
             is_crop.append(True)
     t_prep = time.perf_counter() - t0
     layout_net, l_losses = _train_layout(data, lcfg, st, seed=seed, device=dev, progress=progress)
+    pop_info = _fit_population_head([d for d, c in zip(data, is_crop, strict=True) if not c], layout_net,
+                                    seed=seed, device=dev)
     t_layout = time.perf_counter() - t0 - t_prep
     stats = _agent_stats(data)
     full = [d for d, c in zip(data, is_crop, strict=True) if not c]
@@ -363,6 +466,7 @@ def train_emitter(
         "layout_loss_first_last": [float(np.mean(l_losses[:20])), float(np.mean(l_losses[-20:]))],
         "diffusion_loss_first_last": [float(np.mean(d_losses[:50])), float(np.mean(d_losses[-50:]))],
         "torch_threads": torch.get_num_threads(),
+        **pop_info,
     }
     em = Emitter(layout_net.cpu(), denoiser.cpu(), scheduler, stats, ecfg, training_info=info)
     return em.to(dev), {**info, "layout_losses": l_losses, "diffusion_losses": d_losses}
