@@ -301,7 +301,7 @@ def test_arrival_rules_without_network(trained, scene: Scene, nav: NavMesh) -> N
     class Scripted:
         """Replaces the network: walk +x at 1.5 m/frame (agent 0 steps over its goal) or 1 m/frame."""
 
-        def __call__(self, s, idx, nav_, gen):
+        def __call__(self, s, idx, nav_, gen, **kw):
             for i in idx.tolist():
                 step = 1.5 if s.ids[i] == 0 else 1.0
                 s.plan[i] = s.hist[i, -1] + np.outer(np.arange(1, tf + 1), [step, 0.0])

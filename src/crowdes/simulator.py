@@ -55,12 +55,46 @@ from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
 
 __all__ = [
+    "ACTIVE",
+    "ANNOTATION_KINDS",
+    "DONE",
+    "PENDING",
     "RolloutRules",
     "SimulationState",
     "Simulator",
     "agent_params_from_tracks",
+    "annotation_kind",
     "scene_maps",
 ]
+
+ANNOTATION_KINDS = ("obsmat", "spline")
+"""How a recording's tracks were annotated (see :func:`annotation_kind`)."""
+
+
+def annotation_kind(recording: Any) -> str | None:
+    """``"obsmat"``, ``"spline"`` or ``None``: how a recording's ground truth was annotated.
+
+    ``obsmat``: positions clicked at a fixed 2.5 fps (ETH/HOTEL ``obsmat.txt``),
+    noisy from point to point; ``spline``: UCY spline control points
+    (``annotation.vsp``), smooth. The benchmark compares generated tracks with
+    these raw annotations, noise included, so the simulator's output smoothing
+    is fitted per kind on the training recordings of that kind
+    (:func:`crowdes.training.simulator.fit_output_smoothing`).
+
+    Args:
+        recording: A :class:`crowdes.datasets.Recording` (its ``sources``).
+
+    Example:
+        >>> class R: sources = ("data/ETH/seq_eth/obsmat.txt", "data/ETH/seq_eth/H.txt")
+        >>> annotation_kind(R())
+        'obsmat'
+    """
+    names = [str(x).replace("\\", "/").rsplit("/", 1)[-1].lower() for x in getattr(recording, "sources", ())]
+    if any(n.endswith(".vsp") for n in names):
+        return "spline"
+    if any(n.startswith("obsmat") for n in names):
+        return "obsmat"
+    return None
 
 
 class NavMeshLike(Protocol):
@@ -97,7 +131,7 @@ class RolloutRules(BaseModel):
         default=0.2, ge=0, description="Gaussian smoothing (sigma, s) of each output track (0: off)."
     )
     pace_control: float = Field(
-        default=0.0, ge=0,
+        default=1.0, ge=0,
         description="Rescale a walking segment towards the agent's pace, by at most this fraction (0: off).",
     )
     warm_start: bool = Field(
@@ -106,6 +140,14 @@ class RolloutRules(BaseModel):
     )
     min_separation: float = Field(
         default=0.3, ge=0, description="Agents closer than this (m) are pushed apart each frame (0: off)."
+    )
+    unstick_s: float = Field(
+        default=8.0, ge=0,
+        description="After this long (s) without stall_distance of progress, sample only walking states (0: off).",
+    )
+    finish_at_goal: bool = Field(
+        default=True,
+        description="On arrival within goal_radius, walk the rest of the way straight to the goal at the pace.",
     )
 
 
@@ -139,6 +181,14 @@ def agent_params_from_tracks(tracks: CrowdScenario) -> dict[int, AgentParams]:
 
 
 _PENDING, _ACTIVE, _DONE = 0, 1, 2
+PENDING, ACTIVE, DONE = _PENDING, _ACTIVE, _DONE
+"""Public names of the :attr:`SimulationState.status` codes."""
+
+_SLOT_FIELDS = (
+    "ids", "types", "pace", "goal", "start", "entry", "status", "hist", "hist_mask", "plan", "plan_out",
+    "plan_pos", "prev_state", "armed", "best_remaining", "last_progress", "max_life", "expected", "finishing",
+    "external", "ext_vel",
+)
 
 
 @dataclass
@@ -182,13 +232,42 @@ class SimulationState:
     last_progress: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
     max_life: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
     expected: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, np.int64))
+    finishing: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, bool))
+    external: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros(0, bool))
+    ext_vel: np.ndarray[Any, Any] = field(default_factory=lambda: np.zeros((0, 2)))
     params: dict[int, AgentParams] = field(default_factory=dict)
     rows: list[tuple[np.ndarray[Any, Any], ...]] = field(default_factory=list)
 
     @property
     def n_active(self) -> int:
-        """Agents walking now."""
-        return int((self.status == _ACTIVE).sum())
+        """Crowd agents walking now (external agents are not counted)."""
+        return int(((self.status == _ACTIVE) & ~self.external).sum())
+
+    def drain_rows(self) -> list[tuple[np.ndarray[Any, Any], ...]]:
+        """Return the emitted ``(agent_id, type, frame, x, y)`` chunks and clear them.
+
+        Use with :meth:`compact` to keep a long rollout's memory flat; the
+        drained chunks are what :meth:`to_scenario` would have assembled.
+        """
+        rows, self.rows = self.rows, []
+        return rows
+
+    def compact(self) -> int:
+        """Drop the slots of agents that are gone (status ``DONE``) and their ``params``.
+
+        Returns:
+            The number of slots removed. Emitted rows are kept.
+        """
+        keep = self.status != _DONE
+        n_gone = int((~keep).sum())
+        if n_gone == 0:
+            return 0
+        for name in _SLOT_FIELDS:
+            setattr(self, name, getattr(self, name)[keep])
+        alive = set(self.ids.tolist())
+        for k in [k for k in self.params if k not in alive]:
+            del self.params[k]
+        return n_gone
 
     @property
     def n_pending(self) -> int:
@@ -225,14 +304,12 @@ class SimulationState:
             params={k: v for k, v in self.params.items() if k in present},
         )
         if smoothing_s > 0 and sc.n_rows:
-            from scipy.ndimage import gaussian_filter1d
-
             sig = smoothing_s * rate
             x, y = sc.x.copy(), sc.y.copy()
             for a, b in zip(*sc.agent_bounds, strict=True):
                 if b - a > 2:
-                    x[a:b] = gaussian_filter1d(sc.x[a:b], sig, mode="nearest")
-                    y[a:b] = gaussian_filter1d(sc.y[a:b], sig, mode="nearest")
+                    x[a:b] = _smooth_track(sc.x[a:b], sig)
+                    y[a:b] = _smooth_track(sc.y[a:b], sig)
             if navmesh is not None:
                 pts = np.stack([x, y], axis=1)
                 off = ~np.asarray(navmesh.contains(pts), bool)
@@ -244,6 +321,25 @@ class SimulationState:
                 params=dict(sc.params),
             )
         return sc if fps is None else sc.resample(fps)
+
+
+def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]:
+    """Gaussian smoothing of one coordinate of one track, keeping its end points.
+
+    The track is padded by point reflection (``2 v[0] - v[k]``), so a straight,
+    uniform walk is left unchanged up to its first and last point (edge
+    replication would pull both ends inwards and shorten every track).
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    n = v.shape[0]
+    m = min(n - 1, int(np.ceil(4.0 * sigma)))
+    if m < 1:
+        return v.copy()
+    head = 2.0 * v[0] - v[m:0:-1]
+    tail = 2.0 * v[-1] - v[-2 : -m - 2 : -1]
+    out: np.ndarray[Any, Any] = gaussian_filter1d(np.concatenate([head, v, tail]), sigma, mode="nearest")
+    return out[m : m + n]
 
 
 class Simulator:
@@ -281,8 +377,32 @@ class Simulator:
         return sim
 
     def save_pretrained(self, directory: str | Path, *, extra: dict[str, Any] | None = None) -> None:
-        """Write the checkpoint (``config.json`` with version and config, ``weights.pt``)."""
-        self.net.save_pretrained(directory, extra=extra)
+        """Write the checkpoint (``config.json`` with version and config, ``weights.pt``).
+
+        The fitted ``output_smoothing`` table (if any) is kept unless ``extra`` replaces it.
+        """
+        keep = {"output_smoothing": self.meta["output_smoothing"]} if "output_smoothing" in self.meta else {}
+        self.net.save_pretrained(directory, extra={**keep, **(extra or {})})
+
+    @property
+    def output_smoothing(self) -> dict[str, float]:
+        """Output smoothing (s) fitted per annotation kind on the training recordings (may be empty)."""
+        table = self.meta.get("output_smoothing") or {}  # kinds -> s, plus the fit's scores and grid
+        return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float))}
+
+    def smoothing_for(self, annotation: str | None) -> float:
+        """Output smoothing sigma (s) for tracks compared with ground truth of this annotation kind.
+
+        The checkpoint's fitted value for ``annotation`` (see :func:`annotation_kind`), else
+        ``rules.smoothing_s``.
+        """
+        if annotation is not None:
+            if annotation not in ANNOTATION_KINDS:
+                raise ValidationError(f"annotation must be one of {ANNOTATION_KINDS} or None, got {annotation!r}")
+            table = self.output_smoothing
+            if annotation in table:
+                return table[annotation]
+        return self.rules.smoothing_s
 
     def to(self, device: str | torch.device) -> Simulator:
         """Move the network to ``device`` (returns self)."""
@@ -364,6 +484,88 @@ class Simulator:
         state.last_progress = cat(state.last_progress, entry)
         state.max_life = cat(state.max_life, np.ceil(life_s * fps).astype(np.int64))
         state.expected = cat(state.expected, np.ceil(plen_f / pace * fps).astype(np.int64))
+        state.finishing = cat(state.finishing, np.zeros(n, bool))
+        state.external = cat(state.external, np.zeros(n, bool))
+        state.ext_vel = cat(state.ext_vel, np.zeros((n, 2)))
+
+    def set_external(
+        self,
+        state: SimulationState,
+        positions: Any,
+        velocities: Any = None,
+    ) -> np.ndarray[Any, Any]:
+        """Place external agents (a robot, a player...) that crowd agents treat as neighbours.
+
+        External agents are seen by the network as neighbours (their past
+        positions) and crowd agents keep ``min_separation`` from them, but they
+        are never planned, pushed, projected onto the navmesh, emitted as rows
+        or retired: each frame, external agent ``i`` is at
+        ``positions[i] + velocities[i] x (frame - frame at this call) / fps``.
+        Call again (e.g. every frame) to move them; a call with the same number
+        of agents keeps their history, another number replaces them, and an
+        empty array removes them. Their ids are ``-1, -2, ...``.
+
+        Args:
+            state: The rollout.
+            positions: (M, 2) world positions (metres) at ``state.frame``.
+            velocities: (M, 2) m/s, or ``None`` (standing).
+
+        Returns:
+            (M,) the external agents' ids.
+        """
+        p = np.asarray(positions, dtype=np.float64)
+        p = p.reshape(-1, 2) if p.size else np.zeros((0, 2))
+        v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=np.float64)
+        if v.size == 0 and p.shape[0] == 0:
+            v = np.zeros((0, 2))
+        if v.shape != p.shape or not (np.isfinite(p).all() and np.isfinite(v).all()):
+            raise ValidationError(
+                f"external positions {p.shape} and velocities {v.shape} must be finite (M, 2) arrays in m, m/s"
+            )
+        m = p.shape[0]
+        slots = np.flatnonzero(state.external & (state.status != _DONE))
+        if slots.size != m:
+            if slots.size:
+                state.status[slots] = _DONE
+                state.compact()
+            if m:
+                used = set(state.ids.tolist())
+                ids = []
+                nxt = -1
+                while len(ids) < m:
+                    if nxt not in used:
+                        ids.append(nxt)
+                    nxt -= 1
+                th, tf = state.history, state.future
+                big = np.iinfo(np.int64).max // 4
+                new = {
+                    "ids": np.array(ids, np.int64), "types": np.zeros(m, np.int64),
+                    "pace": np.maximum(np.linalg.norm(v, axis=1), 0.1), "goal": p.copy(), "start": p.copy(),
+                    "entry": np.full(m, state.frame, np.int64), "status": np.full(m, _ACTIVE, np.int64),
+                    "hist": np.zeros((m, th, 2)), "hist_mask": np.zeros((m, th), bool),
+                    "plan": np.zeros((m, tf, 2)), "plan_out": np.zeros((m, tf), bool),
+                    "plan_pos": np.zeros(m, np.int64), "prev_state": np.full(m, state.n_states, np.int64),
+                    "armed": np.zeros(m, bool), "best_remaining": np.zeros(m),
+                    "last_progress": np.full(m, state.frame - 1, np.int64), "max_life": np.full(m, big, np.int64),
+                    "expected": np.full(m, big, np.int64), "finishing": np.zeros(m, bool),
+                    "external": np.ones(m, bool), "ext_vel": v.copy(),
+                }
+                for name in _SLOT_FIELDS:
+                    setattr(state, name, np.concatenate([getattr(state, name), new[name]]))
+                slots = np.flatnonzero(state.external & (state.status != _DONE))
+                # a past (frames frame - T_h .. frame - 1) consistent with the given velocity:
+                # the network reads it as their motion; the next frame appends the current position
+                back = np.arange(th, 0, -1, dtype=np.float64) / self.config.fps
+                state.hist[slots] = p[:, None, :] - back[None, :, None] * v[:, None, :]
+                state.hist_mask[slots] = True
+                return state.ids[slots].copy()
+            return np.zeros(0, np.int64)
+        order = np.argsort(-state.ids[slots], kind="stable")  # ids -1, -2, ... <- rows 0, 1, ...
+        slots = slots[order]
+        state.start[slots] = p
+        state.ext_vel[slots] = v
+        state.entry[slots] = state.frame
+        return state.ids[slots].copy()
 
     def step(
         self,
@@ -387,6 +589,7 @@ class Simulator:
         generator: torch.Generator | None = None,
         population: Any = None,
         fps: float | None = None,
+        annotation: str | None = None,
     ) -> CrowdScenario:
         """Roll ``agents`` out over frames ``0 .. n_frames - 1`` (at the simulator's fps).
 
@@ -398,18 +601,33 @@ class Simulator:
             generator: torch RNG for the state sampling.
             population: Optional (H, W) population map in [0, 1].
             fps: Resample the result to this rate (linear); default: keep 5 fps.
+            annotation: Annotation kind of the ground truth the output is meant to
+                resemble (``"obsmat"``, ``"spline"``; see :func:`annotation_kind`):
+                picks the output smoothing fitted for it (:meth:`smoothing_for`).
         """
+        smooth = self.smoothing_for(annotation)
         st = self.init_state(scene, population=population)
         self.add_agents(st, agents, navmesh)
         self.step(st, navmesh, generator=generator, n_frames=n_frames)
-        return st.to_scenario(fps=fps, rate=self.config.fps, smoothing_s=self.rules.smoothing_s, navmesh=navmesh)
+        return st.to_scenario(fps=fps, rate=self.config.fps, smoothing_s=smooth, navmesh=navmesh)
 
     # ------------------------------------------------------------ internals
     def _frame(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None) -> None:
         f = st.frame
         r = self.rules
         th, tf = st.history, st.future
-        walking = np.flatnonzero(st.status == _ACTIVE)
+        ext = np.flatnonzero(st.external & (st.status == _ACTIVE))
+        if ext.size:  # external agents move on their own line; they only show up as neighbours
+            mv = ext[st.last_progress[ext] < f]  # last_progress: frame of an external's last history entry
+            pos = st.start[mv] + st.ext_vel[mv] * ((f - st.entry[mv]) / self.config.fps)[:, None]
+            st.hist[mv] = np.concatenate([st.hist[mv, 1:], pos[:, None]], axis=1)
+            st.last_progress[mv] = f
+        walking = np.flatnonzero((st.status == _ACTIVE) & ~st.external)
+        if walking.size:
+            done = st.finishing[walking] & (st.plan_pos[walking] >= tf)
+            if done.any():  # reached the goal on the final straight walk
+                st.status[walking[done]] = _DONE
+                walking = walking[~done]
         # 1) agents in the middle of a segment take its next point
         if walking.size:
             k = st.plan_pos[walking]
@@ -438,9 +656,9 @@ class Simulator:
                 back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
                 st.hist[new] = s0[:, None, :] - back[None, :, None] * (st.pace[new] / c.fps)[:, None, None] * u[:, None, :]
                 st.hist_mask[new] = True
-        act = np.flatnonzero(st.status == _ACTIVE)
+        act = np.flatnonzero((st.status == _ACTIVE) & ~st.external)
         if act.size:
-            self._settle(st, act, nav)
+            self._settle(st, act, nav, fixed=st.hist[ext, -1] if ext.size else None)
             p = st.hist[act, -1]
             st.rows.append((st.ids[act].copy(), st.types[act].copy(), np.full(act.size, f, np.int64), p[:, 0].copy(), p[:, 1].copy()))
             # 3) arrival, lifetime
@@ -461,50 +679,97 @@ class Simulator:
                 | ((dprev < r.pass_radius) & (dgoal > dprev + 0.01) & (2 * age >= st.expected[act]))  # passed by
             )
             st.armed[act] = armed | (dgoal > r.goal_radius)
+            fin = st.finishing[act]
+            arrived &= ~fin
             too_old = age >= st.max_life[act]
+            if r.finish_at_goal and arrived.any():
+                # inside the goal disc and not moving away: walk the rest straight to the goal at
+                # the agent's pace (a track ends at its goal; removing it 0.5 m early shortens it)
+                walk = arrived & ~too_old & (dgoal < r.goal_radius) & (dgoal <= dprev) & (dgoal > 1e-6)
+                if walk.any():
+                    self._finish(st, act[walk], p[walk], g[walk], dgoal[walk])
+                    arrived &= ~walk
             st.status[act[arrived | too_old]] = _DONE
         # 4) new segments for agents that need one (one batch)
-        need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf))
+        need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
         if need.size:
             rem = np.asarray(nav.path_length(st.hist[need, -1], st.goal[need]), np.float64)
             better = rem < st.best_remaining[need] - r.stall_distance
             st.best_remaining[need] = np.where(better, rem, st.best_remaining[need])
             st.last_progress[need] = np.where(better, f, st.last_progress[need])
-            stalled = (f - st.last_progress[need]) > r.stall_s * self.config.fps
+            waited = f - st.last_progress[need]
+            stalled = waited > r.stall_s * self.config.fps
             st.status[need[stalled]] = _DONE
+            stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else None
             need = need[~stalled]
         if need.size:
-            self._plan(st, need, nav, gen)
+            self._plan(st, need, nav, gen, stuck=stuck)
         st.frame = f + 1
 
-    def _settle(self, st: SimulationState, act: np.ndarray[Any, Any], nav: NavMeshLike) -> None:
+    def _finish(
+        self, st: SimulationState, idx: np.ndarray[Any, Any], pos: np.ndarray[Any, Any],
+        goal: np.ndarray[Any, Any], dist: np.ndarray[Any, Any],
+    ) -> None:
+        """Replace the segment of agents ``idx`` by a straight walk to the goal at their pace."""
+        tf = st.future
+        step = np.maximum(st.pace[idx] / self.config.fps, 1e-3)
+        k = np.clip(np.ceil(dist / step).astype(np.int64), 1, tf)
+        j = np.arange(1, tf + 1, dtype=np.float64)[None, :]
+        frac = np.minimum(j / k[:, None], 1.0)  # (n, T_f): 1/k .. 1 then stays at the goal
+        st.plan[idx] = pos[:, None, :] + frac[..., None] * (goal - pos)[:, None, :]
+        st.plan_out[idx] = j > k[:, None]  # nothing is emitted after the goal
+        st.plan_pos[idx] = 0
+        st.finishing[idx] = True
+
+    def _settle(
+        self, st: SimulationState, act: np.ndarray[Any, Any], nav: NavMeshLike, *, fixed: Any = None
+    ) -> None:
         """Minimum separation + projection onto the navmesh of this frame's positions.
 
         Pairs closer than ``min_separation`` are pushed apart symmetrically
-        (a few Jacobi iterations), then points off the walkable area are
-        projected with ``nearest_walkable``. The displacement is carried over
-        to the rest of each agent's segment so that the motion stays smooth.
+        (a few Jacobi iterations; close pairs are found with a KD-tree, O(N log N)),
+        agents closer than that to a ``fixed`` point (external agents, (M, 2))
+        are pushed away from it by the whole overlap, then points off the
+        walkable area are projected with ``nearest_walkable``. The
+        displacement is carried over to the rest of each agent's segment so
+        that the motion stays smooth.
         """
         p0 = st.hist[act, -1]
         p = p0.copy()
         sep = self.rules.min_separation
-        if sep > 0 and act.size > 1:
+        fx = None if fixed is None or len(fixed) == 0 else np.asarray(fixed, np.float64)
+        if sep > 0 and (act.size > 1 or fx is not None):
+            from scipy.spatial import cKDTree
+
             for _ in range(3):
-                d = p[:, None, :] - p[None, :, :]
-                dist = np.linalg.norm(d, axis=-1)
-                np.fill_diagonal(dist, np.inf)
-                close = dist < sep
-                if not close.any():
-                    break
-                i, j = np.nonzero(close)
-                u = d[i, j] / np.maximum(dist[i, j], 1e-9)[:, None]
-                same = dist[i, j] < 1e-9  # coincident: split along a fixed, order-dependent axis
-                u[same] = np.where((i[same] < j[same])[:, None], [[1.0, 0.0]], [[-1.0, 0.0]])
                 push = np.zeros_like(p)
-                np.add.at(push, i, u * (0.5 * (sep - np.minimum(dist[i, j], sep)))[:, None])
+                hit = False
+                if act.size > 1:
+                    pairs = cKDTree(p).query_pairs(sep, output_type="ndarray")
+                    if pairs.size:
+                        hit = True
+                        i, j = pairs[:, 0], pairs[:, 1]
+                        d = p[i] - p[j]
+                        dist = np.sqrt((d**2).sum(axis=1))
+                        u = d / np.maximum(dist, 1e-9)[:, None]
+                        u[dist < 1e-9] = (1.0, 0.0)  # coincident: split along a fixed, order-dependent axis
+                        w = (0.5 * (sep - dist))[:, None] * u
+                        np.add.at(push, i, w)
+                        np.add.at(push, j, -w)
+                if fx is not None:
+                    d = p[:, None, :] - fx[None, :, :]
+                    dist = np.sqrt((d**2).sum(axis=-1))
+                    ii, jj = np.nonzero(dist < sep)
+                    if ii.size:
+                        hit = True
+                        u = d[ii, jj] / np.maximum(dist[ii, jj], 1e-9)[:, None]
+                        u[dist[ii, jj] < 1e-9] = (1.0, 0.0)
+                        np.add.at(push, ii, (sep - dist[ii, jj])[:, None] * u)
+                if not hit:
+                    break
                 p = p + push
         inside = np.asarray(nav.contains(p), bool)
-        if (~inside).any():
+        if not inside.all():
             p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
         delta = p - p0
         moved = np.abs(delta).sum(axis=1) > 0
@@ -512,8 +777,25 @@ class Simulator:
             st.hist[act[moved], -1] = p[moved]
             st.plan[act[moved]] += delta[moved, None, :]
 
+    def _walking_states(self) -> torch.Tensor:
+        """(B,) bool: states whose anchor makes at least half-pace progress towards c_nav."""
+        ws: torch.Tensor | None = getattr(self, "_walking_cache", None)
+        if ws is None or ws.device != self.device:
+            anchors: torch.Tensor = self.net.anchors  # type: ignore[assignment]
+            # anchors are in units of the control distance pace x nav_horizon_s: walking at the pace
+            # for T_f frames ends at x = T_f / (fps x nav_horizon_s)
+            full = self.config.future / (self.config.fps * self.config.nav_horizon_s)
+            ws = anchors[:, -1, 0] >= 0.5 * full
+            if not bool(ws.any()):
+                ws = torch.ones_like(ws)
+            self._walking_cache = ws
+        return ws
+
     @torch.no_grad()
-    def _plan(self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None) -> None:
+    def _plan(
+        self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None,
+        *, stuck: np.ndarray[Any, Any] | None = None,
+    ) -> None:
         c = self.config
         r = self.rules
         th, tf, b = c.history, c.future, c.n_states
@@ -556,6 +838,13 @@ class Simulator:
             onehot = torch.nn.functional.one_hot(prev.clamp(max=b - 1), b).double()
             mix = (1 - r.stickiness) * prob + r.stickiness * onehot
             prob = torch.where(known[:, None], mix, prob)
+        if stuck is not None and stuck.any():
+            # an agent that has not progressed for unstick_s walks on (a person who stood still
+            # that long while having somewhere to go); the stall rule removes it if it still cannot
+            walk = self._walking_states().to(prob.device)
+            st_mask = torch.as_tensor(stuck, dtype=torch.bool, device=prob.device)[:, None] & ~walk[None, :]
+            prob = prob.masked_fill(st_mask, 0.0)
+            prob = prob / prob.sum(dim=-1, keepdim=True).clamp_min(1e-300)
         # sample on the CPU so that one CPU generator drives any device
         state = torch.multinomial(prob.cpu(), 1, generator=gen).squeeze(1).to(dev)
         fut = self.net.decode(ctx, state, batch.scale).double().cpu().numpy()

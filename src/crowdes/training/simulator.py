@@ -27,10 +27,26 @@ from crowdes.errors import ValidationError
 from crowdes.models._sim_geometry import SceneMaps, population_map
 from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
 from crowdes.scenario import CrowdScenario
-from crowdes.simulator import Simulator, scene_maps
+from crowdes.simulator import (
+    ANNOTATION_KINDS,
+    Simulator,
+    agent_params_from_tracks,
+    annotation_kind,
+    scene_maps,
+)
 from crowdes.training._sim_data import Navigator, SampleSet, build_samples, fit_state_model
 
-__all__ = ["SimulatorTrainConfig", "TrainResult", "register_train", "train_simulator"]
+__all__ = [
+    "SMOOTHING_GRID",
+    "SimulatorTrainConfig",
+    "TrainResult",
+    "fit_output_smoothing",
+    "register_train",
+    "train_simulator",
+]
+
+SMOOTHING_GRID = (0.0, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3)
+"""Candidate output smoothing sigmas (s) for :func:`fit_output_smoothing`."""
 
 
 class SimulatorTrainConfig(BaseModel):
@@ -264,6 +280,82 @@ def split_recordings(
     return out
 
 
+def fit_output_smoothing(
+    sim: Simulator,
+    recordings: Sequence[Any],
+    *,
+    grid: Sequence[float] = SMOOTHING_GRID,
+    seed: int = 0,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Fit the output smoothing per annotation kind on TRAINING recordings.
+
+    Each recording is rolled out once with the ground-truth emitter protocol
+    (every real agent enters at its time, start, pace and goal; generator seed
+    ``seed``); its rows are then smoothed with every sigma of ``grid`` and
+    compared with the recording's own tracks at their native rate with
+    :func:`crowdes.metrics.kinematics`. For each annotation kind
+    (:func:`~crowdes.simulator.annotation_kind`) the sigma with the lowest mean
+    Kinem. over that kind's recordings is chosen; ``"default"`` is the best over
+    all recordings. The network's L1-trained segments are smooth, while hand
+    annotations carry point-to-point noise (ETH obsmat much more than UCY
+    splines), and the benchmark scores against the raw annotations.
+
+    Args:
+        sim: The trained simulator (its current rules are used).
+        recordings: :class:`crowdes.datasets.Recording` objects (training data only).
+        grid: Candidate sigmas in seconds.
+
+    Returns:
+        ``{"obsmat": s, "spline": s, "default": s, "scores": {...}}`` (kinds
+        without recordings are left out).
+    """
+    from crowdes.metrics import kinematics
+    from crowdes.navmesh import NavMesh
+
+    say = log or (lambda _s: None)
+    fps = sim.config.fps
+    scores: dict[str, list[list[float]]] = {}
+    for rec in recordings:
+        r5 = rec.at_fps(fps)
+        scene = rec.scene
+        if scene.walkable is None:
+            raise ValidationError(f"recording {rec.name!r} has no walkable map")
+        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        agents = list(agent_params_from_tracks(r5.tracks).values())
+        n = math.ceil(rec.tracks.n_frames / rec.native_fps * fps) + 1
+        st = sim.init_state(scene)
+        sim.add_agents(st, agents, nav)
+        sim.step(st, nav, generator=torch.Generator().manual_seed(seed), n_frames=n)
+        row = []
+        for sigma in grid:
+            gen = st.to_scenario(rate=fps, smoothing_s=float(sigma), navmesh=nav).resample(rec.native_fps)
+            row.append(float(kinematics(gen, rec.tracks, scene=scene)))
+        kind = annotation_kind(rec) or "other"
+        scores.setdefault(kind, []).append(row)
+        say(f"{rec.name} ({kind}): " + ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(grid, row, strict=True)))
+    if not scores:
+        raise ValidationError("fit_output_smoothing needs at least one recording")
+    out: dict[str, Any] = {}
+    for kind, rows in scores.items():
+        if kind in ANNOTATION_KINDS:
+            out[kind] = float(grid[int(np.argmin(np.mean(rows, axis=0)))])
+    every = [r for rows in scores.values() for r in rows]
+    out["default"] = float(grid[int(np.argmin(np.mean(every, axis=0)))])
+    out["scores"] = {k: [round(float(v), 4) for v in np.mean(rows, axis=0)] for k, rows in scores.items()}
+    out["grid"] = [float(g) for g in grid]
+    return out
+
+
+def _fit_and_store(sim: Simulator, split: str, data_dir: str | Path | None) -> dict[str, Any]:
+    from crowdes.datasets import benchmark_split
+
+    sp = benchmark_split(split, data_dir=data_dir)
+    table = fit_output_smoothing(sim, sp.train, log=lambda s: print(f"  smoothing fit: {s}", file=sys.stderr))
+    sim.meta["output_smoothing"] = table
+    return table
+
+
 # ------------------------------------------------------------------ CLI
 def register_train(sub: Any) -> None:
     """Add ``crowdes train simulator`` to the ``crowdes train`` sub-parsers."""
@@ -289,6 +381,10 @@ def register_train(sub: Any) -> None:
     p.add_argument("--no-time-reversal", action="store_true")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-fit-smoothing", action="store_true",
+                   help="skip fitting the output smoothing per annotation kind on the training recordings")
+    p.add_argument("--fit-smoothing-only", action="store_true",
+                   help="do not train: refit the output smoothing of the checkpoint in --out and rewrite it")
     p.set_defaults(func=_run)
 
 
@@ -308,12 +404,22 @@ def _run(args: argparse.Namespace) -> int:
     except Exception as exc:  # pydantic -> one line
         raise ValidationError(str(exc).splitlines()[0] + ": " + " ".join(str(exc).splitlines()[1:3])) from None
     t0 = time.perf_counter()
+    if args.fit_smoothing_only:
+        sim = Simulator.from_pretrained(args.out, device=args.device)
+        table = _fit_and_store(sim, args.split, args.data_dir)
+        meta = {k: v for k, v in sim.meta.items() if k != "config"}
+        sim.save_pretrained(args.out, extra=meta)
+        print(f"refitted output smoothing of {args.out}: "
+              + ", ".join(f"{k} {v:g} s" for k, v in table.items() if isinstance(v, float)))
+        return 0
     recs = split_recordings(args.split, args.data_dir, fps=net_cfg.fps)
     res = train_simulator(recs, net_config=net_cfg, train_config=tc, device=args.device, progress=not args.no_progress)
     last = next((h for h in reversed(res.history) if "val_l1" in h), None)
-    extra = {"split": args.split, "train_seconds": round(time.perf_counter() - t0, 1), "seed": args.seed}
+    extra: dict[str, Any] = {"split": args.split, "train_seconds": round(time.perf_counter() - t0, 1), "seed": args.seed}
     if last is not None:
         extra["val"] = {k[4:]: round(v, 5) for k, v in last.items() if k.startswith("val_")}
+    if not args.no_fit_smoothing:
+        extra["output_smoothing"] = _fit_and_store(res.simulator, args.split, args.data_dir)
     res.simulator.save_pretrained(args.out, extra=extra)
     size = sum(f.stat().st_size for f in Path(args.out).iterdir())
     print(f"saved simulator checkpoint to {args.out} ({size / 1e6:.2f} MB, {extra['train_seconds']} s)")

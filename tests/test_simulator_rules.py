@@ -1,0 +1,223 @@
+"""Simulator rollout rules added in session 2: finishing at the goal, end-preserving smoothing,
+annotation-kind output smoothing, the unstick rule, state draining/compaction and external agents."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from crowdes import AgentParams, CrowdScenario
+from crowdes.errors import ValidationError
+from crowdes.models.simulator_net import SimulatorNetConfig
+from crowdes.navmesh import NavMesh
+from crowdes.scene import Scene
+from crowdes.simulator import RolloutRules, Simulator, _smooth_track, annotation_kind, scene_maps
+from crowdes.training.simulator import SimulatorTrainConfig, fit_output_smoothing, train_simulator
+
+MPP = 0.1
+
+
+def _mask() -> np.ndarray:
+    m = np.ones((100, 200), bool)
+    m[40:60, 80:120] = False
+    return m
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    return Scene.from_walkable(_mask(), meters_per_pixel=MPP, fps=5.0, name="synthetic")
+
+
+@pytest.fixture(scope="module")
+def nav() -> NavMesh:
+    return NavMesh.from_mask(_mask(), meters_per_pixel=MPP)
+
+
+def _tracks(seed: int, n: int = 16, frames: int = 120, noise: float = 0.0) -> CrowdScenario:
+    rng = np.random.default_rng(seed)
+    ids, fr, xs, ys = [], [], [], []
+    for a in range(n):
+        y0 = (2.0 if a % 2 else 8.0) + rng.uniform(-1, 1)
+        speed = rng.uniform(0.9, 1.5)
+        t0 = int(rng.integers(0, frames - 40))
+        t = np.arange(int(18.0 / speed * 5))
+        x = 1.0 + t * speed / 5 if a % 4 < 2 else 19.0 - t * speed / 5
+        y = y0 + 0.3 * np.sin(t / 7.0 + a)
+        keep = t0 + t < frames
+        ids += [a] * int(keep.sum())
+        fr += (t0 + t)[keep].tolist()
+        xs += (x[keep] + noise * rng.standard_normal(int(keep.sum()))).tolist()
+        ys += (y[keep] + noise * rng.standard_normal(int(keep.sum()))).tolist()
+    return CrowdScenario.from_arrays(ids, fr, xs, ys, fps=5.0)
+
+
+TINY = SimulatorNetConfig(history=4, future=5, n_states=4, hidden=16, state_embed=4, map_grid=8, map_extent=8.0)
+
+
+@pytest.fixture(scope="module")
+def sim(scene: Scene, nav: NavMesh) -> Simulator:
+    recs = [(_tracks(0), scene_maps(scene), nav)]
+    tc = SimulatorTrainConfig(epochs=100, max_steps=20, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
+    return train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None).simulator
+
+
+class _Scripted:
+    """Replaces the network: every agent walks +x at ``step`` m per frame."""
+
+    def __init__(self, tf: int, step: float) -> None:
+        self.tf, self.step = tf, step
+
+    def __call__(self, s, idx, nav_, gen, **kw):
+        for i in idx.tolist():
+            s.plan[i] = s.hist[i, -1] + np.outer(np.arange(1, self.tf + 1), [self.step, 0.0])
+            s.plan_out[i] = False
+            s.plan_pos[i] = 0
+
+
+def _scripted(sim: Simulator, rules: RolloutRules, step: float) -> Simulator:
+    s = Simulator(sim.net, rules=rules)
+    s._plan = _Scripted(sim.config.future, step)  # type: ignore[method-assign]
+    return s
+
+
+def test_finish_at_goal_ends_on_the_goal(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    agent = [AgentParams(pace=1.5, start_time=0.0, start=(2.0, 2.0), end=(6.05, 2.0), agent_id=0)]
+    on = _scripted(sim, RolloutRules(smoothing_s=0.0, warm_start=False), 0.3)
+    off = _scripted(sim, RolloutRules(smoothing_s=0.0, warm_start=False, finish_at_goal=False), 0.3)
+    tr_on = next(iter(on.simulate(agent, scene, nav, n_frames=40).agents()))
+    tr_off = next(iter(off.simulate(agent, scene, nav, n_frames=40).agents()))
+    # without the rule the track stops 0.5 m short (x = 5.6); with it, it walks on to the goal
+    assert abs(tr_off.xy[-1, 0] - 5.6) < 1e-9
+    np.testing.assert_allclose(tr_on.xy[-1], [6.05, 2.0], atol=1e-9)
+    steps = np.linalg.norm(np.diff(tr_on.xy, axis=0), axis=1)
+    assert steps.max() <= 1.5 / 5 + 1e-9  # the final walk is at the pace (0.3 m per frame)
+    np.testing.assert_array_equal(np.diff(tr_on.frames), 1)
+
+
+def test_smoothing_keeps_straight_walks_and_end_points() -> None:
+    v = 0.25 * np.arange(30.0)
+    np.testing.assert_allclose(_smooth_track(v, 1.0), v, atol=1e-12)  # edge replication would move the ends
+    rng = np.random.default_rng(0)
+    noisy = v + 0.05 * rng.standard_normal(v.size)
+    sm = _smooth_track(noisy, 1.0)
+    assert np.abs(np.diff(sm, 2)).mean() < 0.5 * np.abs(np.diff(noisy, 2)).mean()
+    assert _smooth_track(np.array([1.0, 2.0]), 1.0).shape == (2,)
+
+
+def test_annotation_kind_and_smoothing_table(sim: Simulator, tmp_path) -> None:
+    class Rec:
+        def __init__(self, *src: str) -> None:
+            self.sources = src
+
+    assert annotation_kind(Rec("a/ETH/seq_hotel/obsmat.txt", "a/H.txt")) == "obsmat"
+    assert annotation_kind(Rec("a/UCY/zara01/annotation.vsp")) == "spline"
+    assert annotation_kind(Rec("sdd/annotations.txt")) is None
+    s = Simulator(sim.net, rules=RolloutRules(smoothing_s=0.2))
+    assert s.smoothing_for("obsmat") == 0.2  # no table: the rule
+    s.meta["output_smoothing"] = {"obsmat": 0.0, "spline": 0.15, "default": 0.15, "scores": {"obsmat": [1.0]}}
+    assert s.smoothing_for("obsmat") == 0.0 and s.smoothing_for("spline") == 0.15
+    assert s.smoothing_for(None) == 0.2
+    with pytest.raises(ValidationError):
+        s.smoothing_for("nope")
+    s.save_pretrained(tmp_path / "ck")
+    back = Simulator.from_pretrained(tmp_path / "ck")
+    assert back.output_smoothing == {"obsmat": 0.0, "spline": 0.15, "default": 0.15}
+
+
+def test_fit_output_smoothing_prefers_less_smoothing_for_noisy_annotations(
+    sim: Simulator, scene: Scene, nav: NavMesh
+) -> None:
+    class Rec:
+        def __init__(self, name: str, tracks: CrowdScenario, src: str) -> None:
+            self.name, self.tracks, self.sources = name, tracks, (src,)
+            self.scene, self.native_fps = scene, 5.0
+
+        def at_fps(self, fps: float) -> Rec:
+            assert fps == 5.0
+            return self
+
+    noisy = Rec("noisy", _tracks(5, noise=0.08), "x/obsmat.txt")
+    smooth = Rec("smooth", _tracks(5), "x/annotation.vsp")
+    grid = (0.0, 0.1, 0.2, 0.4)
+    out = fit_output_smoothing(sim, [noisy, smooth], grid=grid)
+    assert set(out) >= {"obsmat", "spline", "default", "scores"}
+    assert out["obsmat"] in grid and out["spline"] in grid
+    assert out["obsmat"] <= out["spline"]
+    assert len(out["scores"]["obsmat"]) == len(grid)
+
+
+def test_unstick_samples_walking_states(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    s = Simulator(sim.net, rules=RolloutRules(temperature=5.0, stickiness=0.0))
+    walk = s._walking_states().numpy()
+    st = s.init_state(scene)
+    agents = [AgentParams(pace=1.0, start_time=0.0, start=(1.0 + 0.5 * i, 2.0), end=(19.0, 2.0)) for i in range(12)]
+    s.add_agents(st, agents, nav)
+    s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=1)
+    idx = np.flatnonzero(st.status == 1)
+    s._plan(st, idx, nav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
+    assert walk[st.prev_state[idx]].all()
+
+
+def test_drain_rows_and_compact(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    st = sim.init_state(scene)
+    agents = [
+        AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(3.0, 2.0), agent_id=0),  # arrives soon
+        AgentParams(pace=1.2, start_time=0.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=1),
+    ]
+    sim.add_agents(st, agents, nav)
+    g = torch.Generator().manual_seed(0)
+    rows = []
+    for _ in range(8):
+        sim.step(st, nav, generator=g, n_frames=5)
+        rows += st.drain_rows()
+        assert st.rows == []
+        st.compact()
+        assert (st.status != 2).all() and set(st.params) == set(st.ids.tolist())
+        assert all(getattr(st, n).shape[0] == st.ids.size for n in ("hist", "plan", "external", "ext_vel"))
+    ids = np.concatenate([r[0] for r in rows])
+    assert 0 in ids and not (st.ids == 0).any()  # agent 0 left and was compacted away
+    # the same seed without draining gives the same rows
+    st2 = sim.init_state(scene)
+    sim.add_agents(st2, agents, nav)
+    sim.step(st2, nav, generator=torch.Generator().manual_seed(0), n_frames=40)
+    a = np.concatenate([r[3] for r in rows])
+    b = np.concatenate([r[3] for r in st2.rows])
+    np.testing.assert_array_equal(a, b)
+
+
+def test_set_external_agents(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    s = Simulator(sim.net, rules=RolloutRules(min_separation=0.5, smoothing_s=0.0))
+    st = s.init_state(scene)
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0)], nav)
+    # ids < 0 stay allowed for explicit agents
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=-7)], nav)
+    ids = s.set_external(st, [[5.0, 2.0], [30.0, 30.0]], [[-1.0, 0.0], [0.0, 0.0]])  # one far outside the image
+    assert ids.tolist() == [-1, -2]
+    g = torch.Generator().manual_seed(0)
+    for _ in range(15):
+        s.step(st, nav, generator=g, n_frames=1)
+    ext = st.external & (st.status == 1)
+    assert ext.sum() == 2  # never retired, even outside the image
+    e1 = np.flatnonzero(st.ids == -1)[0]
+    np.testing.assert_allclose(st.hist[e1, -1], [5.0 - 14 / 5.0, 2.0])  # exactly on its line, never pushed
+    np.testing.assert_allclose(np.diff(st.hist[e1, :, 0]), -0.2)  # with a consistent history
+    sc = st.to_scenario()
+    assert set(sc.agent_ids.tolist()) <= {0, -7}  # external agents are not emitted
+    assert st.n_active == 2
+    # crowd agents keep the separation from external agents
+    crowd = {t.agent_id: t for t in sc.agents()}[0]
+    ext_x = 5.0 - crowd.frames / 5.0
+    d = np.hypot(crowd.xy[:, 0] - ext_x, crowd.xy[:, 1] - 2.0)
+    assert d.min() > 0.45
+    # same count: moved in place (history kept); other count: replaced; empty: removed
+    s.set_external(st, [[6.0, 2.0], [30.0, 30.0]])
+    assert (st.external & (st.status == 1)).sum() == 2
+    s.set_external(st, [[6.0, 2.0]])
+    assert (st.external & (st.status != 2)).sum() == 1
+    s.set_external(st, np.zeros((0, 2)))
+    assert not (st.external & (st.status != 2)).any()
+    with pytest.raises(ValidationError):
+        s.set_external(st, [[1.0, np.nan]])
+    with pytest.raises(ValidationError):
+        s.set_external(st, [[1.0, 2.0]], [[1.0, 2.0], [0.0, 0.0]])
