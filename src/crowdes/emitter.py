@@ -96,7 +96,9 @@ class EmitterConfig(BaseModel):
             candidate with probability proportional to M_A at its start times
             M_A at its end. This samples the product of the diffusion model's
             distribution and the layout's appearance likelihood; every start
-            and end is still the diffusion model's. 1 = off.
+            and end is still the diffusion model's. 1 = off; 4 by default
+            (on the held-out ETH/UCY scenes it lowered the start EMD on 4 of 5
+            splits for about +25 % CPU per window).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -108,7 +110,7 @@ class EmitterConfig(BaseModel):
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.9, ge=0.0, lt=1.0)
-    guidance_candidates: int = Field(default=1, ge=1, le=32)
+    guidance_candidates: int = Field(default=4, ge=1, le=32)
 
 
 @dataclass
