@@ -83,13 +83,24 @@ def _pair(
         length = ref.n_frames
     if length <= 0:
         raise MetricError(f"nothing to compare: length is {length} frames")
-    gen = gen.slice_frames(0, length)
-    ref = ref.slice_frames(0, length)
+    gen = _frames_below(gen, length)
+    ref = _frames_below(ref, length)
     if ref.n_rows == 0:
         raise MetricError("the reference scenario is empty in frames 0..length-1")
     if gen.n_rows == 0:
         raise MetricError("the generated scenario is empty in frames 0..length-1")
     return _Pair(gen, ref, length, gen.fps)
+
+
+def _frames_below(s: CrowdScenario, length: int) -> CrowdScenario:
+    # frames are >= 0 by construction; skip the copy when nothing is cut
+    if s.n_rows and int(s.frame.max()) < length:
+        return s
+    return s.slice_frames(0, length)
+
+
+def _in_world(p: _Pair, scene: Scene | None) -> _Pair:
+    return _Pair(_world(p.gen, scene, "generated"), _world(p.ref, scene, "reference"), p.length, p.fps)
 
 
 def _world(s: CrowdScenario, scene: Scene | None, what: str) -> CrowdScenario:

@@ -315,22 +315,65 @@ def _future_table(  # pragma: no cover - jitted
         nxt[c] = d + walk
         low = min(low, d + walk)
         walk += min(_CHUNK, m - c * _CHUNK) * d
-    for i in range(n - 2, -1, -1):
+    # rows two at a time, the second (i - 1) one block behind the first (i), so
+    # that the CPU overlaps their dependency chains (the "far" recursion)
+    i = n - 2
+    while i >= 0:
         if low + _KEEP * (floor[0] - floor[i + 1]) > thr_sq:
             return low + _KEEP * (floor[0] - floor[i + 1])
         x = ax[i]
         y = ay[i]
-        far = _INF  # enter row i+1 in a block after c (walking the ones in between)
+        if i == 0:
+            far = _INF  # enter row i+1 in a block after c (walking the ones in between)
+            low = _INF
+            for c in range(nc - 1, -1, -1):
+                d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+                f = nxt[c]
+                e = f if f < far else far
+                out[i, c] = thr_sq - _KEEP * e
+                w = min(_CHUNK, m - c * _CHUNK) * d + far
+                far = f if f < w else w
+                nxt[c] = d + e
+                low = min(low, d + e)
+            break
+        x2 = ax[i - 1]
+        y2 = ay[i - 1]
+        far = _INF
+        far2 = _INF
         low = _INF
+        low2 = _INF
+        pend = 0.0  # F(i, c + 1), waiting for row i - 1
         for c in range(nc - 1, -1, -1):
+            # row i, block c
             d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
             f = nxt[c]
             e = f if f < far else far
             out[i, c] = thr_sq - _KEEP * e
             w = min(_CHUNK, m - c * _CHUNK) * d + far
             far = f if f < w else w
-            nxt[c] = d + e
-            low = min(low, d + e)
+            fi = d + e
+            low = min(low, fi)
+            # row i - 1, block c + 1
+            if c + 1 < nc:
+                k = c + 1
+                d2 = _box_d2(x2, y2, cb[k, 0], cb[k, 1], cb[k, 2], cb[k, 3])
+                e2 = pend if pend < far2 else far2
+                out[i - 1, k] = thr_sq - _KEEP * e2
+                w2 = min(_CHUNK, m - k * _CHUNK) * d2 + far2
+                far2 = pend if pend < w2 else w2
+                nxt[k] = d2 + e2
+                low2 = min(low2, d2 + e2)
+            pend = fi
+        # row i - 1, block 0
+        d2 = _box_d2(x2, y2, cb[0, 0], cb[0, 1], cb[0, 2], cb[0, 3])
+        e2 = pend if pend < far2 else far2
+        out[i - 1, 0] = thr_sq - _KEEP * e2
+        nxt[0] = d2 + e2
+        low2 = min(low2, d2 + e2)
+        if low + _KEEP * (floor[0] - floor[i]) > thr_sq:
+            return low + _KEEP * (floor[0] - floor[i])
+        low = low2
+        i -= 2
     return nxt[0]
 
 

@@ -12,6 +12,7 @@ from crowdes.metrics._api import (
     _collision_pct,
     _div_value,
     _dtw_value,
+    _in_world,
     _kin_components,
     _min_dtw,
     _pair,
@@ -131,6 +132,7 @@ def evaluate(
     """
     p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
     g, r = _series(p, scene, extent, grid, outside)
+    p = _in_world(p, scene)  # the agent-level metrics below share one conversion
     kin = _kin_components(p, scene)
     total = p.gen.n_agents + p.ref.n_agents
     m = _min_dtw(p, scene, None if progress is None else (lambda done: progress(done, total)))
