@@ -45,6 +45,7 @@ def ground_truth_benchmark(
     device: str = "cpu",
     methods: tuple[str, ...] = ("crowdes", "se_orca"),
     rules: dict[str, Any] | None = None,
+    annotation: str = "none",
     log: Any = None,
 ) -> dict[str, dict[str, float]]:
     """Ground-truth-emitter benchmark of the learned simulator and ORCA on ``split``.
@@ -56,6 +57,12 @@ def ground_truth_benchmark(
         trials: Seeded trials per test recording (seeds ``seed .. seed + trials - 1``).
         methods: Subset of ``("crowdes", "se_orca")``.
         rules: Overrides of the learned simulator's :class:`~crowdes.simulator.RolloutRules`.
+        annotation: Output smoothing of the learned simulator: ``"none"`` (the
+            rules' default), ``"auto"`` (the checkpoint's sigma fitted on its
+            training recordings for the test recording's annotation kind,
+            obsmat or spline, from the recording's metadata; it imitates the
+            annotation noise) or ``"both"`` (``"crowdes"`` = none and
+            ``"crowdes_annotation"`` = auto; the rollout is run once per trial).
 
     Returns:
         ``{method: {metric: mean value}}`` with the keys of ``MetricReport.to_dict()``.
@@ -93,7 +100,12 @@ def ground_truth_benchmark(
         orca = OrcaSimulator()
     from crowdes.simulator import agent_params_from_tracks
 
-    results: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
+    if annotation not in ("none", "auto", "both"):
+        raise ValidationError(f"--annotation must be none, auto or both, got {annotation!r}")
+    keys = list(methods)
+    if sim is not None and annotation == "both":
+        keys.insert(keys.index("crowdes") + 1, "crowdes_annotation")
+    results: dict[str, list[dict[str, float]]] = {m: [] for m in keys}
     for rec in sp.test:
         native = rec.tracks
         fps5 = 5.0 if sim is None else sim.config.fps
@@ -112,13 +124,31 @@ def ground_truth_benchmark(
             results["se_orca"].extend([rep] * trials)
             say(f"  se_orca: {_fmt(rep)} ({time.perf_counter() - t0:.1f} s)")
         if sim is not None:
+            plain = float(sim.rules.smoothing_s)
+            fitted = plain
+            if annotation != "none":
+                from crowdes.simulator import annotation_kind
+
+                kind = annotation_kind(rec)
+                fitted = float(sim.smoothing_for(kind))
+                say(f"  annotation {kind}: smoothing {fitted:g} s (default {plain:g} s)")
             for k in range(trials):
                 t0 = time.perf_counter()
                 g = torch.Generator().manual_seed(seed + k)
-                gen = sim.simulate(agents, scene, nav, n_frames=n5, generator=g).resample(rec.native_fps)
-                rep = evaluate(gen, native, scene=scene).to_dict()
-                results["crowdes"].append(rep)
-                say(f"  crowdes trial {k}: {_fmt(rep)} ({time.perf_counter() - t0:.1f} s)")
+                # the rollout once; the smoothing is output post-processing (as in Simulator.simulate)
+                st = sim.init_state(scene)
+                sim.add_agents(st, agents, nav)
+                sim.step(st, nav, generator=g, n_frames=n5)
+                sigmas = {"crowdes": fitted if annotation == "auto" else plain}
+                if annotation == "both":
+                    sigmas["crowdes_annotation"] = fitted
+                done: dict[float, dict[str, float]] = {}
+                for key, sig in sigmas.items():
+                    if sig not in done:
+                        gen = st.to_scenario(rate=sim.config.fps, smoothing_s=sig, navmesh=nav)
+                        done[sig] = evaluate(gen.resample(rec.native_fps), native, scene=scene).to_dict()
+                    results[key].append(done[sig])
+                    say(f"  {key} trial {k}: {_fmt(done[sig])} ({time.perf_counter() - t0:.1f} s)")
     return {m: {key: float(np.mean([r[key] for r in reps])) for key in reps[0]} for m, reps in results.items()}
 
 
@@ -158,6 +188,11 @@ def register(sub: Any) -> None:
     p.add_argument("--temperature", type=float, default=None, help="override the state-sampling temperature")
     p.add_argument("--smoothing", type=float, default=None, help="override the output smoothing (s)")
     p.add_argument("--goal-radius", type=float, default=None, help="override the arrival radius (m)")
+    p.add_argument("--annotation", choices=("none", "auto", "both"), default="none",
+                   help="CrowdES output smoothing: none = the rollout default (user setting); auto = the sigma "
+                        "the simulator fitted on its training recordings for the test recording's annotation "
+                        "kind (obsmat / spline, from the recording's metadata; imitates annotation noise); "
+                        "both = report both rows (crowdes, crowdes_annotation)")
     p.set_defaults(func=_run)
 
 
@@ -174,9 +209,9 @@ def _run(args: argparse.Namespace) -> int:
 
         learned = learned_benchmark(
             args.split, data_dir=args.data_dir, checkpoints=args.checkpoints, trials=args.trials,
-            seed=args.seed, device=args.device, fps=args.fps, methods=methods,
+            seed=args.seed, device=args.device, fps=args.fps, methods=methods, annotation=args.annotation,
         )
-        print(format_table(args.split, {m: learned[m] for m in methods}))
+        print(format_table(args.split, {m: learned[m] for m in learned if m not in ("std", "protocol")}))
         print(f"({args.trials} trials, emitter learned, {time.perf_counter() - t0:.0f} s)")
         if args.json:
             Path(args.json).write_text(json.dumps(learned, indent=1), encoding="utf-8")
@@ -184,7 +219,7 @@ def _run(args: argparse.Namespace) -> int:
     sim_dir = args.simulator or str(Path(args.checkpoints) / args.split / "simulator")
     res = ground_truth_benchmark(
         args.split, data_dir=args.data_dir, simulator_dir=sim_dir if "crowdes" in methods else None,
-        trials=args.trials, seed=args.seed, device=args.device, methods=methods,
+        trials=args.trials, seed=args.seed, device=args.device, methods=methods, annotation=args.annotation,
         rules={k: v for k, v in (("temperature", args.temperature), ("smoothing_s", args.smoothing),
                                           ("goal_radius", args.goal_radius)) if v is not None},
     )

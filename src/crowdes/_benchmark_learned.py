@@ -33,6 +33,7 @@ from crowdes.errors import ValidationError
 __all__ = ["learned_benchmark"]
 
 _ETH_UCY = ("eth", "hotel", "univ", "zara1", "zara2")
+_ANNOTATION_MODES = ("none", "auto", "both")
 
 
 def _split_model(split: str, sp: Any, root: Path, *, data_dir: Any, device: str, say: Callable[[str], None],
@@ -79,9 +80,19 @@ def learned_benchmark(
     fps: float | None = None,
     methods: tuple[str, ...] = ("crowdes", "se_orca"),
     train_missing: bool = True,
+    annotation: str = "none",
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark with the learned emitter on ``split``.
+
+    Args:
+        annotation: Output smoothing of CrowdES: ``"none"`` (the rollout
+            rules' default, the user-facing setting), ``"auto"`` (the sigma
+            the split's simulator fitted on its training recordings for the
+            annotation kind of each test recording, obsmat or spline, read
+            from the test recording's metadata: it imitates annotation noise),
+            or ``"both"``: one rollout per trial smoothed both ways, reported
+            as ``"crowdes"`` (none) and ``"crowdes_annotation"`` (auto).
 
     Returns:
         ``{method: {metric: mean}}`` for each method (``MetricReport`` keys),
@@ -91,6 +102,8 @@ def learned_benchmark(
     from crowdes.metrics import evaluate
 
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    if annotation not in _ANNOTATION_MODES:
+        raise ValidationError(f"--annotation must be one of {', '.join(_ANNOTATION_MODES)}, got {annotation!r}")
     if trials < 1:
         raise ValidationError(f"--trials must be >= 1, got {trials}")
     sp = benchmark_split(split, data_dir=data_dir)
@@ -103,7 +116,11 @@ def learned_benchmark(
         from crowdes.baselines import SEOrca, SurfaceEmitter
 
         se = SEOrca(SurfaceEmitter.fit([r.tracks for r in sp.train], window=model.window_frames))
-    reps: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
+    keys = list(methods)
+    if "crowdes" in methods and annotation == "both":
+        keys.insert(keys.index("crowdes") + 1, "crowdes_annotation")
+    reps: dict[str, list[dict[str, float]]] = {m: [] for m in keys}
+    smoothing: dict[str, float] = {}
     for rec in sp.test:
         eval_fps = fps if fps is not None else (rec.native_fps if split in _ETH_UCY else 5.0)
         ref = rec.at_fps(eval_fps).tracks if eval_fps != rec.native_fps else rec.tracks
@@ -111,15 +128,34 @@ def learned_benchmark(
         scene = rec.scene
         nav = model.navmesh(scene)
         probs = model.emitter.layout(scene, navmesh=nav).population_probs
+        sig_plain = model._smoothing(None)
+        sig_kind = sig_plain
+        if annotation != "none":
+            from crowdes.simulator import annotation_kind
+
+            kind = annotation_kind(rec)
+            sig_kind = model._smoothing(kind)
+            say(f"{rec.name}: annotation {kind}: smoothing {sig_kind:g} s (default {sig_plain:g} s)")
+        smoothing[rec.name] = sig_kind
         say(f"{rec.name}: {ref.n_agents} agents, {duration:.0f} s, compared at {eval_fps:g} fps")
         for k in range(trials):
             s = seed + k
             if "crowdes" in methods:
                 t0 = time.perf_counter()
-                gen = model.generate(scene, duration, seed=s, fps=eval_fps, progress=False)
+                eng, rows, n_out = model._rollout(scene, duration, None, seed=s, fps=eval_fps, progress=False,
+                                                  meters_per_pixel=None, homography=None)
+                sig = sig_kind if annotation == "auto" else sig_plain
+                gen = model._assemble(eng, rows, n_out=n_out, fps=float(eval_fps), smoothing_s=sig)
                 r = evaluate(gen, ref, scene=scene).to_dict()
                 reps["crowdes"].append(r)
                 say(f"  crowdes trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
+                if annotation == "both":
+                    t0 = time.perf_counter()
+                    if sig_kind != sig_plain:
+                        gen = model._assemble(eng, rows, n_out=n_out, fps=float(eval_fps), smoothing_s=sig_kind)
+                        r = evaluate(gen, ref, scene=scene).to_dict()
+                    reps["crowdes_annotation"].append(r)
+                    say(f"  crowdes_annotation trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
             if se is not None:
                 t0 = time.perf_counter()
                 n5 = math.ceil(duration * 5.0)
@@ -136,7 +172,8 @@ def learned_benchmark(
         std[m] = {key: float(np.std([r[key] for r in rs])) for key in rs[0]}
     out["std"] = std
     out["protocol"] = {"split": split, "trials": trials, "seed": seed,
-                       "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0)}
+                       "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0),
+                       "annotation": annotation, "smoothing_s": {"default": model._smoothing(None), **smoothing}}
     return out
 
 

@@ -49,14 +49,14 @@ from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, AgentType, Controls, Region
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import SEMANTIC_PALETTE, Scene
-from crowdes.simulator import SimulationState, Simulator
+from crowdes.simulator import ACTIVE, DONE, PENDING, SimulationState, Simulator
 
 __all__ = ["PIPELINE_VERSION", "CrowdES", "CrowdStream", "CrowdWindow", "resolve_scene"]
 
 PIPELINE_VERSION = 1
 _FORMAT = "crowdes-pipeline"
 # SimulationState.status codes (crowdes.simulator): waiting, walking, gone
-_PENDING, _ACTIVE, _DONE = 0, 1, 2
+_PENDING, _ACTIVE, _DONE = PENDING, ACTIVE, DONE
 # paces (m/s: median, spread) for types the training data never showed (ETH/UCY: pedestrians only)
 _FALLBACK_PACE = {0: (1.3, 0.25), 1: (4.0, 0.8), 2: (5.5, 1.0)}
 
@@ -226,10 +226,6 @@ class _Engine:
         self.params: dict[int, AgentParams] = {}
         self.next_id = 0
         self.window = 0  # emitter windows done (0 = warm-up next)
-        self.ext_ids = np.zeros(0, np.int64)
-        self.ext_pos = np.zeros((0, 2))
-        self.ext_vel = np.zeros((0, 2))
-        self.ext_t0 = 0
         self._pix_comp: np.ndarray[Any, Any] | None = None
         self._regions = {
             "spawn": self._region_weights(controls.spawn_region, "spawn_region"),
@@ -432,15 +428,12 @@ class _Engine:
 
     def step(self, n_frames: int) -> None:
         sim = self.model.simulator
-        if self.ext_ids.size == 0 and not self.align:
+        if not self.align:
             sim.step(self.state, self.nav, generator=self.g_sim, n_frames=n_frames)
             return
         for _ in range(n_frames):
-            if self.ext_ids.size:
-                self._place_external()  # external agents are re-placed every frame
             sim.step(self.state, self.nav, generator=self.g_sim, n_frames=1)
-            if self.align:
-                self._align_phases()
+            self._align_phases()
 
     def _align_phases(self) -> None:
         """Make agents that just got a new segment off-phase replan at the next multiple of T_f.
@@ -459,10 +452,8 @@ class _Engine:
         phase = f % tf
         if phase == 0:
             return
-        sel = (st.plan_pos == 0) & (st.status == _ACTIVE) & (st.ids >= 0)
-        fin = getattr(st, "finishing", None)
-        if isinstance(fin, np.ndarray) and fin.shape == sel.shape:
-            sel &= ~fin  # a final straight walk to the goal (RolloutRules.finish_at_goal) is not a segment
+        # a final straight walk to the goal (RolloutRules.finish_at_goal) is not a segment
+        sel = (st.plan_pos == 0) & (st.status == _ACTIVE) & ~st.external & ~st.finishing
         idx = np.flatnonzero(sel)
         if idx.size == 0:
             return
@@ -472,87 +463,24 @@ class _Engine:
         st.plan_pos[idx] = tf - k
 
     # ---------------------------------------------------------------- externals
-    def set_external(self, positions: FloatArray, velocities: FloatArray | None) -> None:
-        st = self.state
-        p = np.asarray(positions, dtype=np.float64).reshape(-1, 2) if np.size(positions) else np.zeros((0, 2))
-        v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
-        if v.shape != p.shape or not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-            raise ValidationError(
-                f"external positions {p.shape} and velocities {v.shape} must be finite (M, 2) arrays in m, m/s"
-            )
-        if self.ext_ids.size:  # drop the previous external slots
-            gone = np.isin(st.ids, self.ext_ids)
-            st.status[gone] = _DONE
-            self.compact()
-        m = p.shape[0]
-        self.ext_ids = -1 - np.arange(m, dtype=np.int64)
-        self.ext_pos, self.ext_vel, self.ext_t0 = p, v, st.frame
-        if m == 0:
-            return
-        ext = [AgentParams(pace=max(float(np.linalg.norm(v[i])), 0.1), start_time=st.frame / self.fps,
-                           start=(float(p[i, 0]), float(p[i, 1])), end=(float(p[i, 0]), float(p[i, 1])),
-                           agent_id=int(self.ext_ids[i])) for i in range(m)]
-        # bypass add_agents' navmesh projection: the caller's positions are the truth
-        self.model.simulator.add_agents(st, ext, self.nav)
-        sel = np.isin(st.ids, self.ext_ids)
-        st.start[sel] = p
-        self._freeze_external(sel)
-        for i in self.ext_ids.tolist():
-            st.params.pop(i, None)
-
-    def _place_external(self) -> None:
-        st = self.state
-        sel = np.flatnonzero(np.isin(st.ids, self.ext_ids))
-        if sel.size == 0:
-            return
-        order = np.argsort(-st.ids[sel])  # ids -1, -2, ... -> rows 0, 1, ...
-        sel = sel[order]
-        dt = (st.frame - self.ext_t0) / self.fps
-        pos = self.ext_pos + self.ext_vel * dt
-        st.status[sel] = _ACTIVE
-        st.entry[sel] = np.minimum(st.entry[sel], st.frame)
-        st.plan[sel] = pos[:, None, :]
-        st.plan_out[sel] = False
-        st.plan_pos[sel] = 0
-        self._freeze_external(sel)
-
-    def _freeze_external(self, sel: Any) -> None:
-        """Keep external slots out of the simulator's life-cycle rules (arrival, lifetime, stall)."""
-        st = self.state
-        big = np.iinfo(np.int64).max // 4
-        st.max_life[sel] = big
-        st.armed[sel] = False
-        st.goal[sel] = st.hist[sel, -1] + 1e7  # a goal it can never reach or pass
-        for name in ("expected", "last_progress"):
-            arr = getattr(st, name, None)
-            if isinstance(arr, np.ndarray) and arr.shape[:1] == st.ids.shape:
-                arr[sel] = big if name == "expected" else st.frame
+    def set_external(self, positions: Any, velocities: Any) -> None:
+        """External agents (robot, players): :meth:`Simulator.set_external` (neighbours only, never rows)."""
+        self.model.simulator.set_external(self.state, positions, velocities)
 
     # ---------------------------------------------------------------- harvest
     def take_rows(self) -> list[tuple[np.ndarray[Any, Any], ...]]:
-        rows = self.state.rows
-        self.state.rows = []
+        """This run's new rows in output frames (the warm-up window dropped), handed out once."""
         out: list[tuple[np.ndarray[Any, Any], ...]] = []
-        for ids, types, fr, x, y in rows:
-            keep = ids >= 0
+        for ids, types, fr, x, y in self.state.drain_rows():
             if fr.size and fr[0] < self.w:
                 continue  # warm-up window
+            keep = ids >= 0  # crowd agents only (external agents emit no rows; ids < 0 are theirs)
             out.append((ids[keep], types[keep], fr[keep] - self.w, x[keep], y[keep]))
         return out
 
     def compact(self) -> None:
         """Drop the slots of agents that are gone (flat memory over time)."""
-        st = self.state
-        keep = st.status != _DONE
-        if keep.all():
-            return
-        n = st.ids.size
-        for name, val in list(vars(st).items()):
-            if isinstance(val, np.ndarray) and val.ndim >= 1 and val.shape[0] == n:
-                setattr(st, name, val[keep])
-        alive = set(st.ids.tolist())
-        for k in [k for k in st.params if k not in alive]:
-            del st.params[k]
+        self.state.compact()
 
 
 # ---------------------------------------------------------------------- facade
@@ -687,6 +615,7 @@ class CrowdES:
         progress: bool = True,
         meters_per_pixel: float | None = None,
         homography: Any = None,
+        annotation: str | None = None,
     ) -> CrowdScenario:
         """Generate ``duration`` seconds of crowd in a scene.
 
@@ -701,12 +630,34 @@ class CrowdES:
                 resampled linearly to ``fps``.
             progress: Show a progress bar over the windows.
             meters_per_pixel / homography: Calibration of an uncalibrated image.
+            annotation: Benchmark use only: smooth the output like ground truth
+                of this annotation kind (``"obsmat"``, ``"spline"``; see
+                :func:`crowdes.simulator.annotation_kind`) with the sigma the
+                simulator checkpoint fitted on its training recordings. It
+                imitates annotation noise, it does not make walking more
+                realistic. Default None: the rollout rules' smoothing.
 
         Returns:
             World-metre tracks with every agent's :class:`AgentParams` in
             ``params`` (agents present at frame 0 since the warm-up get
             ``start_time = 0`` and their frame-0 position as ``start``).
         """
+        smoothing = self._smoothing(annotation)
+        eng, rows, n_out = self._rollout(image, duration, controls, seed=seed, fps=fps, progress=progress,
+                                         meters_per_pixel=meters_per_pixel, homography=homography)
+        return self._assemble(eng, rows, n_out=n_out, fps=float(fps), smoothing_s=smoothing)
+
+    def _smoothing(self, annotation: str | None) -> float:
+        """Output smoothing sigma (s): the rules' default, or the checkpoint's fit for an annotation kind."""
+        if annotation is None:
+            return float(self.simulator.rules.smoothing_s)
+        return float(self.simulator.smoothing_for(annotation))
+
+    def _rollout(
+        self, image: Any, duration: float, controls: Controls | dict[str, Any] | None, *, seed: int | None,
+        fps: float, progress: bool, meters_per_pixel: float | None, homography: Any,
+    ) -> tuple[_Engine, list[tuple[np.ndarray[Any, Any], ...]], int]:
+        """The raw rollout of :meth:`generate` (engine, rows in output frames, output frame count)."""
         c = _controls(controls)
         if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
             raise ValidationError(f"duration must be a positive number of seconds, got {duration!r}")
@@ -727,11 +678,12 @@ class CrowdES:
                 eng.step(eng.w)
                 rows.extend(eng.take_rows())
                 eng.compact()
-        return self._assemble(eng, rows, n_out=n_out, fps=float(fps))
+        return eng, rows, n_out
 
     def _assemble(self, eng: _Engine, rows: list[tuple[np.ndarray[Any, Any], ...]], *, n_out: int,
-                  fps: float) -> CrowdScenario:
+                  fps: float, smoothing_s: float | None = None) -> CrowdScenario:
         st = eng.state
+        smooth = float(self.simulator.rules.smoothing_s) if smoothing_s is None else float(smoothing_s)
         name = eng.scene.name
         if rows:
             cols = [np.concatenate([r[i] for r in rows]) for i in range(5)]
@@ -741,7 +693,7 @@ class CrowdES:
         tmp = SimulationState(scene=eng.scene, maps=st.maps, history=st.history, future=st.future,
                               n_states=st.n_states)
         tmp.rows = [tuple(cols)]
-        sc = tmp.to_scenario(rate=self.fps, smoothing_s=self.simulator.rules.smoothing_s, navmesh=eng.nav)
+        sc = tmp.to_scenario(rate=self.fps, smoothing_s=smooth, navmesh=eng.nav)
         if fps != self.fps and sc.n_rows:
             sc = sc.resample(fps)
         if sc.n_rows:
