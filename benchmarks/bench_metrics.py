@@ -10,7 +10,12 @@ Usage:
     python benchmarks/bench_metrics.py [--shared ../shared] [--data-dir ../shared/data]
                                        [--univ-reference]
 
-Cases: the golden ZARA1 pair (after one warm-up run), and a UNIV-size pair
+Timing: ``evaluate`` best of 3 after one warm-up run (JIT compilation / cache
+load excluded), with numba's default threads and again on one thread (the
+reference is single-threaded); the reference once. The load average is printed
+at the start and the end: the numbers mean something only on a quiet machine.
+
+Cases: the golden ZARA1 pair, and a UNIV-size pair
 (students003 vs students001 from ``crowdes.datasets``, about 430 x 415 agents
 at 25 fps) for which only crowdes is timed unless ``--univ-reference`` is given
 (the reference needs minutes there).
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -126,17 +132,29 @@ def main() -> None:
     args = ap.parse_args()
     results: dict[str, dict[str, float]] = {}
 
+    import numba
+
+    threads = numba.get_num_threads()
+    load0 = os.getloadavg()[0]
     gen, ref, scene = load_case(args.shared / "golden" / "metrics" / "zara01_vs_zara03")
     evaluate(gen, ref, scene=scene)  # warm-up: JIT compilation / cache load
     t_ours, rep = timed(lambda: evaluate(gen, ref, scene=scene), repeat=3)
     t_ref, ref_vals = timed(lambda: reference_evaluate(gen, ref, scene))
+    # the reference is single-threaded: also time crowdes on one thread
+    numba.set_num_threads(1)
+    try:
+        t_one, _ = timed(lambda: evaluate(gen, ref, scene=scene), repeat=3)
+    finally:
+        numba.set_num_threads(threads)
     ours = rep.to_dict()
     worst = max(abs(ours[k] - v) / max(abs(v), 1e-300) for k, v in ref_vals.items())
     print(f"ZARA1 golden ({gen.n_agents} x {ref.n_agents} agents, {scene.fps:g} fps)")
     print(f"  reference (POT emd2 + dtaidistance per pair + loops): {t_ref:8.3f} s")
-    print(f"  crowdes.metrics.evaluate:                             {t_ours:8.3f} s")
+    print(f"  crowdes.metrics.evaluate ({threads} threads):               {t_ours:8.3f} s")
     print(f"  speed-up: {t_ref / t_ours:.1f}x   (target >= 50x)   max relative difference {worst:.1e}")
-    results["zara1"] = {"reference_s": t_ref, "crowdes_s": t_ours, "ratio": t_ref / t_ours, "max_rel_diff": worst}
+    print(f"  crowdes.metrics.evaluate (1 thread):                  {t_one:8.3f} s   speed-up {t_ref / t_one:.1f}x")
+    results["zara1"] = {"reference_s": t_ref, "crowdes_s": t_ours, "ratio": t_ref / t_ours, "max_rel_diff": worst,
+                        "crowdes_1thread_s": t_one, "ratio_1thread": t_ref / t_one, "threads": threads}
 
     try:
         from crowdes.datasets import load
@@ -160,6 +178,9 @@ def main() -> None:
             t_ur, _ = timed(lambda: reference_evaluate(gb, ga, univ_scene))
             print(f"  reference: {t_ur:.1f} s   speed-up {t_ur / t_u:.1f}x")
             results["univ"].update({"reference_s": t_ur, "ratio": t_ur / t_u})
+    load1 = os.getloadavg()[0]
+    print(f"load average (1 min) at start / end: {load0:.2f} / {load1:.2f} on {os.cpu_count()} CPUs")
+    results["load_average"] = {"start": load0, "end": load1}
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
 

@@ -66,3 +66,19 @@ def test_min_pairwise_dtw_long_unequal_tracks_match_unpruned() -> None:
     np.testing.assert_array_equal(m.a_to_b, brute.min(1))
     np.testing.assert_array_equal(m.b_to_a, brute.min(0))
     assert m.n_evaluated < len(a) * len(b)
+
+
+def test_wide_search_path_matches_unpruned(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Long queries on many threads search their candidates in parallel batches;
+    force that path (normally taken only with >= 3 threads) and compare."""
+    monkeypatch.setattr(k, "_WIDE_THREADS", 1)
+    monkeypatch.setattr(k, "_WIDE_CELLS", 2_000)
+    rng = np.random.default_rng(12)
+    a = [_walk(rng, int(n), 0.3) for n in rng.integers(1, 200, 10)]
+    b = [_walk(rng, int(n), 0.3) for n in rng.integers(1, 200, 12)]
+    b[5] = a[4].copy()
+    m = min_pairwise_dtw(a, b)
+    u = min_pairwise_dtw(a, b, prune=False)
+    for got, want in ((m.a_to_b, u.a_to_b), (m.b_to_a, u.b_to_a), (m.a_to_b_arg, u.a_to_b_arg),
+                      (m.b_to_a_arg, u.b_to_a_arg)):
+        np.testing.assert_array_equal(got, want)
