@@ -588,8 +588,9 @@ def _chunk_lb(  # pragma: no cover - jitted
     for c in range(nca - 1, -1, -1):
         best = _INF
         for e in range(cb.shape[0]):
-            ex = cb[e, 0] - ca[c, 1] if ca[c, 1] < cb[e, 0] else (ca[c, 0] - cb[e, 1] if ca[c, 0] > cb[e, 1] else 0.0)
-            ey = cb[e, 2] - ca[c, 3] if ca[c, 3] < cb[e, 2] else (ca[c, 2] - cb[e, 3] if ca[c, 2] > cb[e, 3] else 0.0)
+            # gap between the boxes per axis (branch-free; boxes have min <= max)
+            ex = max(max(cb[e, 0] - ca[c, 1], ca[c, 0] - cb[e, 1]), 0.0)
+            ey = max(max(cb[e, 2] - ca[c, 3], ca[c, 2] - cb[e, 3]), 0.0)
             v = ex * ex + ey * ey
             if v < best:
                 best = v
