@@ -57,8 +57,8 @@ TINY = SimulatorNetConfig(history=4, future=5, n_states=4, hidden=16, state_embe
 
 @pytest.fixture(scope="module")
 def sim(scene: Scene, nav: NavMesh) -> Simulator:
-    recs = [(_tracks(0), scene_maps(scene), nav)]
-    tc = SimulatorTrainConfig(epochs=100, max_steps=20, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
+    recs = [(_tracks(0, n=10, frames=80), scene_maps(scene), nav)]
+    tc = SimulatorTrainConfig(epochs=100, max_steps=10, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
     return train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None).simulator
 
 
@@ -137,8 +137,8 @@ def test_fit_output_smoothing_prefers_less_smoothing_for_noisy_annotations(
             assert fps == 5.0
             return self
 
-    noisy = Rec("noisy", _tracks(5, noise=0.08), "x/obsmat.txt")
-    smooth = Rec("smooth", _tracks(5), "x/annotation.vsp")
+    noisy = Rec("noisy", _tracks(5, n=8, frames=80, noise=0.08), "x/obsmat.txt")
+    smooth = Rec("smooth", _tracks(5, n=8, frames=80), "x/annotation.vsp")
     grid = (0.0, 0.1, 0.2, 0.4)
     out = fit_output_smoothing(sim, [noisy, smooth], grid=grid)
     assert set(out) >= {"obsmat", "spline", "default", "scores"}
@@ -221,3 +221,28 @@ def test_set_external_agents(sim: Simulator, scene: Scene, nav: NavMesh) -> None
         s.set_external(st, [[1.0, np.nan]])
     with pytest.raises(ValidationError):
         s.set_external(st, [[1.0, 2.0]], [[1.0, 2.0], [0.0, 0.0]])
+
+
+def test_phase_align_replans_everyone_together(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    tf = sim.config.future
+    agents = [AgentParams(pace=1.0, start_time=0.2 * k, start=(1.0, 1.0 + 0.9 * k), end=(19.0, 1.0 + 0.9 * k))
+              for k in range(7)]  # entering at frames 0..6: every phase of T_f = 5
+    calls: dict[bool, list[int]] = {}
+    for align in (False, True):
+        s = Simulator(sim.net, rules=RolloutRules(phase_align=align))
+        frames: list[int] = []
+        orig = s._plan
+
+        def spy(st, idx, nav_, gen, _o=orig, _f=frames, **kw):  # type: ignore[no-untyped-def]
+            _f.append(st.frame)
+            return _o(st, idx, nav_, gen, **kw)
+
+        s._plan = spy  # type: ignore[method-assign]
+        st = s.init_state(scene)
+        s.add_agents(st, agents, nav)
+        s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=40)
+        calls[align] = frames
+        assert st.to_scenario().n_agents == 7
+    entries = set(range(7))
+    assert all(f % tf == 0 or f in entries for f in calls[True])  # after entering: only at multiples of T_f
+    assert len(calls[True]) < len(calls[False])

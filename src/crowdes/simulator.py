@@ -145,6 +145,10 @@ class RolloutRules(BaseModel):
         default=8.0, ge=0,
         description="After this long (s) without stall_distance of progress, sample only walking states (0: off).",
     )
+    phase_align: bool = Field(
+        default=False,
+        description="Shorten an agent's first segment so that everyone replans together every T_f frames.",
+    )
     finish_at_goal: bool = Field(
         default=True,
         description="On arrival within goal_radius, walk the rest of the way straight to the goal at the pace.",
@@ -704,6 +708,15 @@ class Simulator:
             need = need[~stalled]
         if need.size:
             self._plan(st, need, nav, gen, stuck=stuck)
+            phase = f % tf
+            if r.phase_align and phase:
+                # keep the first k points of a segment planned off-phase (an agent that has just
+                # entered), shifted to the end of the plan: it replans with everyone at the next
+                # multiple of T_f, in one batch (~T_f / 2 times fewer network calls)
+                k = tf - phase
+                st.plan[need, tf - k :] = st.plan[need, :k].copy()
+                st.plan_out[need, tf - k :] = st.plan_out[need, :k].copy()
+                st.plan_pos[need] = tf - k
         st.frame = f + 1
 
     def _finish(
@@ -791,7 +804,7 @@ class Simulator:
             self._walking_cache = ws
         return ws
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def _plan(
         self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None,
         *, stuck: np.ndarray[Any, Any] | None = None,

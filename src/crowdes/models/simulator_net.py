@@ -21,6 +21,7 @@ learned residual.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -204,10 +205,33 @@ class SimulatorNet(nn.Module):
             valid = torch.zeros(n, 0, dtype=torch.bool, device=h.device)
         keys = torch.cat([self.nbr_null.expand(n, 1, -1), nb], dim=1)
         pad = torch.cat([torch.zeros(n, 1, dtype=torch.bool, device=h.device), ~valid], dim=1)
-        soc, _ = self.nbr_attn(h.unsqueeze(1), keys, keys, key_padding_mask=pad, need_weights=False)
+        if self.training:
+            soc, _ = self.nbr_attn(h.unsqueeze(1), keys, keys, key_padding_mask=pad, need_weights=False)
+            soc = soc.squeeze(1)
+        else:
+            soc = self._attend(h, keys, pad)
         m = self.map_enc(x.maps)
         a = self.agent_enc(x.agent)
-        return self.fuse(torch.cat([h, soc.squeeze(1), m, a], dim=-1))  # type: ignore[no-any-return]
+        return self.fuse(torch.cat([h, soc, m, a], dim=-1))  # type: ignore[no-any-return]
+
+    def _attend(self, q: torch.Tensor, keys: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
+        """``nbr_attn`` for one query token, written out (same weights and maths as
+        :class:`torch.nn.MultiheadAttention`; the module's Python-side checks cost more than
+        the arithmetic at rollout batch sizes). (N, H), (N, K+1, H), (N, K+1) -> (N, H)."""
+        att = self.nbr_attn
+        hd = q.shape[-1]
+        nh = att.num_heads
+        w, b = att.in_proj_weight, att.in_proj_bias
+        qq = torch.nn.functional.linear(q, w[:hd], b[:hd])  # (N, H)
+        kv = torch.nn.functional.linear(keys, w[hd:], b[hd:])  # (N, K+1, 2H)
+        n, k1 = keys.shape[0], keys.shape[1]
+        qh = qq.view(n, nh, 1, hd // nh)
+        kh = kv[..., :hd].reshape(n, k1, nh, hd // nh).transpose(1, 2)
+        vh = kv[..., hd:].reshape(n, k1, nh, hd // nh).transpose(1, 2)
+        score = (qh @ kh.transpose(-1, -2)) / math.sqrt(hd // nh)  # (N, nh, 1, K+1)
+        score = score.masked_fill(pad[:, None, None, :], float("-inf"))
+        out = (torch.softmax(score, dim=-1) @ vh).reshape(n, hd)
+        return torch.nn.functional.linear(out, att.out_proj.weight, att.out_proj.bias)
 
     def transition_logits(self, ctx: torch.Tensor, prev_state: torch.Tensor) -> torch.Tensor:
         """(N, B) logits of the next state given the previous one (B = unknown)."""
