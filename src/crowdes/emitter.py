@@ -627,12 +627,14 @@ class Emitter:
         k = int(self.config.guidance_candidates)
         z = self.pipeline(cond, gc, mask, num_inference_steps=steps, eta=eta, generator=generator,
                           num_samples=k)
-        raw = z.cpu().numpy().astype(np.float64) * self._std + self._mean  # (k, n, 7)
+        raw: FloatArray = z.cpu().numpy().astype(np.float64) * self._std + self._mean  # (k, n, 7)
         if k == 1:
-            return raw[0]
+            out: FloatArray = raw[0]
+            return out
         w = self._appearance_at(layout, raw[..., 3:5]) * self._appearance_at(layout, raw[..., 5:7])  # (k, n)
         pick = torch.multinomial(torch.as_tensor(w.T), 1, generator=generator)[:, 0].numpy()
-        return raw[pick, np.arange(n)]
+        chosen: FloatArray = raw[pick, np.arange(n)]
+        return chosen
 
     @staticmethod
     def _appearance_at(layout: Layout, uv: FloatArray) -> FloatArray:
@@ -645,7 +647,8 @@ class Emitter:
         ij = np.floor(np.nan_to_num(uv, nan=-1.0) * r).astype(np.int64)
         ok = np.all((ij >= 0) & (ij < r), axis=-1)
         ij = np.clip(ij, 0, r - 1)
-        return np.where(ok, ma[ij[..., 1], ij[..., 0]], 1e-3)
+        val: FloatArray = np.where(ok, ma[ij[..., 1], ij[..., 0]], 1e-3)
+        return val
 
     def _sample_cells(self, weights: FloatArray, n: int, generator: torch.Generator | None) -> FloatArray:
         r = weights.shape[0]

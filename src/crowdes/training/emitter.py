@@ -204,12 +204,16 @@ def _population_bank(
 def _fit_head(
     net: LayoutNet, feats: torch.Tensor, scal: torch.Tensor, hist: torch.Tensor, shrink: float, *,
     seed: int, steps: int,
-) -> torch.nn.Module:
+) -> torch.nn.Sequential:
     """A fresh population head fitted on frozen features (CE + shrink x correction^2)."""
     with _seeded(seed):
-        head = type(net.pop_head)(*[type(m)(m.in_features, m.out_features) if isinstance(m, torch.nn.Linear)
-                                    else type(m)() for m in net.pop_head])
-        last = head[-1]
+        layers: list[torch.nn.Module] = [
+            torch.nn.Linear(m.in_features, m.out_features) if isinstance(m, torch.nn.Linear) else type(m)()
+            for m in net.pop_head
+        ]
+        head = torch.nn.Sequential(*layers)
+        last = layers[-1]
+        assert isinstance(last, torch.nn.Linear)
         with torch.no_grad():
             last.weight.mul_(0.1)
             last.bias.zero_()
@@ -225,7 +229,7 @@ def _fit_head(
         if not math.isinf(shrink) and shrink > 0:
             loss = loss + shrink * (corr**2).mean()
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]
         opt.step()
     if math.isinf(shrink):
         with torch.no_grad():  # the correction is fixed at 0: the median itself
