@@ -427,40 +427,15 @@ class _Engine:
         return int(np.sum(length / paces > self.w / self.fps))
 
     def step(self, n_frames: int) -> None:
+        """Simulate ``n_frames`` frames (phase-aligned replanning per ``CrowdES.align_segments``)."""
         sim = self.model.simulator
-        if not self.align:
+        rules = sim.rules
+        if bool(rules.phase_align) != self.align:  # this run's setting, without changing the user's simulator
+            sim.rules = rules.model_copy(update={"phase_align": self.align})
+        try:
             sim.step(self.state, self.nav, generator=self.g_sim, n_frames=n_frames)
-            return
-        for _ in range(n_frames):
-            sim.step(self.state, self.nav, generator=self.g_sim, n_frames=1)
-            self._align_phases()
-
-    def _align_phases(self) -> None:
-        """Make agents that just got a new segment off-phase replan at the next multiple of T_f.
-
-        Each agent enters at its own frame and then replans every T_f frames, so
-        with N agents the network runs on up to N small batches per T_f. An
-        agent whose segment was planned at frame f with f % T_f != 0 keeps the
-        first k = T_f - f % T_f points of it (the plan is shifted so that it
-        ends after k frames): from then on it replans together with everyone
-        at frames divisible by T_f, in one batch. Only the first segment after
-        entering is shortened; the trajectory is the network's own.
-        """
-        st = self.state
-        f = st.frame - 1  # the frame just simulated
-        tf = st.future
-        phase = f % tf
-        if phase == 0:
-            return
-        # a final straight walk to the goal (RolloutRules.finish_at_goal) is not a segment
-        sel = (st.plan_pos == 0) & (st.status == _ACTIVE) & ~st.external & ~st.finishing
-        idx = np.flatnonzero(sel)
-        if idx.size == 0:
-            return
-        k = tf - phase
-        st.plan[idx, tf - k :] = st.plan[idx, :k].copy()
-        st.plan_out[idx, tf - k :] = st.plan_out[idx, :k].copy()
-        st.plan_pos[idx] = tf - k
+        finally:
+            sim.rules = rules
 
     # ---------------------------------------------------------------- externals
     def set_external(self, positions: Any, velocities: Any) -> None:
@@ -513,7 +488,7 @@ class CrowdES:
         self.info = dict(info or {})
         self._navmeshes: weakref.WeakKeyDictionary[Scene, NavMesh] = weakref.WeakKeyDictionary()
         self.align_segments = True
-        """Replan all agents together every T_f frames (see ``_Engine._align_phases``): ~2x faster."""
+        """Replan all agents together every T_f frames (``RolloutRules.phase_align`` for this model's runs): ~2x faster."""
 
     def navmesh(self, scene: Scene) -> NavMesh:
         """The walkable navmesh of ``scene`` (built once per scene object, then cached)."""
