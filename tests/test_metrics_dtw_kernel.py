@@ -37,12 +37,12 @@ def test_dp_is_exact_or_abandoned_for_any_threshold(seed: int) -> None:
             floor = np.empty(n + 1)
             assert k._chunk_lb(n, cha, chb, np.inf, floor) <= full * (1 + 1e-12)
             lims = np.empty((n, chb.shape[0]))
-            lb = k._future_table(ax, ay, chb, m, thr, floor, lims)
+            lb = k._future_table(ax, ay, chb, m, thr, floor, lims, k._CHUNK_SHIFT)
             if lb > thr:
                 assert full > thr * (1 - 1e-12)  # a bound above thr proves the DTW is too
                 continue
             assert lb <= full * (1 + 1e-12)
-            got = k._dtw_sq(ax, ay, bx, by, thr, lims)
+            got = k._dtw_sq(ax, ay, bx, by, thr, lims, k._CHUNK_SHIFT)
             if full <= thr:
                 assert got == full
             else:

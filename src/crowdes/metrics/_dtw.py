@@ -35,7 +35,9 @@ dependency chains; the arithmetic of every cell is unchanged.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numba as nb
@@ -50,7 +52,10 @@ _INF = np.inf
 # relative slack for comparing a lower bound with a computed DTW value, so that
 # floating-point rounding in a bound can never prune a pair that ties
 _SLACK = 1e-9
-_CHUNK = 8  # points per box of the box lower bounds
+_CHUNK_SHIFT = 3
+_CHUNK = 1 << _CHUNK_SHIFT  # points per box of the box lower bounds
+# largest bound table per pair (floats); longer pairs use coarser blocks
+_TABLE_CELLS = 1 << 20
 # the future bounds of the DP are used shrunk by this factor, so that their rounding
 # (relative n x 1e-16) can never make a cell on the optimal path look dead
 _KEEP = 1.0 - 1e-9
@@ -63,7 +68,7 @@ _SEEDS = 4  # straight-path upper bounds tried per query (of its best-bounded ta
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def _dtw_sq(  # pragma: no cover - jitted
-    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, thr_sq: float, lims: FloatArray
+    ax: FloatArray, ay: FloatArray, bx: FloatArray, by: FloatArray, thr_sq: float, lims: FloatArray, sh: int
 ) -> float:
     """Squared DTW cost of track a (rows) against track b (columns).
 
@@ -93,7 +98,7 @@ def _dtw_sq(  # pragma: no cover - jitted
         dx = x - bx[j]
         dy = y - by[j]
         acc += dx * dx + dy * dy
-        if acc > lim1[j // _CHUNK]:
+        if acc > lim1[j >> sh]:
             break  # every later cell of row 0 is reached through this dead one
         prev[j] = acc
         hi = j
@@ -103,11 +108,11 @@ def _dtw_sq(  # pragma: no cover - jitted
     i = 1
     while i < n:
         if i + 1 < n:
-            lo, hi = _rows2(ax[i], ay[i], ax[i + 1], ay[i + 1], bx, by, prev, c1, c2, lo, hi, lims[i], lims[i + 1])
+            lo, hi = _rows2(ax[i], ay[i], ax[i + 1], ay[i + 1], bx, by, prev, c1, c2, lo, hi, lims[i], lims[i + 1], sh)
             prev, c1, c2 = c2, prev, c1
             i += 2
         else:
-            lo, hi = _row1(ax[i], ay[i], bx, by, prev, c1, lo, hi, lims[i])
+            lo, hi = _row1(ax[i], ay[i], bx, by, prev, c1, lo, hi, lims[i], sh)
             prev, c1 = c1, prev
             i += 1
         if lo < 0:
@@ -120,11 +125,11 @@ def _dtw_sq(  # pragma: no cover - jitted
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def _row1(  # pragma: no cover - jitted
     x: float, y: float, bx: FloatArray, by: FloatArray, prev: FloatArray, cur: FloatArray,
-    lo: int, hi: int, lim: FloatArray,
+    lo: int, hi: int, lim: FloatArray, sh: int,
 ) -> tuple[int, int]:
     """One DP row (point (x, y)) from the previous row ``prev``, live on
-    columns lo..hi; cells above ``lim[block]`` are dead. Returns the new live
-    range ((-1, -1) if none)."""
+    columns lo..hi; cells above ``lim[j >> sh]`` are dead. Returns the new
+    live range ((-1, -1) if none)."""
     m = bx.size
     new_lo = -1
     new_hi = -1
@@ -132,7 +137,7 @@ def _row1(  # pragma: no cover - jitted
     dx = x - bx[lo]
     dy = y - by[lo]
     v = prev[lo] + (dx * dx + dy * dy)
-    if v > lim[lo // _CHUNK]:
+    if v > lim[lo >> sh]:
         v = _INF
     else:
         new_lo = lo
@@ -148,7 +153,7 @@ def _row1(  # pragma: no cover - jitted
         dx = x - bx[j]
         dy = y - by[j]
         v = d + (dx * dx + dy * dy)
-        if v > lim[j // _CHUNK]:
+        if v > lim[j >> sh]:
             v = _INF
         else:
             if new_lo < 0:
@@ -164,7 +169,7 @@ def _row1(  # pragma: no cover - jitted
             dx = x - bx[j]
             dy = y - by[j]
             v = d + (dx * dx + dy * dy)
-            if v > lim[j // _CHUNK]:
+            if v > lim[j >> sh]:
                 break
             if new_lo < 0:
                 new_lo = j
@@ -179,6 +184,7 @@ def _row1(  # pragma: no cover - jitted
 def _rows2(  # pragma: no cover - jitted
     x1: float, y1: float, x2: float, y2: float, bx: FloatArray, by: FloatArray,
     prev: FloatArray, c1: FloatArray, c2: FloatArray, lo: int, hi: int, lim1: FloatArray, lim2: FloatArray,
+    sh: int,
 ) -> tuple[int, int]:
     """Two DP rows at once, as :func:`_row1` twice: the second row runs one
     column behind the first, so the two dependency chains (each cell waits for
@@ -189,7 +195,7 @@ def _rows2(  # pragma: no cover - jitted
     dx = x1 - bx[lo]
     dy = y1 - by[lo]
     v1 = prev[lo] + (dx * dx + dy * dy)
-    if v1 > lim1[lo // _CHUNK]:
+    if v1 > lim1[lo >> sh]:
         v1 = _INF
     else:
         lo1 = lo
@@ -210,7 +216,7 @@ def _rows2(  # pragma: no cover - jitted
         dx = x1 - bx[j]
         dy = y1 - by[j]
         v1 = d + (dx * dx + dy * dy)
-        if v1 > lim1[j // _CHUNK]:
+        if v1 > lim1[j >> sh]:
             v1 = _INF
         elif lo1 < 0:
             lo1 = j
@@ -223,7 +229,7 @@ def _rows2(  # pragma: no cover - jitted
         dx = x2 - bx[j - 1]
         dy = y2 - by[j - 1]
         v2 = e + (dx * dx + dy * dy)
-        if v2 > lim2[(j - 1) // _CHUNK]:
+        if v2 > lim2[(j - 1) >> sh]:
             v2 = _INF
         else:
             if lo2 < 0:
@@ -242,7 +248,7 @@ def _rows2(  # pragma: no cover - jitted
             dx = x1 - bx[j]
             dy = y1 - by[j]
             v1 = d + (dx * dx + dy * dy)
-            if v1 > lim1[j // _CHUNK]:
+            if v1 > lim1[j >> sh]:
                 break
             if lo1 < 0:
                 lo1 = j
@@ -263,7 +269,7 @@ def _rows2(  # pragma: no cover - jitted
         dx = x2 - bx[j]
         dy = y2 - by[j]
         v2 = e + (dx * dx + dy * dy)
-        if v2 > lim2[j // _CHUNK]:
+        if v2 > lim2[j >> sh]:
             if j > e1:
                 break  # later cells are reached only through this dead one
             v2 = _INF
@@ -281,13 +287,14 @@ def _rows2(  # pragma: no cover - jitted
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
 def _future_table(  # pragma: no cover - jitted
-    ax: FloatArray, ay: FloatArray, cb: FloatArray, m: int, thr_sq: float, floor: FloatArray, out: FloatArray
+    ax: FloatArray, ay: FloatArray, cb: FloatArray, m: int, thr_sq: float, floor: FloatArray, out: FloatArray,
+    sh: int,
 ) -> float:
     """Limits for the cells of :func:`_dtw_sq`, from lower bounds on what a
     warping path still costs after each cell.
 
-    Rows are the n points of a, columns the m points of b in blocks of _CHUNK
-    with boxes ``cb``. Every cell of a path is either the first cell of its row
+    Rows are the n points of a, columns the m points of b in blocks of
+    ``1 << sh`` points with boxes ``cb``. Every cell of a path is either the first cell of its row
     or a horizontal step; a path that enters row i + 1 in a later block than
     it was in on row i walks every block in between along row i. Bounding each
     cell cost by the squared distance from a's point to the box of b's block,
@@ -300,10 +307,11 @@ def _future_table(  # pragma: no cover - jitted
     rows k.. cost, so rows 0..i-1 cost at least ``floor[0] - floor[i]``: the
     table is abandoned once that plus the best bound of rows i.. exceeds
     ``thr_sq``. Returns a lower bound of the whole squared DTW (above
-    ``thr_sq`` if abandoned, ``out`` then unusable). Costs about 1/_CHUNK of the DP.
+    ``thr_sq`` if abandoned, ``out`` then unusable). Costs about 1/block of the DP.
     """
     n = ax.size
     nc = cb.shape[0]
+    blk = 1 << sh
     nxt = np.empty(nc)  # bound on rows i+1.. given their first cell is in block J
     x = ax[n - 1]
     y = ay[n - 1]
@@ -314,7 +322,7 @@ def _future_table(  # pragma: no cover - jitted
         out[n - 1, c] = thr_sq - _KEEP * walk
         nxt[c] = d + walk
         low = min(low, d + walk)
-        walk += min(_CHUNK, m - c * _CHUNK) * d
+        walk += min(blk, m - c * blk) * d
     # rows two at a time, the second (i - 1) one block behind the first (i), so
     # that the CPU overlaps their dependency chains (the "far" recursion)
     i = n - 2
@@ -331,7 +339,7 @@ def _future_table(  # pragma: no cover - jitted
                 f = nxt[c]
                 e = f if f < far else far
                 out[i, c] = thr_sq - _KEEP * e
-                w = min(_CHUNK, m - c * _CHUNK) * d + far
+                w = min(blk, m - c * blk) * d + far
                 far = f if f < w else w
                 nxt[c] = d + e
                 low = min(low, d + e)
@@ -349,7 +357,7 @@ def _future_table(  # pragma: no cover - jitted
             f = nxt[c]
             e = f if f < far else far
             out[i, c] = thr_sq - _KEEP * e
-            w = min(_CHUNK, m - c * _CHUNK) * d + far
+            w = min(blk, m - c * blk) * d + far
             far = f if f < w else w
             fi = d + e
             low = min(low, fi)
@@ -359,7 +367,7 @@ def _future_table(  # pragma: no cover - jitted
                 d2 = _box_d2(x2, y2, cb[k, 0], cb[k, 1], cb[k, 2], cb[k, 3])
                 e2 = pend if pend < far2 else far2
                 out[i - 1, k] = thr_sq - _KEEP * e2
-                w2 = min(_CHUNK, m - k * _CHUNK) * d2 + far2
+                w2 = min(blk, m - k * blk) * d2 + far2
                 far2 = pend if pend < w2 else w2
                 nxt[k] = d2 + e2
                 low2 = min(low2, d2 + e2)
@@ -605,17 +613,44 @@ def _chunk_lb(  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True, nogil=True)
+def _table_shift(n: int, m: int) -> tuple[int, int]:  # pragma: no cover - jitted
+    """Block size (as a shift) and block count of the (n rows) x (m columns)
+    bound table: blocks of _CHUNK points, coarser when the table would exceed
+    _TABLE_CELLS (memory stays bounded for very long tracks)."""
+    sh = _CHUNK_SHIFT
+    nblk = (m + (1 << sh) - 1) >> sh
+    while n * nblk > _TABLE_CELLS and nblk > 1:
+        sh += 1
+        nblk = (m + (1 << sh) - 1) >> sh
+    return sh, nblk
+
+
+@nb.njit(cache=True, nogil=True)
 def _buf_size(q: int, oq: IntArray, ot: IntArray) -> int:  # pragma: no cover - jitted
     """Scratch floats :func:`_eval_pair` needs for query q against any target."""
     lq = oq[q + 1] - oq[q]
     need = 0
     for t in range(ot.size - 1):
         lt = ot[t + 1] - ot[t]
-        n = max(lq, lt) + 1
-        v = n * ((min(lq, lt) + _CHUNK - 1) // _CHUNK + 1)
+        n = max(lq, lt)
+        _, nblk = _table_shift(n, min(lq, lt))
+        v = n + 1 + n * nblk + 4 * nblk
         if v > need:
             need = v
     return need
+
+
+@nb.njit(cache=True, nogil=True)
+def _merge_boxes(cb: FloatArray, levels: int, out: FloatArray) -> None:  # pragma: no cover - jitted
+    """Boxes of ``2**levels`` consecutive boxes of ``cb``, into ``out``."""
+    g = 1 << levels
+    for c in range(out.shape[0]):
+        s = c * g
+        e = min(s + g, cb.shape[0])
+        out[c, 0] = cb[s:e, 0].min()
+        out[c, 1] = cb[s:e, 1].max()
+        out[c, 2] = cb[s:e, 2].min()
+        out[c, 3] = cb[s:e, 3].max()
 
 
 @nb.njit(cache=True, nogil=True)
@@ -654,13 +689,20 @@ def _eval_pair(  # pragma: no cover - jitted
         lbv = v
     if lbv > thr:
         return -1.0, lbv
-    fut = buf[ax.size + 1:ax.size + 1 + ax.size * bch.shape[0]].reshape((ax.size, bch.shape[0]))
-    v = _future_table(ax, ay, bch, bx.size, thr, floor, fut)
+    n = ax.size
+    sh, nblk = _table_shift(n, bx.size)
+    fut = buf[n + 1:n + 1 + n * nblk].reshape((n, nblk))
+    if sh > _CHUNK_SHIFT:
+        cbk = buf[n + 1 + n * nblk:n + 1 + n * nblk + 4 * nblk].reshape((nblk, 4))
+        _merge_boxes(bch, sh - _CHUNK_SHIFT, cbk)
+    else:
+        cbk = bch
+    v = _future_table(ax, ay, cbk, bx.size, thr, floor, fut, sh)
     if v > lbv:
         lbv = v
     if lbv > thr:
         return -1.0, lbv
-    return _dtw_sq(ax, ay, bx, by, thr, fut), lbv
+    return _dtw_sq(ax, ay, bx, by, thr, fut, sh), lbv
 
 
 @nb.njit(cache=True, nogil=True)
@@ -697,48 +739,86 @@ def _query_bounds(  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True, parallel=True)
-def _nn_pass(  # pragma: no cover - jitted
+def _work_estimate(  # pragma: no cover - jitted
+    queries: IntArray, lb: FloatArray, exact: FloatArray, known: FloatArray,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, tx: FloatArray, ty: FloatArray, ot: IntArray,
+) -> FloatArray:
+    """Rough cost of each query's search, to share the queries among threads:
+    the DP cells of the targets whose bound is below its starting threshold."""
+    est = np.zeros(queries.size)
+    for r in nb.prange(queries.size):
+        q = queries[r]
+        bnd, _, best = _query_bounds(q, True, lb, exact, known, qx, qy, oq, tx, ty, ot)
+        lq = oq[q + 1] - oq[q]
+        for t in range(ot.size - 1):
+            if bnd[t] <= best and exact[q, t] != exact[q, t]:
+                est[r] += lq * (ot[t + 1] - ot[t])
+    return est
+
+
+@nb.njit(cache=True, nogil=True)
+def _nn_many(  # pragma: no cover - jitted
     queries: IntArray, prune: bool,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-    lb: FloatArray, exact: FloatArray, known: FloatArray,
-) -> IntArray:
-    """Nearest target of each query (queries in parallel) by squared DTW.
+    lb: FloatArray, exact: FloatArray, known: FloatArray, buf: FloatArray,
+) -> int:
+    """Nearest target of each of ``queries`` by squared DTW, one after the other
+    (without the GIL: worker threads run these concurrently).
 
-    ``lb[q, t]`` / ``ub[q, t]`` bound the squared DTW, ``exact[q, t]`` holds it
-    where known (NaN otherwise) and ``known[q, t]`` a lower bound learnt from an
-    abandoned DP; both are updated in place. Per query, targets are visited in
-    increasing bound order, so the search stops at the first bound above the
-    best distance so far. Returns the DP count per query.
+    ``lb[q, t]`` bounds the squared DTW, ``exact[q, t]`` holds it where known
+    (NaN otherwise) and ``known[q, t]`` a lower bound learnt from an abandoned
+    DP; both are updated in place, each query only in its own row, so the
+    result does not depend on which thread runs which query when. Per query,
+    targets are visited in increasing bound order, so the search stops at the
+    first bound above the best distance so far. ``buf``: at least
+    :func:`_buf_size` floats for every query. Returns the number of DPs run.
     """
+    counts = np.zeros(1, dtype=np.int64)
+    for r in range(queries.size):
+        _nn_query(0, queries[r], prune, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, lb, exact, known, buf, counts)
+    return int(counts[0])
+
+
+@nb.njit(cache=True, nogil=True)
+def _max_buf_size(queries: IntArray, oq: IntArray, ot: IntArray) -> int:  # pragma: no cover - jitted
+    need = 0
+    for r in range(queries.size):
+        need = max(need, _buf_size(queries[r], oq, ot))
+    return need
+
+
+@nb.njit(cache=True, nogil=True)
+def _nn_query(  # pragma: no cover - jitted
+    r: int, q: int, prune: bool,
+    qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
+    tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
+    lb: FloatArray, exact: FloatArray, known: FloatArray, buf: FloatArray, counts: IntArray,
+) -> None:
+    """The nearest-neighbour search of one query (see :func:`_nn_many`)."""
     nt = ot.size - 1
-    counts = np.zeros(queries.size, dtype=np.int64)
-    for r in nb.prange(queries.size):
-        q = queries[r]
-        bnd, order, best = _query_bounds(q, prune, lb, exact, known, qx, qy, oq, tx, ty, ot)
-        buf = np.empty(_buf_size(q, oq, ot))
-        for k in range(nt):
-            t = order[k]
-            if exact[q, t] == exact[q, t]:
-                continue
-            thr = _INF
-            if prune:
-                thr = best * (1.0 + _SLACK) + 1e-300
-                if bnd[t] > thr:
-                    break  # sorted: no later target can be as close
-            d, lbv = _eval_pair(q, t, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, buf)
-            if lbv > known[q, t]:
-                known[q, t] = lbv
-            if d < 0.0:
-                continue
-            counts[r] += 1
-            if d == _INF:
-                known[q, t] = thr  # abandoned: the exact value exceeds thr
-            else:
-                exact[q, t] = d
-                if d < best:
-                    best = d
-    return counts
+    bnd, order, best = _query_bounds(q, prune, lb, exact, known, qx, qy, oq, tx, ty, ot)
+    for k in range(nt):
+        t = order[k]
+        if exact[q, t] == exact[q, t]:
+            continue
+        thr = _INF
+        if prune:
+            thr = best * (1.0 + _SLACK) + 1e-300
+            if bnd[t] > thr:
+                break  # sorted: no later target can be as close
+        d, lbv = _eval_pair(q, t, prune, thr, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, buf)
+        if lbv > known[q, t]:
+            known[q, t] = lbv
+        if d < 0.0:
+            continue
+        counts[r] += 1
+        if d == _INF:
+            known[q, t] = thr  # abandoned: the exact value exceeds thr
+        else:
+            exact[q, t] = d
+            if d < best:
+                best = d
 
 
 @nb.njit(cache=True, parallel=True)
@@ -818,6 +898,53 @@ def _pack(tracks: list[FloatArray]) -> tuple[FloatArray, IntArray]:
     return np.asarray(pts, dtype=np.float64), offs
 
 
+def _run_queries(
+    queries: IntArray, threads: int, prune: bool, qs: tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray],
+    ts: tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray], lb: FloatArray, exact: FloatArray,
+    known: FloatArray,
+) -> int:
+    """Run the searches of ``queries`` on ``threads`` worker threads that take
+    the next task as they finish (dynamic scheduling: numba's parallel loops
+    split their range statically, which leaves a thread idle when one query
+    costs as much as all the others, and stalls under CPU load). Tasks:
+    queries in decreasing estimated work, the big ones alone, small ones grouped.
+    Returns the number of DPs run."""
+    if queries.size == 0:
+        return 0
+    need = _max_buf_size(queries, qs[2], ts[2])
+    if threads <= 1 or queries.size == 1:
+        return int(_nn_many(queries, prune, *qs, *ts, lb, exact, known, np.empty(need)))
+    est = _work_estimate(queries, lb, exact, known, qs[0], qs[1], qs[2], ts[0], ts[1], ts[2]) + 1.0
+    order = np.argsort(-est, kind="stable")
+    target = float(est.sum()) / (16 * threads)
+    tasks: list[IntArray] = []
+    start = 0
+    acc = 0.0
+    for k, r in enumerate(order.tolist()):
+        acc += float(est[r])
+        if acc >= target or k == order.size - 1:
+            tasks.append(np.ascontiguousarray(queries[order[start:k + 1]]))
+            start = k + 1
+            acc = 0.0
+    lock = threading.Lock()
+    pending = iter(tasks)
+
+    def worker() -> int:
+        buf = np.empty(need)
+        n = 0
+        while True:
+            with lock:
+                task = next(pending, None)
+            if task is None:
+                return n
+            n += int(_nn_many(task, prune, *qs, *ts, lb, exact, known, buf))
+
+    with ThreadPoolExecutor(max_workers=threads - 1) as pool:
+        futures = [pool.submit(worker) for _ in range(threads - 1)]
+        n_dp = worker()
+        return n_dp + sum(f.result() for f in futures)
+
+
 def min_pairwise_dtw(
     a: list[FloatArray] | tuple[FloatArray, IntArray],
     b: list[FloatArray] | tuple[FloatArray, IntArray],
@@ -873,27 +1000,23 @@ def min_pairwise_dtw(
     for qs, ts, lbm, ex, kn in passes:
         lens = np.diff(qs[2])
         # a long query can dominate a pass: with enough threads, give it all of them
-        # (candidate batches); with two, longest first keeps both busy
+        # (candidate batches); with two, sharing the queries by estimated work is better
         wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
         if threads < _WIDE_THREADS:
             wide[:] = False
         narrow = np.flatnonzero(~wide)
-        # longest first, handed out one at a time: the threads finish together
-        narrow = narrow[np.argsort(-lens[narrow], kind="stable")]
         step = block if progress is not None else max(narrow.size, 1)
-        with nb.parallel_chunksize(1):
-            for q0 in range(0, narrow.size, step):
-                chunk = narrow[q0:q0 + step]
-                cnt = _nn_pass(chunk, prune, *qs, *ts, lbm, ex, kn)
-                n_eval += int(cnt.sum())
-                done += chunk.size
-                if progress is not None:
-                    progress(done)
-            for q in np.flatnonzero(wide):
-                n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
-                done += 1
-                if progress is not None:
-                    progress(done)
+        for q0 in range(0, narrow.size, step):
+            chunk = narrow[q0:q0 + step]
+            n_eval += _run_queries(chunk, threads, prune, qs, ts, lbm, ex, kn)
+            done += chunk.size
+            if progress is not None:
+                progress(done)
+        for q in np.flatnonzero(wide):
+            n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
+            done += 1
+            if progress is not None:
+                progress(done)
     filled = np.where(np.isnan(exact), np.inf, exact)
     row_arg = np.argmin(filled, axis=1)
     row_min = filled[np.arange(na), row_arg]
