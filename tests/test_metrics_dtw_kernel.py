@@ -17,10 +17,11 @@ def _xy(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(t[:, 0]), np.ascontiguousarray(t[:, 1])
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_dp_is_exact_or_abandoned_for_any_threshold(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "sh"), [(0, 3), (1, 3), (2, 3), (3, 3), (4, 4), (5, 6)])
+def test_dp_is_exact_or_abandoned_for_any_threshold(seed: int, sh: int) -> None:
     """Below the threshold the pruned DP returns the plain DP's value bit for
-    bit; above it, inf. The block bound never exceeds the DTW."""
+    bit; above it, inf. The block bound never exceeds the DTW (blocks of
+    ``1 << sh`` points; coarser ones are used for very long tracks)."""
     rng = np.random.default_rng(seed)
     for _ in range(150):
         n, m = sorted(int(v) for v in rng.integers(1, 90, 2))[::-1]  # rows: the longer track
@@ -32,17 +33,23 @@ def test_dp_is_exact_or_abandoned_for_any_threshold(seed: int) -> None:
         assert full == k._dtw_sq_full(bx, by, ax, ay)  # symmetric bit for bit
         cha, _, _ = k._boxes(ax, ay, np.array([0, n]))
         chb, _, _ = k._boxes(bx, by, np.array([0, m]))
+        if sh > k._CHUNK_SHIFT:
+            merged = np.empty(((m + (1 << sh) - 1) >> sh, 4))
+            k._merge_boxes(chb, sh - k._CHUNK_SHIFT, merged)
+            blocks = merged
+        else:
+            blocks = chb
         for f in (0.3, 0.9, 0.999999, 1.0 + 1e-9, 1.05, 2.0, 10.0):
             thr = full * f + 1e-300
             floor = np.empty(n + 1)
             assert k._chunk_lb(n, cha, chb, np.inf, floor) <= full * (1 + 1e-12)
-            lims = np.empty((n, chb.shape[0]))
-            lb = k._future_table(ax, ay, chb, m, thr, floor, lims, k._CHUNK_SHIFT)
+            lims = np.empty((n, blocks.shape[0]))
+            lb = k._future_table(ax, ay, blocks, m, thr, floor, lims, sh)
             if lb > thr:
                 assert full > thr * (1 - 1e-12)  # a bound above thr proves the DTW is too
                 continue
             assert lb <= full * (1 + 1e-12)
-            got = k._dtw_sq(ax, ay, bx, by, thr, lims, k._CHUNK_SHIFT)
+            got = k._dtw_sq(ax, ay, bx, by, thr, lims, sh)
             if full <= thr:
                 assert got == full
             else:
