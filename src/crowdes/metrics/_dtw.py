@@ -558,18 +558,18 @@ def _box_lb(  # pragma: no cover - jitted
     return s
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True)
 def _coarse_bounds(  # pragma: no cover - jitted
+    i0: int, i1: int,
     ax: FloatArray, ay: FloatArray, oa: IntArray, cha: FloatArray, coa: IntArray, wa: FloatArray,
     bx: FloatArray, by: FloatArray, ob: IntArray, chb: FloatArray, cob: IntArray, wb: FloatArray,
-) -> FloatArray:
-    """(N_A, N_B) lower bounds of squared DTW: the two end cells every warping
-    path contains, plus what every inner point costs at least against the other
-    track's bounding box (both ways, the larger)."""
-    na = oa.size - 1
+    lb: FloatArray,
+) -> None:
+    """Rows i0..i1-1 of the (N_A, N_B) lower bounds of squared DTW: the two end
+    cells every warping path contains, plus what every inner point costs at
+    least against the other track's bounding box (both ways, the larger)."""
     nb_ = ob.size - 1
-    lb = np.empty((na, nb_))
-    for i in nb.prange(na):
+    for i in range(i0, i1):
         sa = oa[i]
         ea = oa[i + 1]
         ca = cha[coa[i]:coa[i + 1]]
@@ -580,7 +580,6 @@ def _coarse_bounds(  # pragma: no cover - jitted
             s1 = base + _box_lb(ax[sa:ea], ay[sa:ea], ca, wb[j])
             s2 = base + _box_lb(bx[sb:eb], by[sb:eb], chb[cob[j]:cob[j + 1]], wa[i])
             lb[i, j] = s1 if s1 > s2 else s2
-    return lb
 
 
 @nb.njit(cache=True, nogil=True)
@@ -738,7 +737,7 @@ def _query_bounds(  # pragma: no cover - jitted
     return bnd, order, best
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True)
 def _work_estimate(  # pragma: no cover - jitted
     queries: IntArray, lb: FloatArray, exact: FloatArray, known: FloatArray,
     qx: FloatArray, qy: FloatArray, oq: IntArray, tx: FloatArray, ty: FloatArray, ot: IntArray,
@@ -746,7 +745,7 @@ def _work_estimate(  # pragma: no cover - jitted
     """Rough cost of each query's search, to share the queries among threads:
     the DP cells of the targets whose bound is below its starting threshold."""
     est = np.zeros(queries.size)
-    for r in nb.prange(queries.size):
+    for r in range(queries.size):
         q = queries[r]
         bnd, _, best = _query_bounds(q, True, lb, exact, known, qx, qy, oq, tx, ty, ot)
         lq = oq[q + 1] - oq[q]
@@ -899,20 +898,21 @@ def _pack(tracks: list[FloatArray]) -> tuple[FloatArray, IntArray]:
 
 
 def _run_queries(
-    queries: IntArray, threads: int, prune: bool, qs: tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray],
+    queries: IntArray, pool: ThreadPoolExecutor | None, threads: int, prune: bool, qs: tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray],
     ts: tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray], lb: FloatArray, exact: FloatArray,
     known: FloatArray,
 ) -> int:
-    """Run the searches of ``queries`` on ``threads`` worker threads that take
-    the next task as they finish (dynamic scheduling: numba's parallel loops
-    split their range statically, which leaves a thread idle when one query
-    costs as much as all the others, and stalls under CPU load). Tasks:
+    """Run the searches of ``queries`` on ``threads`` threads (this one and
+    ``threads - 1`` of ``pool``) that take the next task as they finish
+    (dynamic scheduling: numba's parallel loops split their range statically,
+    which leaves a thread idle when one query costs as much as all the others,
+    and their waiting threads spin, which costs CPU time on a busy machine). Tasks:
     queries in decreasing estimated work, the big ones alone, small ones grouped.
     Returns the number of DPs run."""
     if queries.size == 0:
         return 0
     need = _max_buf_size(queries, qs[2], ts[2])
-    if threads <= 1 or queries.size == 1:
+    if pool is None or queries.size == 1:
         return int(_nn_many(queries, prune, *qs, *ts, lb, exact, known, np.empty(need)))
     est = _work_estimate(queries, lb, exact, known, qs[0], qs[1], qs[2], ts[0], ts[1], ts[2]) + 1.0
     order = np.argsort(-est, kind="stable")
@@ -939,10 +939,9 @@ def _run_queries(
                 return n
             n += int(_nn_many(task, prune, *qs, *ts, lb, exact, known, buf))
 
-    with ThreadPoolExecutor(max_workers=threads - 1) as pool:
-        futures = [pool.submit(worker) for _ in range(threads - 1)]
-        n_dp = worker()
-        return n_dp + sum(f.result() for f in futures)
+    futures = [pool.submit(worker) for _ in range(threads - 1)]
+    n_dp = worker()
+    return n_dp + sum(f.result() for f in futures)
 
 
 def min_pairwise_dtw(
@@ -985,38 +984,49 @@ def min_pairwise_dtw(
     bx, by = np.ascontiguousarray(pb[:, 0]), np.ascontiguousarray(pb[:, 1])
     cha, coa, wa = _boxes(ax, ay, oa)
     chb, cob, wb = _boxes(bx, by, ob)
-    lb = _coarse_bounds(ax, ay, oa, cha, coa, wa, bx, by, ob, chb, cob, wb)
-    exact = np.full((na, nb_), np.nan)
-    known = np.zeros((na, nb_))
-    n_eval = 0
-    done = 0
-    # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
-    # reusing every exact value and every bound learnt in pass 1 (transposed views)
-    passes = (
-        ((ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, exact, known),
-        ((bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, exact.T, known.T),
-    )
     threads = nb.get_num_threads()
-    for qs, ts, lbm, ex, kn in passes:
-        lens = np.diff(qs[2])
-        # a long query can dominate a pass: with enough threads, give it all of them
-        # (candidate batches); with two, sharing the queries by estimated work is better
-        wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
-        if threads < _WIDE_THREADS:
-            wide[:] = False
-        narrow = np.flatnonzero(~wide)
-        step = block if progress is not None else max(narrow.size, 1)
-        for q0 in range(0, narrow.size, step):
-            chunk = narrow[q0:q0 + step]
-            n_eval += _run_queries(chunk, threads, prune, qs, ts, lbm, ex, kn)
-            done += chunk.size
-            if progress is not None:
-                progress(done)
-        for q in np.flatnonzero(wide):
-            n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
-            done += 1
-            if progress is not None:
-                progress(done)
+    pool = ThreadPoolExecutor(max_workers=threads - 1) if threads > 1 else None
+    try:
+        lb = np.empty((na, nb_))
+        rows = np.linspace(0, na, min(na, 4 * threads) + 1).astype(np.int64)
+        coarse = (ax, ay, oa, cha, coa, wa, bx, by, ob, chb, cob, wb, lb)
+        if pool is None:
+            _coarse_bounds(0, na, *coarse)
+        else:
+            list(pool.map(lambda k: _coarse_bounds(int(rows[k]), int(rows[k + 1]), *coarse), range(rows.size - 1)))
+        exact = np.full((na, nb_), np.nan)
+        known = np.zeros((na, nb_))
+        n_eval = 0
+        done = 0
+        # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
+        # reusing every exact value and every bound learnt in pass 1 (transposed views)
+        passes = (
+            ((ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, exact, known),
+            ((bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, exact.T, known.T),
+        )
+        for qs, ts, lbm, ex, kn in passes:
+            lens = np.diff(qs[2])
+            # a long query can dominate a pass: with many threads, give it all of them
+            # (candidate batches); with few, the dynamic task queue balances better
+            wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
+            if threads < _WIDE_THREADS:
+                wide[:] = False
+            narrow = np.flatnonzero(~wide)
+            step = block if progress is not None else max(narrow.size, 1)
+            for q0 in range(0, narrow.size, step):
+                chunk = narrow[q0:q0 + step]
+                n_eval += _run_queries(chunk, pool, threads, prune, qs, ts, lbm, ex, kn)
+                done += chunk.size
+                if progress is not None:
+                    progress(done)
+            for q in np.flatnonzero(wide):
+                n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
+                done += 1
+                if progress is not None:
+                    progress(done)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     filled = np.where(np.isnan(exact), np.inf, exact)
     row_arg = np.argmin(filled, axis=1)
     row_min = filled[np.arange(na), row_arg]
