@@ -48,11 +48,15 @@ def main() -> None:
             net = SimulatorNet(cfg, anchors=anchors, state_centres=fit_states(rng.normal(size=(100, 40)), 8, seed=0))
         sim = Simulator(net)
     sim.simulate(agents[:5], scene, nav, n_frames=30, generator=torch.Generator().manual_seed(0))  # warm-up
-    t0 = time.perf_counter()
-    out = sim.simulate(agents, scene, nav, n_frames=n, generator=torch.Generator().manual_seed(0))
-    t_sim = time.perf_counter() - t0
-    rate_sim = out.n_rows / t_sim
-    print(f"learned simulator: {out.n_rows} agent-frames in {t_sim:.2f} s = {rate_sim:,.0f} agent-frames/s")
+    rate_sim = 0.0
+    for align in (False, True):
+        sim.rules = sim.rules.model_copy(update={"phase_align": align})
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = sim.simulate(agents, scene, nav, n_frames=n, generator=torch.Generator().manual_seed(0))
+        t_sim, c_sim = time.perf_counter() - t0, time.process_time() - c0
+        rate_sim = rate_sim or out.n_rows / t_sim
+        print(f"learned simulator (phase_align={align}): {out.n_rows} agent-frames in {t_sim:.2f} s "
+              f"(CPU {c_sim:.2f} s) = {out.n_rows / t_sim:,.0f} agent-frames/s")
     if orca_available():
         orca = OrcaSimulator()
         t0 = time.perf_counter()
