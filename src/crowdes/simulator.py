@@ -534,7 +534,7 @@ class Simulator:
                 state.compact()
             if m:
                 used = set(state.ids.tolist())
-                ids = []
+                ids: list[int] = []
                 nxt = -1
                 while len(ids) < m:
                     if nxt not in used:
@@ -713,10 +713,10 @@ class Simulator:
                 # keep the first k points of a segment planned off-phase (an agent that has just
                 # entered), shifted to the end of the plan: it replans with everyone at the next
                 # multiple of T_f, in one batch (~T_f / 2 times fewer network calls)
-                k = tf - phase
-                st.plan[need, tf - k :] = st.plan[need, :k].copy()
-                st.plan_out[need, tf - k :] = st.plan_out[need, :k].copy()
-                st.plan_pos[need] = tf - k
+                keep = tf - phase
+                st.plan[need, tf - keep :] = st.plan[need, :keep].copy()
+                st.plan_out[need, tf - keep :] = st.plan_out[need, :keep].copy()
+                st.plan_pos[need] = tf - keep
         st.frame = f + 1
 
     def _finish(
