@@ -286,6 +286,17 @@ def _rows2(  # pragma: no cover - jitted
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
+def _dist_row(  # pragma: no cover - jitted
+    x: float, y: float, x0: FloatArray, x1: FloatArray, y0: FloatArray, y1: FloatArray, out: FloatArray
+) -> None:
+    """Squared distance of point (x, y) to every box (x0, x1, y0, y1)."""
+    for c in range(out.size):
+        ex = max(max(x0[c] - x, x - x1[c]), 0.0)
+        ey = max(max(y0[c] - y, y - y1[c]), 0.0)
+        out[c] = ex * ex + ey * ey
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False)
 def _future_table(  # pragma: no cover - jitted
     ax: FloatArray, ay: FloatArray, cb: FloatArray, m: int, thr_sq: float, floor: FloatArray, out: FloatArray,
     sh: int,
@@ -312,72 +323,76 @@ def _future_table(  # pragma: no cover - jitted
     n = ax.size
     nc = cb.shape[0]
     blk = 1 << sh
+    # boxes as columns, point counts as floats: the distance loop below vectorises
+    x0 = np.ascontiguousarray(cb[:, 0])
+    x1 = np.ascontiguousarray(cb[:, 1])
+    y0 = np.ascontiguousarray(cb[:, 2])
+    y1 = np.ascontiguousarray(cb[:, 3])
+    cnt = np.empty(nc)
+    for c in range(nc):
+        cnt[c] = min(blk, m - c * blk)
     nxt = np.empty(nc)  # bound on rows i+1.. given their first cell is in block J
-    x = ax[n - 1]
-    y = ay[n - 1]
-    walk = 0.0
+    d1 = np.empty(nc)  # squared distances of row i's point to the blocks
+    d2 = np.empty(nc)  # ... and of row i - 1's
+    _dist_row(ax[n - 1], ay[n - 1], x0, x1, y0, y1, d1)
+    walk = 0.0  # the last row walks to column m - 1
     low = _INF
     for c in range(nc - 1, -1, -1):
-        d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+        d = d1[c]
         out[n - 1, c] = thr_sq - _KEEP * walk
         nxt[c] = d + walk
         low = min(low, d + walk)
-        walk += min(blk, m - c * blk) * d
-    # rows two at a time, the second (i - 1) one block behind the first (i), so
-    # that the CPU overlaps their dependency chains (the "far" recursion)
+        walk += cnt[c] * d
     i = n - 2
     while i >= 0:
         if low + _KEEP * (floor[0] - floor[i + 1]) > thr_sq:
             return low + _KEEP * (floor[0] - floor[i + 1])
-        x = ax[i]
-        y = ay[i]
+        _dist_row(ax[i], ay[i], x0, x1, y0, y1, d1)
         if i == 0:
             far = _INF  # enter row i+1 in a block after c (walking the ones in between)
             low = _INF
             for c in range(nc - 1, -1, -1):
-                d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+                d = d1[c]
                 f = nxt[c]
                 e = f if f < far else far
                 out[i, c] = thr_sq - _KEEP * e
-                w = min(blk, m - c * blk) * d + far
+                w = cnt[c] * d + far
                 far = f if f < w else w
                 nxt[c] = d + e
                 low = min(low, d + e)
             break
-        x2 = ax[i - 1]
-        y2 = ay[i - 1]
+        _dist_row(ax[i - 1], ay[i - 1], x0, x1, y0, y1, d2)
+        # rows two at a time, the second (i - 1) one block behind the first (i), so
+        # that the CPU overlaps their dependency chains (the "far" recursion)
         far = _INF
         far2 = _INF
         low = _INF
         low2 = _INF
         pend = 0.0  # F(i, c + 1), waiting for row i - 1
         for c in range(nc - 1, -1, -1):
-            # row i, block c
-            d = _box_d2(x, y, cb[c, 0], cb[c, 1], cb[c, 2], cb[c, 3])
+            d = d1[c]
             f = nxt[c]
             e = f if f < far else far
             out[i, c] = thr_sq - _KEEP * e
-            w = min(blk, m - c * blk) * d + far
+            w = cnt[c] * d + far
             far = f if f < w else w
             fi = d + e
             low = min(low, fi)
-            # row i - 1, block c + 1
             if c + 1 < nc:
                 k = c + 1
-                d2 = _box_d2(x2, y2, cb[k, 0], cb[k, 1], cb[k, 2], cb[k, 3])
+                dd = d2[k]
                 e2 = pend if pend < far2 else far2
                 out[i - 1, k] = thr_sq - _KEEP * e2
-                w2 = min(blk, m - k * blk) * d2 + far2
+                w2 = cnt[k] * dd + far2
                 far2 = pend if pend < w2 else w2
-                nxt[k] = d2 + e2
-                low2 = min(low2, d2 + e2)
+                nxt[k] = dd + e2
+                low2 = min(low2, dd + e2)
             pend = fi
-        # row i - 1, block 0
-        d2 = _box_d2(x2, y2, cb[0, 0], cb[0, 1], cb[0, 2], cb[0, 3])
+        dd = d2[0]
         e2 = pend if pend < far2 else far2
         out[i - 1, 0] = thr_sq - _KEEP * e2
-        nxt[0] = d2 + e2
-        low2 = min(low2, d2 + e2)
+        nxt[0] = dd + e2
+        low2 = min(low2, dd + e2)
         if low + _KEEP * (floor[0] - floor[i]) > thr_sq:
             return low + _KEEP * (floor[0] - floor[i])
         low = low2
