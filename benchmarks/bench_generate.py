@@ -107,13 +107,18 @@ def main() -> None:
     for k in range(1, n_windows + 1):
         next(s)
         if k in (n_windows // 6, n_windows):
-            marks[k] = (tracemalloc.get_traced_memory()[0] / 1e6, s._eng.state.ids.size)
+            snap = tracemalloc.take_snapshot().filter_traces([tracemalloc.Filter(False, tracemalloc.__file__)])
+            rest = snap.filter_traces([tracemalloc.Filter(False, "*navmesh*")])
+            marks[k] = (sum(t.size for t in snap.traces) / 1e6, sum(t.size for t in rest.traces) / 1e6,
+                        s._eng.state.ids.size)
+            del snap, rest  # the snapshots themselves are traced
     tracemalloc.stop()
     ds = time.perf_counter() - t0
-    (k1, (m1, n1)), (k2, (m2, n2)) = sorted(marks.items())
+    (k1, (m1, r1, n1)), (k2, (m2, r2, n2)) = sorted(marks.items())
     print(f"[3] stream: {args.stream_minutes:g} min in {ds:.1f} s (traced); Python heap {m1:.2f} MB after "
           f"{k1 * 10 / 60:.0f} min ({n1} slots), {m2:.2f} MB after {k2 * 10 / 60:.0f} min ({n2} slots): "
-          f"ratio {m2 / max(m1, 1e-9):.2f} (flat = ~1; the navmesh's goal-table LRU is capped at 32 MB)")
+          f"ratio {m2 / max(m1, 1e-9):.2f}; without the navmesh's route caches (LRU, capped at 32 MB) "
+          f"{r1:.2f} -> {r2:.2f} MB: ratio {r2 / max(r1, 1e-9):.2f} (flat = ~1)")
     print(f"({_load()})")
 
 
