@@ -187,3 +187,29 @@ def test_pipeline_num_samples_shares_the_condition() -> None:
     many = pipe(cond, glob, mask, num_inference_steps=5, generator=torch.Generator().manual_seed(3), num_samples=3)
     assert one.shape == (1, 4, 7) and many.shape == (3, 4, 7)
     assert not torch.allclose(many[1], many[2])
+
+
+def test_start_anchor_is_an_input_of_the_denoiser() -> None:
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        net = AgentDenoiser(SMALL.model_copy(update={"start_anchor": True}))
+        torch.nn.init.normal_(net.out.weight, std=0.5)
+    net.eval()
+    cond, x, t, glob = _inputs()
+    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    anc = torch.randn(2, 6, 2, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        tok = net.encode_condition(cond)
+        a = net(x, t, mask, tok, glob, anchor=anc)
+        b = net(x, t, mask, tok, glob, anchor=anc + 1.0)
+        anc2 = anc.clone()
+        anc2[0, 3:] = 50.0  # padded agents' proposals are never read
+        c = net(x, t, mask, tok, glob, anchor=anc2)
+        with pytest.raises(ValueError, match="anchor"):
+            net(x, t, mask, tok, glob)
+    assert not torch.allclose(a, b)
+    assert torch.equal(a[mask], c[mask]) and torch.all(a[0, 3:] == 0)
+    pipe = AgentDiffusionPipeline(net, DDIMScheduler())
+    out = pipe(cond[:1], glob[:1], torch.ones(1, 4, dtype=torch.bool), num_inference_steps=3,
+               generator=torch.Generator().manual_seed(0), num_samples=2, anchor=torch.zeros(2, 4, 2))
+    assert out.shape == (2, 4, 7) and torch.isfinite(out).all()

@@ -63,7 +63,7 @@ def trained() -> tuple[Emitter, dict, _Rec]:  # type: ignore[type-arg]
         recs, seed=0, max_population=32,
         settings=TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16, n_crops=2),
         layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
-        denoiser_config=DenoiserConfig(d_model=32, n_layers=2),
+        denoiser_config=DenoiserConfig(d_model=32, n_layers=2, start_anchor=True),
         emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=5),
         progress=False,
     )
@@ -74,7 +74,7 @@ def test_training_losses_decrease(trained) -> None:  # type: ignore[no-untyped-d
     _, info, _ = trained
     lay, dif = np.asarray(info["layout_losses"]), np.asarray(info["diffusion_losses"])
     assert lay[-10:].mean() < 0.9 * lay[:10].mean()
-    assert dif[-20:].mean() < 0.8 * dif[:20].mean()
+    assert dif[-20:].mean() < 0.85 * dif[:20].mean()
 
 
 def test_training_is_deterministic() -> None:

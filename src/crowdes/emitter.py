@@ -625,8 +625,13 @@ class Emitter:
         gc = torch.from_numpy(g.astype(np.float32))[None].to(self.device)
         mask = torch.ones((1, n), dtype=torch.bool, device=self.device)
         k = int(self.config.guidance_candidates)
+        anchor = None
+        if self.denoiser.config.start_anchor:
+            # start proposals drawn from the scene's own M_A (walkable cells), one per candidate agent
+            uv = self._sample_cells(self._appearance_weights(layout), k * n, generator).reshape(k, n, 2)
+            anchor = torch.from_numpy(((uv - self._mean[3:5]) / self._std[3:5]).astype(np.float32)).to(self.device)
         z = self.pipeline(cond, gc, mask, num_inference_steps=steps, eta=eta, generator=generator,
-                          num_samples=k)
+                          num_samples=k, anchor=anchor)
         raw: FloatArray = z.cpu().numpy().astype(np.float64) * self._std + self._mean  # (k, n, 7)
         if k == 1:
             out: FloatArray = raw[0]
@@ -657,11 +662,17 @@ class Emitter:
         jitter = torch.rand((n, 2), generator=generator, dtype=torch.float64).numpy()
         return (np.stack([idx % r, idx // r], axis=1) + jitter) / r
 
-    def _sample_ablation(self, layout: Layout, n: int, generator: torch.Generator | None) -> FloatArray:
-        st = self.stats
-        wts = layout.appearance * (layout.scene_maps[0] > 0)
+    @staticmethod
+    def _appearance_weights(layout: Layout) -> FloatArray:
+        """M_A restricted to walkable cells (the walkable map if that is empty)."""
+        wts: FloatArray = layout.appearance * (layout.scene_maps[0] > 0)
         if wts.sum() <= 0:
             wts = layout.scene_maps[0].copy()
+        return wts
+
+    def _sample_ablation(self, layout: Layout, n: int, generator: torch.Generator | None) -> FloatArray:
+        st = self.stats
+        wts = self._appearance_weights(layout)
         starts = self._sample_cells(wts, n, generator)
         ends = self._sample_cells(wts, n, generator)
         tp = torch.as_tensor(st.type_probs, dtype=torch.float64)

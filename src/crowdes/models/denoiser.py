@@ -45,6 +45,13 @@ class DenoiserConfig(BaseModel):
             vector; the network looks up the condition maps and features at
             these (de-normalised, noisy) positions.
         local_features: Whether to use that local look-up.
+        start_anchor: Whether each agent also gets a start *proposal* (2
+            z-scored numbers, e.g. a point drawn from the appearance map
+            M_A) as input. The network still generates the start (trained
+            with the true start jittered by the label blur as the proposal,
+            it learns to refine it and to generate the rest -- end, pace,
+            time -- given it); it lets the start marginal follow the M_A of
+            an unseen scene instead of the training layouts.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -60,6 +67,7 @@ class DenoiserConfig(BaseModel):
     num_train_timesteps: int = Field(default=50, ge=2)
     position_pairs: tuple[tuple[int, int], ...] = ((3, 4), (5, 6))
     local_features: bool = True
+    start_anchor: bool = False
 
 
 class ConditionEncoding(NamedTuple):
@@ -180,6 +188,7 @@ class AgentDenoiser(nn.Module):
     pos_mean: torch.Tensor
     pos_std: torch.Tensor
     local_proj: nn.Module | None
+    anchor_proj: nn.Module | None
 
     def __init__(self, config: DenoiserConfig | None = None) -> None:
         super().__init__()
@@ -202,6 +211,9 @@ class AgentDenoiser(nn.Module):
             )
         else:
             self.local_proj = None
+        self.anchor_proj = None
+        if cfg.start_anchor:
+            self.anchor_proj = nn.Sequential(nn.Linear(2 * (1 + 2 * cfg.n_fourier), d), nn.GELU(), nn.Linear(d, d))
         # z-score statistics of the position numbers (set by the trainer, saved with the weights)
         self.register_buffer("pos_mean", torch.full((max(2 * n_pairs, 1),), 0.5))
         self.register_buffer("pos_std", torch.full((max(2 * n_pairs, 1),), 0.35))
@@ -259,6 +271,7 @@ class AgentDenoiser(nn.Module):
         mask: torch.Tensor,
         cond: ConditionEncoding,
         global_cond: torch.Tensor,
+        anchor: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Predict the noise.
 
@@ -268,6 +281,8 @@ class AgentDenoiser(nn.Module):
             mask: (B, N) bool, True = real agent.
             cond: From :meth:`encode_condition`.
             global_cond: (B, G) scene-level scalars.
+            anchor: (B, N, 2) z-scored start proposals (required iff
+                ``config.start_anchor``).
 
         Returns:
             (B, N, D) predicted noise; padded rows are exactly zero.
@@ -286,6 +301,10 @@ class AgentDenoiser(nn.Module):
         h = self.in_proj(self._fourier(x)) + c.unsqueeze(1)
         if self.local_proj is not None:
             h = h + self.local_proj(self._local(x, cond))
+        if self.anchor_proj is not None:
+            if anchor is None:
+                raise ValueError("this denoiser needs start proposals (anchor=...)")
+            h = h + self.anchor_proj(self._fourier(anchor.to(x.dtype) * fm))
         keep = (~pad)[:, None, None, :]
         for i, blk in enumerate(self.blocks):
             h = blk(h, keep, cond.tokens, c, None if cond.kv is None else cond.kv[i]) * fm

@@ -191,6 +191,7 @@ class AgentDiffusionPipeline:
         eta: float = 0.0,
         generator: torch.Generator | None = None,
         num_samples: int = 1,
+        anchor: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Sample clean (z-scored) agent vectors.
 
@@ -203,6 +204,8 @@ class AgentDiffusionPipeline:
             generator: CPU ``torch.Generator`` for the initial noise (and ``eta > 0``).
             num_samples: Independent samples per condition (the condition is
                 encoded once and shared).
+            anchor: Optional (B * num_samples, N, 2) per-agent start proposals
+                for a denoiser built with ``start_anchor``.
 
         Returns:
             (B * num_samples, N, D) samples in the z-scored space (rows
@@ -228,7 +231,8 @@ class AgentDiffusionPipeline:
         x = x * fmask
         for t in self.scheduler.set_timesteps(num_inference_steps).tolist():
             tt = torch.full((b,), t, dtype=torch.int64, device=dev)
-            eps = net(x, tt, mask, cond, global_cond)
+            eps = net(x, tt, mask, cond, global_cond) if anchor is None else net(
+                x, tt, mask, cond, global_cond, anchor=anchor)
             x, _ = self.scheduler.step(eps, t, x, eta=eta, generator=generator)
             x = x * fmask
         return x

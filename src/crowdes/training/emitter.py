@@ -68,6 +68,11 @@ class TrainSettings:
             scales); 0 by default: on ETH/UCY 8 crops made the held-out EMDs
             worse (see docs/emitter.md).
         crop_min_fraction: Smallest crop side, as a fraction of the image side.
+        start_anchor: Train the denoiser with per-agent start proposals (the
+            true start jittered by ``anchor_sigma_cells`` layout cells; at
+            inference points drawn from M_A); ignored when a
+            ``denoiser_config`` is given.
+        anchor_sigma_cells: That jitter's standard deviation, in layout cells.
     """
 
     def __init__(self, **kw: Any) -> None:
@@ -81,6 +86,8 @@ class TrainSettings:
         self.relabel_prob = 0.3
         self.n_crops = 0
         self.crop_min_fraction = 0.5
+        self.start_anchor = True
+        self.anchor_sigma_cells = 1.0
         for k, v in kw.items():
             if not hasattr(self, k):
                 raise ValidationError(f"unknown training setting {k!r}")
@@ -316,12 +323,12 @@ class _CondBank:
 
 def _diffusion_batch(
     data: Sequence[RecordingData], index: np.ndarray[Any, Any], bank: _CondBank, stats: EmitterStats,
-    rng: np.random.Generator, n: int, relabel_prob: float, max_agents: int,
+    rng: np.random.Generator, n: int, relabel_prob: float, max_agents: int, anchor_sigma: float = 0.0,
 ) -> tuple[torch.Tensor, ...]:
     mean = np.asarray(stats.mean)
     std = np.asarray(stats.std)
     picks = index[rng.integers(index.shape[0], size=n)]
-    conds, agents, globs = [], [], []
+    conds, agents, globs, anchors = [], [], [], []
     for ri, wi in picks.tolist():
         d = data[ri]
         win = d.windows[wi]
@@ -333,18 +340,25 @@ def _diffusion_batch(
         a = a[rng.permutation(a.shape[0])]
         cur = dihedral_points(win.current_uv, k)
         r = static.shape[-1]
+        if anchor_sigma > 0:
+            # start proposals as at inference (a point of M_A = the label blurred by ~1 cell)
+            anc = a[:, 3:5] + rng.normal(0.0, anchor_sigma, (a.shape[0], 2))
+            anchors.append((anc - mean[3:5]) / std[3:5])
         conds.append(np.concatenate([static, positions_map(cur, r)[None].astype(np.float32)]))
         agents.append((a - mean) / std)
         wm, hm = d.extent_m if not k & 4 else d.extent_m[::-1]
         globs.append(global_condition(wm, hm, a.shape[0], cur.shape[0]))
     nmax = max(a.shape[0] for a in agents)
     x0 = np.zeros((n, nmax, 7), dtype=np.float32)
+    anc0 = np.zeros((n, nmax, 2), dtype=np.float32)
     mask = np.zeros((n, nmax), dtype=bool)
     for i, a in enumerate(agents):
         x0[i, : a.shape[0]] = a
         mask[i, : a.shape[0]] = True
+        if anchors:
+            anc0[i, : a.shape[0]] = anchors[i]
     return (torch.from_numpy(np.stack(conds)), torch.from_numpy(x0), torch.from_numpy(mask),
-            torch.from_numpy(np.stack(globs).astype(np.float32)))
+            torch.from_numpy(np.stack(globs).astype(np.float32)), torch.from_numpy(anc0))
 
 
 def _train_diffusion(
@@ -360,6 +374,7 @@ def _train_diffusion(
     rng = np.random.default_rng(seed + 1)
     gen = torch.Generator().manual_seed(seed + 1)
     bank = _CondBank(data, is_crop, layout_net, rng, device, st.relabel_prob)
+    anchor_sigma = st.anchor_sigma_cells / layout_net.config.resolution if cfg.start_anchor else 0.0
     index = np.array([(i, j) for i, d in enumerate(data) for j in range(len(d.windows))], dtype=np.int64)
     if index.size == 0:
         raise DatasetError("no training window with new agents in the training recordings")
@@ -369,13 +384,14 @@ def _train_diffusion(
     bar = tqdm(range(st.diffusion_steps), desc="diffusion", disable=not progress, mininterval=1.0)
     for step in bar:
         _cosine_lr(opt, st.diffusion_lr, step, st.diffusion_steps)
-        cond, x0, mask, glob = _diffusion_batch(data, index, bank, stats, rng, st.diffusion_batch,
-                                                st.relabel_prob, max_agents)
+        cond, x0, mask, glob, anc = _diffusion_batch(data, index, bank, stats, rng, st.diffusion_batch,
+                                                     st.relabel_prob, max_agents, anchor_sigma)
         cond, x0, mask, glob = cond.to(device), x0.to(device), mask.to(device), glob.to(device)
         t = torch.randint(0, m, (x0.shape[0],), generator=gen).to(device)
         noise = torch.randn(x0.shape, generator=gen).to(device) * mask.unsqueeze(-1)
         xt = scheduler.add_noise(x0, noise, t)
-        eps = net(xt, t, mask, net.encode_condition(cond), glob)
+        eps = net(xt, t, mask, net.encode_condition(cond), glob,
+                  anchor=anc.to(device) if cfg.start_anchor else None)
         fm = mask.unsqueeze(-1).to(eps.dtype)
         loss = (((eps - noise) ** 2) * fm).sum() / (fm.sum() * x0.shape[-1])
         opt.zero_grad(set_to_none=True)
@@ -420,7 +436,8 @@ def train_emitter(
     ecfg = emitter_config or EmitterConfig()
     lcfg = layout_config or LayoutNetConfig(max_population=max_population)
     scfg = scheduler_config or SchedulerConfig()
-    dcfg = denoiser_config or DenoiserConfig(num_train_timesteps=scfg.num_train_timesteps)
+    dcfg = denoiser_config or DenoiserConfig(num_train_timesteps=scfg.num_train_timesteps,
+                                             start_anchor=st.start_anchor)
     dev = torch.device(device)
     if not recordings:
         raise DatasetError("train_emitter: no training recordings")
