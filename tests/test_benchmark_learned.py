@@ -39,6 +39,7 @@ def test_annotation_both_smooths_one_rollout_two_ways(ckpt_root: Path, data_dir:
     # ... the motion does (0.8 s sigma flattens the accelerations)
     assert a["kinematics"] != b["kinematics"]
     assert set(res["std"]) == {"crowdes", "crowdes_annotation"}
+    assert all(v == 0.0 for v in res["std"]["crowdes"].values())  # one seed: no spread over seeds
 
 
 def test_bad_annotation_and_missing_checkpoint(ckpt_root: Path, data_dir: Path, tmp_path: Path) -> None:

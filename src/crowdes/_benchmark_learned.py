@@ -96,7 +96,8 @@ def learned_benchmark(
 
     Returns:
         ``{method: {metric: mean}}`` for each method (``MetricReport`` keys),
-        plus ``"std"``: ``{method: {metric: std}}`` and ``"protocol"``.
+        plus ``"std"``: ``{method: {metric: std over the seeds}}`` (of each
+        seed's mean over the test recordings) and ``"protocol"``.
     """
     from crowdes.datasets import benchmark_split
     from crowdes.metrics import evaluate
@@ -169,7 +170,9 @@ def learned_benchmark(
     std: dict[str, dict[str, float]] = {}
     for m, rs in reps.items():
         out[m] = {key: float(np.mean([r[key] for r in rs])) for key in rs[0]}
-        std[m] = {key: float(np.std([r[key] for r in rs])) for key in rs[0]}
+        # std over seeds of the per-seed mean over the test recordings (rows are recording-major)
+        std[m] = {key: float(np.std(np.array([r[key] for r in rs]).reshape(-1, trials).mean(axis=0)))
+                  for key in rs[0]}
     out["std"] = std
     out["protocol"] = {"split": split, "trials": trials, "seed": seed,
                        "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0),
