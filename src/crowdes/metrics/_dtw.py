@@ -788,14 +788,15 @@ def _nn_many(  # pragma: no cover - jitted
     first bound above the best distance so far. ``buf``: at least
     :func:`_buf_size` floats for every query. Returns the number of DPs run.
     """
-    counts = np.zeros(1, dtype=np.int64)
+    n_dp = 0
     for r in range(queries.size):
-        _nn_query(0, queries[r], prune, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, lb, exact, known, buf, counts)
-    return int(counts[0])
+        n_dp += _nn_query(queries[r], prune, qx, qy, oq, qch, qco, tx, ty, ot, tch, tco, lb, exact, known, buf)
+    return n_dp
 
 
 @nb.njit(cache=True, nogil=True)
 def _max_buf_size(queries: IntArray, oq: IntArray, ot: IntArray) -> int:  # pragma: no cover - jitted
+    """:func:`_buf_size` of the neediest of ``queries``."""
     need = 0
     for r in range(queries.size):
         need = max(need, _buf_size(queries[r], oq, ot))
@@ -804,13 +805,15 @@ def _max_buf_size(queries: IntArray, oq: IntArray, ot: IntArray) -> int:  # prag
 
 @nb.njit(cache=True, nogil=True)
 def _nn_query(  # pragma: no cover - jitted
-    r: int, q: int, prune: bool,
+    q: int, prune: bool,
     qx: FloatArray, qy: FloatArray, oq: IntArray, qch: FloatArray, qco: IntArray,
     tx: FloatArray, ty: FloatArray, ot: IntArray, tch: FloatArray, tco: IntArray,
-    lb: FloatArray, exact: FloatArray, known: FloatArray, buf: FloatArray, counts: IntArray,
-) -> None:
-    """The nearest-neighbour search of one query (see :func:`_nn_many`)."""
+    lb: FloatArray, exact: FloatArray, known: FloatArray, buf: FloatArray,
+) -> int:
+    """The nearest-neighbour search of one query (see :func:`_nn_many`);
+    returns the number of DPs run."""
     nt = ot.size - 1
+    n_dp = 0
     bnd, order, best = _query_bounds(q, prune, lb, exact, known, qx, qy, oq, tx, ty, ot)
     for k in range(nt):
         t = order[k]
@@ -826,13 +829,14 @@ def _nn_query(  # pragma: no cover - jitted
             known[q, t] = lbv
         if d < 0.0:
             continue
-        counts[r] += 1
+        n_dp += 1
         if d == _INF:
             known[q, t] = thr  # abandoned: the exact value exceeds thr
         else:
             exact[q, t] = d
             if d < best:
                 best = d
+    return n_dp
 
 
 @nb.njit(cache=True, parallel=True)
