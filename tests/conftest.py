@@ -35,3 +35,19 @@ def golden_dir(shared_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def data_dir(shared_dir: Path) -> Path:
     return _require(shared_dir / "data")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _one_torch_thread():
+    """Tests run tiny batches, two per core under ``pytest -n 2``: one intra-op thread per
+    worker is several times faster than torch's default and keeps timings stable on a shared
+    CPU. Restored at the end of the session."""
+    try:
+        import torch
+    except ImportError:  # the torch-free layers are tested without it too
+        yield
+        return
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
