@@ -21,7 +21,8 @@ emitter decides. Checkpoints come from
 Usage::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_emitter.py --checkpoints CKPT --data-dir ../shared/data \
-        [--splits eth hotel univ zara1 zara2] [--seeds 20] [--steps-seeds 3] [--json out.json]
+        [--splits eth hotel univ zara1 zara2] [--seeds 20] [--steps-seeds 3] [--json out.json] \
+        [--oracle-population] [--paper-rule] [--population-correlation RHO] [--guidance K] [--ddim-steps S]
 """
 
 from __future__ import annotations
