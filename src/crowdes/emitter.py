@@ -7,7 +7,9 @@ emitter (section 3.2):
   semantic maps the :class:`~crowdes.models.layout.LayoutNet` predicts an
   appearance map M_A, a population density map M_P and the population
   distribution P over 0..K-1 agents (cached per scene);
-* population sampling: each window ``N_P ~ Categorical(P)`` and
+* population sampling: each window a target ``N_P`` distributed as P (a
+  slowly mixing chain per stream, :class:`PopulationState`, instead of the
+  paper's independent redraw, which ratchets the population above P) and
   ``max(N_P - N_current, 0)`` new agents (half in the warm-up window);
 * the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`
   + :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
@@ -15,7 +17,9 @@ emitter (section 3.2):
   the maps and on where the current agents are. Its starts and ends are used
   (projected onto the walkable area, start and end in the same walkable
   island) -- never replaced by samples from M_A, unless the ``diffusion=False``
-  ablation is asked for.
+  ablation is asked for. M_A enters as a per-agent start proposal (a
+  denoiser input) and as guidance (candidate sets resampled by M_A at their
+  starts and ends).
 
 Coordinates: the networks see positions normalised to the image,
 ``(u, v) = (col / width, row / height)``; everything returned is in world
