@@ -192,7 +192,8 @@ def test_population_head_relative_to_the_training_median() -> None:
     x = torch.rand(1, 9, 32, 32)
     means = []
     for area in (50.0, 500.0):
-        _, lp = net(x, LayoutNet.scene_scalars(area, 2 * area)[None])
+        with torch.no_grad():
+            _, lp = net(x, LayoutNet.scene_scalars(area, 2 * area)[None])
         means.append(float((lp.exp() * torch.arange(64)).sum()))
     assert means == pytest.approx([7.0, 7.0], abs=0.05)
     twin = LayoutNet(net.config)
