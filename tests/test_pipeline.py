@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from crowdes import Controls, CrowdES, CrowdScenario, Scene, scenes
 from crowdes.cli import main
@@ -18,10 +17,7 @@ from crowdes.errors import CheckpointError, CrowdESError, ValidationError
 
 @pytest.fixture(scope="module")
 def model() -> Iterator[CrowdES]:
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)  # small batches: one thread is fastest on a shared CPU
     yield CrowdES.from_pretrained()
-    torch.set_num_threads(n)
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,6 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import torch
 
 from crowdes import AgentParams, AgentType, Controls, CrowdES, CrowdScenario, Region, scenes
 from crowdes.errors import ValidationError
@@ -16,10 +15,7 @@ DUR = 30.0  # seconds per generated clip
 
 @pytest.fixture(scope="module")
 def model() -> Iterator[CrowdES]:
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)  # small batches: one thread is fastest on a shared CPU
     yield CrowdES.from_pretrained()
-    torch.set_num_threads(n)
 
 
 def _gen(model: CrowdES, seed: int = 0, duration: float = DUR, **kw: object) -> CrowdScenario:

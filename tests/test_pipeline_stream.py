@@ -6,7 +6,6 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-import torch
 
 from crowdes import AgentParams, Controls, CrowdES
 from crowdes.errors import ValidationError
@@ -14,10 +13,7 @@ from crowdes.errors import ValidationError
 
 @pytest.fixture(scope="module")
 def model() -> Iterator[CrowdES]:
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
     yield CrowdES.from_pretrained()
-    torch.set_num_threads(n)
 
 
 def test_windows_are_contiguous_and_consistent(model: CrowdES) -> None:

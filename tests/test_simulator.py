@@ -26,16 +26,6 @@ from crowdes.simulator import RolloutRules, Simulator, agent_params_from_tracks,
 from crowdes.training._sim_data import build_samples, fit_state_model
 from crowdes.training.simulator import SimulatorTrainConfig, train_simulator
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small batches: one torch thread is faster (and far faster on a busy machine); restored after."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 MPP = 0.1  # metres per pixel of the synthetic scene (20 m x 10 m, a 4 m x 2 m block in the middle)
 
 

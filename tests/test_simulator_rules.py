@@ -15,16 +15,6 @@ from crowdes.scene import Scene
 from crowdes.simulator import RolloutRules, Simulator, _smooth_track, annotation_kind, scene_maps
 from crowdes.training.simulator import SimulatorTrainConfig, fit_output_smoothing, train_simulator
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small batches: one torch thread is faster (and far faster on a busy machine); restored after."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 MPP = 0.1
 
 
