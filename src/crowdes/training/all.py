@@ -21,24 +21,6 @@ from typing import Any
 __all__ = ["register_train", "train_all"]
 
 
-def _sim_recordings(recordings: Sequence[Any], fps: float) -> list[tuple[Any, Any, Any]]:
-    from crowdes.errors import ValidationError
-    from crowdes.models._sim_geometry import population_map
-    from crowdes.navmesh import NavMesh
-    from crowdes.simulator import scene_maps
-
-    out = []
-    for rec in recordings:
-        r = rec.at_fps(fps)
-        scene = r.scene
-        if scene.walkable is None:
-            raise ValidationError(f"recording {r.name!r} has no walkable map")
-        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
-        pop = population_map(scene.world_to_pixels(r.tracks.xy), scene.height, scene.width)
-        out.append((r.tracks, scene_maps(scene, population=pop), nav))
-    return out
-
-
 def train_all(
     data_dir: str | Path | None,
     out: str | Path,
@@ -70,7 +52,11 @@ def train_all(
     from crowdes.datasets import ETH_UCY, load
     from crowdes.pipeline import CrowdES
     from crowdes.training.emitter import MAX_POPULATION, TrainSettings, train_emitter
-    from crowdes.training.simulator import SimulatorTrainConfig, train_simulator
+    from crowdes.training.simulator import (
+        SimulatorTrainConfig,
+        train_simulator,
+        training_recordings,
+    )
 
     names = tuple(recordings) if recordings else tuple(ETH_UCY)
     recs = [load(n, data_dir=data_dir) for n in names]
@@ -85,7 +71,7 @@ def train_all(
         tc_kw["max_steps"] = simulator_steps
     if simulator_epochs is not None:
         tc_kw["epochs"] = simulator_epochs
-    res = train_simulator(_sim_recordings(recs, em.config.fps), train_config=SimulatorTrainConfig(**tc_kw),
+    res = train_simulator(training_recordings(recs, fps=em.config.fps), train_config=SimulatorTrainConfig(**tc_kw),
                           device=device, progress=progress)
     t_sim = time.perf_counter() - t0 - t_em
     info = {

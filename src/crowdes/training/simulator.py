@@ -42,7 +42,9 @@ __all__ = [
     "TrainResult",
     "fit_output_smoothing",
     "register_train",
+    "split_recordings",
     "train_simulator",
+    "training_recordings",
 ]
 
 SMOOTHING_GRID = (0.0, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3)
@@ -259,16 +261,14 @@ def train_simulator(
     return TrainResult(simulator=sim, history=history, n_train=len(train), n_val=len(val), seconds=time.perf_counter() - t0)
 
 
-def split_recordings(
-    split: str, data_dir: str | Path | None, *, fps: float = 5.0
+def training_recordings(
+    recordings: Sequence[Any], *, fps: float = 5.0
 ) -> list[tuple[CrowdScenario, SceneMaps, Navigator]]:
-    """(tracks, maps, navmesh) of a benchmark split's training recordings at ``fps``."""
-    from crowdes.datasets import benchmark_split
+    """(tracks, maps, navmesh) of :class:`crowdes.datasets.Recording` objects at ``fps``."""
     from crowdes.navmesh import NavMesh
 
-    sp = benchmark_split(split, data_dir=data_dir)
     out: list[tuple[CrowdScenario, SceneMaps, Navigator]] = []
-    for rec in sp.train:
+    for rec in recordings:
         r = rec.at_fps(fps)
         scene = r.scene
         if scene.walkable is None:
@@ -278,6 +278,15 @@ def split_recordings(
         pop = population_map(px, scene.height, scene.width)
         out.append((r.tracks, scene_maps(scene, population=pop), nav))
     return out
+
+
+def split_recordings(
+    split: str, data_dir: str | Path | None, *, fps: float = 5.0
+) -> list[tuple[CrowdScenario, SceneMaps, Navigator]]:
+    """(tracks, maps, navmesh) of a benchmark split's training recordings at ``fps``."""
+    from crowdes.datasets import benchmark_split
+
+    return training_recordings(benchmark_split(split, data_dir=data_dir).train, fps=fps)
 
 
 def fit_output_smoothing(

@@ -1,0 +1,23 @@
+"""``crowdes train all`` on one real recording with a tiny budget: the checkpoint it writes loads
+and generates."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from crowdes.pipeline import CrowdES
+from crowdes.training.all import train_all
+
+
+def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "model"
+    info = train_all(data_dir, out, recordings=["crowds_zara01"], seed=0,
+                     emitter_settings={"layout_steps": 2, "diffusion_steps": 2}, simulator_steps=2,
+                     progress=False)
+    assert info["training_data"] == ["crowds_zara01"]
+    assert info["simulator"]["steps"] == 2
+    assert json.loads((out / "config.json").read_text())["format"] == "crowdes-pipeline"
+    sc = CrowdES.from_pretrained(out).generate("campus", 20, seed=0, progress=False)
+    assert sc.n_agents > 0 and sc.fps == 5
+    assert sc.frame.min() >= 0 and sc.frame.max() < 100
