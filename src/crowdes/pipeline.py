@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from crowdes._separation import separate_tracks
 from crowdes._types import FloatArray
 from crowdes.emitter import Emitter, Layout
 from crowdes.errors import (
@@ -591,6 +592,7 @@ class CrowdES:
         meters_per_pixel: float | None = None,
         homography: Any = None,
         annotation: str | None = None,
+        min_distance: float = 0.2,
     ) -> CrowdScenario:
         """Generate ``duration`` seconds of crowd in a scene.
 
@@ -611,16 +613,24 @@ class CrowdES:
                 simulator checkpoint fitted on its training recordings. It
                 imitates annotation noise, it does not make walking more
                 realistic. Default None: the rollout rules' smoothing.
+            min_distance: No two agents are closer than this (m) at any output
+                frame: pairs that pass each other between the simulator's
+                5-fps frames are pushed apart at the output rate, the push
+                fading in and out over 0.4 s so the tracks bend smoothly
+                (navmesh projection kept); 0 = off.
 
         Returns:
             World-metre tracks with every agent's :class:`AgentParams` in
             ``params`` (agents present at frame 0 since the warm-up get
             ``start_time = 0`` and their frame-0 position as ``start``).
         """
+        if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance) and min_distance >= 0):
+            raise ValidationError(f"min_distance must be a non-negative number of metres, got {min_distance!r}")
         smoothing = self._smoothing(annotation)
         eng, rows, n_out = self._rollout(image, duration, controls, seed=seed, fps=fps, progress=progress,
                                          meters_per_pixel=meters_per_pixel, homography=homography)
-        return self._assemble(eng, rows, n_out=n_out, fps=float(fps), smoothing_s=smoothing)
+        return self._assemble(eng, rows, n_out=n_out, fps=float(fps), smoothing_s=smoothing,
+                              min_distance=min_distance)
 
     def _smoothing(self, annotation: str | None) -> float:
         """Output smoothing sigma (s): the rules' default, or the checkpoint's fit for an annotation kind."""
@@ -656,7 +666,7 @@ class CrowdES:
         return eng, rows, n_out
 
     def _assemble(self, eng: _Engine, rows: list[tuple[np.ndarray[Any, Any], ...]], *, n_out: int,
-                  fps: float, smoothing_s: float | None = None) -> CrowdScenario:
+                  fps: float, smoothing_s: float | None = None, min_distance: float = 0.2) -> CrowdScenario:
         st = eng.state
         smooth = float(self.simulator.rules.smoothing_s) if smoothing_s is None else float(smoothing_s)
         name = eng.scene.name
@@ -673,6 +683,10 @@ class CrowdES:
             sc = sc.resample(fps)
         if sc.n_rows:
             sc = sc.slice_frames(0, n_out)
+        x, y = sc.x, sc.y
+        if min_distance > 0 and sc.n_rows:
+            x, y, _ = separate_tracks(sc.agent_id, sc.frame, sc.x, sc.y, fps=fps, min_distance=min_distance,
+                                      navmesh=eng.nav)
         params: dict[int, AgentParams] = {}
         if sc.n_rows:
             starts, _ = sc.agent_bounds
@@ -680,12 +694,12 @@ class CrowdES:
                 p = eng.params[aid]
                 t = p.start_time - eng.offset_s
                 if t < 0:  # entered during the warm-up: present at frame 0
-                    p = p.model_copy(update={"start_time": 0.0, "start": (float(sc.x[r0]), float(sc.y[r0]))})
+                    p = p.model_copy(update={"start_time": 0.0, "start": (float(x[r0]), float(y[r0]))})
                 else:
                     p = p.model_copy(update={"start_time": t})
                 params[aid] = p
         return CrowdScenario(agent_id=sc.agent_id.copy(), agent_type=sc.agent_type.copy(), frame=sc.frame.copy(),
-                             x=sc.x.copy(), y=sc.y.copy(), fps=fps, scene=name, coords="world", params=params)
+                             x=np.array(x), y=np.array(y), fps=fps, scene=name, coords="world", params=params)
 
     def stream(
         self,
