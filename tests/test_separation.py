@@ -52,7 +52,7 @@ def test_long_side_by_side_overlap_does_not_add_up() -> None:
     t = np.arange(50) / fps
     s = CrowdScenario.from_arrays(np.r_[np.zeros(50, int), np.ones(50, int)], np.r_[np.arange(50), np.arange(50)],
                                   np.r_[t, t], np.r_[np.zeros(50), np.full(50, 0.1)], fps=fps)
-    x, y, left = separate_tracks(s.agent_id, s.frame, s.x, s.y, fps=fps)
+    _x, y, left = separate_tracks(s.agent_id, s.frame, s.x, s.y, fps=fps)
     assert left == 0
     gap = y[50:] - y[:50]
     assert gap.min() >= 0.2 and gap.max() <= 0.2 + 1e-6

@@ -101,7 +101,7 @@ def separate_tracks(
     cut = np.flatnonzero(aid[1:] != aid[:-1]) + 1
     starts = np.concatenate([[0], cut]).astype(np.int64)
     ends = np.concatenate([cut, [aid.size]]).astype(np.int64)
-    half = max(int(round(spread_s * fps)), 0)
+    half = max(round(spread_s * fps), 0)
     target = min_distance * (1.0 + 1e-6)  # land just outside the strict threshold
     pairs = _close_pairs(frame, x, y, min_distance)
     for _ in range(rounds):
