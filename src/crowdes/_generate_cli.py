@@ -33,6 +33,8 @@ def register(sub: Any) -> None:
     p.add_argument("--controls", default=None, help="controls.json (fields of crowdes.Controls)")
     p.add_argument("--coords", choices=("world", "pixel"), default="world",
                    help="coordinates of the CSV: world metres or pixel (col, row)")
+    p.add_argument("--min-distance", type=float, default=0.2,
+                   help="no two agents closer than this at any output frame (m; 0 = off; default 0.2)")
     p.add_argument("--out", required=True, help="output CSV (benchmark columns; .csv.gz compresses)")
     p.add_argument("--scene-out", default=None, help="also write the scene's calibration (scene.json)")
     p.add_argument("--model", default="default", help="checkpoint directory (default: the shipped model)")
@@ -123,7 +125,8 @@ def _generate(args: argparse.Namespace) -> int:
         torch.set_num_threads(int(args.threads))
     model = CrowdES.from_pretrained(args.model).to(args.device)
     t0 = time.perf_counter()
-    crowd = model.generate(scene, args.duration, controls, seed=args.seed, fps=args.fps, progress=not args.quiet)
+    crowd = model.generate(scene, args.duration, controls, seed=args.seed, fps=args.fps, progress=not args.quiet,
+                           min_distance=args.min_distance)
     dt = time.perf_counter() - t0
     out = crowd.to_pixels(scene) if args.coords == "pixel" else crowd
     out.to_csv(args.out)
