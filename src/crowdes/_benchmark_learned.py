@@ -36,36 +36,48 @@ _ETH_UCY = ("eth", "hotel", "univ", "zara1", "zara2")
 _ANNOTATION_MODES = ("none", "auto", "both")
 
 
-def _split_model(split: str, sp: Any, root: Path, *, data_dir: Any, device: str, say: Callable[[str], None],
+SIMULATOR_STEPS = 1500
+"""Optimiser steps of a split simulator trained by the benchmark (``--max-steps`` of the documented command)."""
+
+
+def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu") -> list[list[str]]:
+    """The ``crowdes`` command lines that train a split's checkpoints (what the benchmark runs when missing).
+
+    >>> [c[:3] for c in training_commands("zara1", Path("ck"), "data")]
+    [['train', 'emitter', '--split'], ['train', 'simulator', '--split']]
+    """
+    common = ["--split", split, "--seed", "0", "--device", device]
+    if data_dir is not None:
+        common += ["--data-dir", str(data_dir)]
+    return [
+        ["train", "emitter", *common, "--out", str(root / split / "emitter"), "--quiet"],
+        ["train", "simulator", *common, "--out", str(root / split / "simulator"),
+         "--max-steps", str(SIMULATOR_STEPS), "--no-progress"],
+    ]
+
+
+def _split_model(split: str, root: Path, *, data_dir: Any, device: str, say: Callable[[str], None],
                  train_missing: bool) -> Any:
+    """The split's CrowdES model; missing checkpoints are trained by exactly the documented commands."""
+    import torch
+
+    from crowdes.cli import main as cli_main
     from crowdes.emitter import Emitter
     from crowdes.pipeline import CrowdES
     from crowdes.simulator import Simulator
 
     ed, sd = root / split / "emitter", root / split / "simulator"
-    if not (ed / "config.json").is_file():
+    for d, argv in zip((ed, sd), training_commands(split, root, data_dir, device), strict=True):
+        if (d / "config.json").is_file():
+            continue
         if not train_missing:
-            raise ValidationError(f"no emitter checkpoint at {ed} (train one with crowdes train emitter)")
-        from crowdes.training.emitter import MAX_POPULATION, TrainSettings, train_emitter
-
-        say(f"training the {split} emitter into {ed} ...")
-        em, _ = train_emitter(sp.train, seed=0, device=device,
-                              max_population=MAX_POPULATION.get(sp.train[0].dataset, 128),
-                              settings=TrainSettings(diffusion_steps=600), progress=False)
-        em.save_pretrained(ed)
-    if not (sd / "config.json").is_file():
-        if not train_missing:
-            raise ValidationError(f"no simulator checkpoint at {sd} (train one with crowdes train simulator)")
-        from crowdes.training.simulator import (
-            SimulatorTrainConfig,
-            split_recordings,
-            train_simulator,
-        )
-
-        say(f"training the {split} simulator into {sd} ...")
-        res = train_simulator(split_recordings(split, data_dir), train_config=SimulatorTrainConfig(max_steps=800),
-                              device=device, progress=False, log=say)
-        res.simulator.save_pretrained(sd, extra={"split": split})
+            raise ValidationError(f"no {argv[1]} checkpoint at {d} (train one with crowdes {' '.join(argv)})")
+        say(f"training the {split} {argv[1]}: crowdes {' '.join(argv)}")
+        threads = torch.get_num_threads()
+        rc = cli_main(argv)
+        torch.set_num_threads(threads)  # the simulator trainer sets its own thread count
+        if rc != 0:
+            raise ValidationError(f"training the {split} {argv[1]} failed (exit code {rc})")
     return CrowdES(Emitter.from_pretrained(ed), Simulator.from_pretrained(sd)).to(device)
 
 
@@ -110,7 +122,7 @@ def learned_benchmark(
     sp = benchmark_split(split, data_dir=data_dir)
     if not sp.test:
         raise ValidationError(f"split {split!r} has no test recordings (missing: {', '.join(sp.missing)})")
-    model = _split_model(split, sp, Path(checkpoints), data_dir=data_dir, device=device, say=say,
+    model = _split_model(split, Path(checkpoints), data_dir=data_dir, device=device, say=say,
                          train_missing=train_missing)
     se = None
     if "se_orca" in methods:
