@@ -370,3 +370,20 @@ def test_import_without_torch() -> None:
         "assert 'torch' not in sys.modules, 'torch imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_from_scene_matches_from_mask_and_names_a_scene_without_walkable() -> None:
+    from crowdes.scene import Scene
+
+    mask = np.zeros((40, 60), bool)
+    mask[5:35, 5:55] = True
+    h = np.diag([0.1, 0.1, 1.0])
+    scene = Scene.from_walkable(mask, homography=h, name="box")
+    a, b = NavMesh.from_scene(scene), NavMesh.from_mask(mask, homography=h)
+    p = np.array([[1.0, 1.0], [3.0, 2.0]])
+    assert np.allclose(a.path_length(p[0], p[1]), b.path_length(p[0], p[1]))
+    bare = Scene(height=40, width=60, homography=h, name="bare")
+    with pytest.raises(NavMeshError, match="scene 'bare' has no walkable map"):
+        NavMesh.from_scene(bare)
+    with pytest.raises(NavMeshError, match="recording 'x' has no walkable map"):
+        NavMesh.from_scene(bare, what="recording 'x'")

@@ -111,9 +111,7 @@ def ground_truth_benchmark(
         fps5 = 5.0 if sim is None else sim.config.fps
         r5 = rec.at_fps(fps5)
         scene = rec.scene
-        if scene.walkable is None:
-            raise ValidationError(f"test recording {rec.name!r} has no walkable map")
-        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        nav = NavMesh.from_scene(scene, what=f"test recording {rec.name!r}")
         agents = list(agent_params_from_tracks(r5.tracks).values())
         n5 = math.ceil(native.n_frames / rec.native_fps * fps5) + 1
         say(f"{rec.name}: {len(agents)} agents, {native.n_frames} frames at {rec.native_fps:g} fps")

@@ -495,9 +495,7 @@ class CrowdES:
         """The walkable navmesh of ``scene`` (built once per scene object, then cached)."""
         nav = self._navmeshes.get(scene)
         if nav is None:
-            if scene.walkable is None:
-                raise SceneError("the scene has no walkable map")
-            nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+            nav = NavMesh.from_scene(scene)
             self._navmeshes[scene] = nav
         return nav
 

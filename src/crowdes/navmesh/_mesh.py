@@ -93,6 +93,24 @@ class NavMesh:
 
     # ---------------------------------------------------------------- building
     @classmethod
+    def from_scene(cls, scene: Any, *, what: str | None = None) -> NavMesh:
+        """The mesh of a scene's walkable mask in its world frame.
+
+        Args:
+            scene: Anything with ``walkable`` ((H, W) bool or None) and
+                ``homography`` (3x3 pixel -> world), e.g. a :class:`crowdes.Scene`.
+            what: How to name the scene in an error (default: its ``name``).
+
+        Raises:
+            NavMeshError: the scene has no walkable map (or a bad one).
+        """
+        walkable = getattr(scene, "walkable", None)
+        if walkable is None:
+            label = what or (f"scene {scene.name!r}" if getattr(scene, "name", None) else "the scene")
+            raise NavMeshError(f"{label} has no walkable map")
+        return cls.from_mask(walkable, homography=scene.homography)
+
+    @classmethod
     def from_mask(
         cls,
         mask: BoolArray,

@@ -271,9 +271,7 @@ def training_recordings(
     for rec in recordings:
         r = rec.at_fps(fps)
         scene = r.scene
-        if scene.walkable is None:
-            raise ValidationError(f"recording {r.name!r} has no walkable map")
-        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        nav = NavMesh.from_scene(scene, what=f"recording {r.name!r}")
         px = scene.world_to_pixels(r.tracks.xy)
         pop = population_map(px, scene.height, scene.width)
         out.append((r.tracks, scene_maps(scene, population=pop), nav))
@@ -328,9 +326,7 @@ def fit_output_smoothing(
     for rec in recordings:
         r5 = rec.at_fps(fps)
         scene = rec.scene
-        if scene.walkable is None:
-            raise ValidationError(f"recording {rec.name!r} has no walkable map")
-        nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        nav = NavMesh.from_scene(scene, what=f"recording {rec.name!r}")
         agents = list(agent_params_from_tracks(r5.tracks).values())
         n = math.ceil(rec.tracks.n_frames / rec.native_fps * fps) + 1
         st = sim.init_state(scene)
