@@ -21,3 +21,19 @@ def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> No
     sc = CrowdES.from_pretrained(out).generate("campus", 20, seed=0, progress=False)
     assert sc.n_agents > 0 and sc.fps == 5
     assert sc.frame.min() >= 0 and sc.frame.max() < 100
+
+
+def test_population_correlation_is_fitted_from_the_recordings() -> None:
+    """Persistent populations give a high rho, independent window counts a low one."""
+    import numpy as np
+
+    from crowdes.training._emit_data import fit_population_correlation
+
+    rng = np.random.default_rng(0)
+    level = np.repeat(np.cumsum(rng.normal(size=60)).round() + 20, 50)  # a random walk of the level
+    noise = np.repeat(rng.poisson(5, size=60), 50)
+    hi, n_hi = fit_population_correlation([level], 50)
+    lo, n_lo = fit_population_correlation([noise], 50)
+    assert n_hi == n_lo == 59
+    assert hi > 0.8 and lo < 0.3
+    assert fit_population_correlation([np.full(500, 3)], 50) == (0.0, 0)  # constant: no information

@@ -37,6 +37,7 @@ __all__ = [
     "crop_recording",
     "dihedral_maps",
     "dihedral_points",
+    "fit_population_correlation",
     "layout_labels",
     "prepare_recording",
     "relabel_semantics",
@@ -283,3 +284,43 @@ def crop_recording(
         seg[keep], fr[keep], tracks.x[keep], tracks.y[keep], agent_type=tracks.agent_type[keep], fps=tracks.fps,
     )
     return sub, cut
+
+
+def fit_population_correlation(counts: list[np.ndarray], window_frames: int) -> tuple[float, int]:
+    """Per-window correlation of the population level, fitted on recordings.
+
+    The emitter's target ``N_P`` is the population at a window boundary and
+    follows an AR(1) chain over P's quantiles (``EmitterConfig.population_correlation``).
+    This fits that chain's ``rho`` as the lag-1 correlation of the normal
+    scores (mid-rank quantiles) of each recording's agent count sampled at
+    window boundaries, pooled over the recordings (each series standardised).
+
+    Args:
+        counts: Per recording, (T,) agents present at each frame (emitter fps).
+        window_frames: T_w.
+
+    Returns:
+        ``(rho, pairs)``: rho clipped to [0, 0.95] (0 if there are no pairs),
+        and the number of consecutive window pairs it rests on.
+
+    >>> rho, n = fit_population_correlation([np.repeat([1, 1, 5, 5, 2, 2, 8, 8], 10)], 10)
+    >>> n, round(rho, 2)
+    (7, 0.4)
+    """
+    from scipy.stats import norm, rankdata
+
+    num = den = 0.0
+    pairs = 0
+    for c in counts:
+        w = np.asarray(c, dtype=np.float64)[::window_frames]
+        if w.size < 3 or np.all(w == w[0]):
+            continue
+        z = norm.ppf((rankdata(w) - 0.5) / w.size)
+        z = (z - z.mean()) / z.std()
+        num += float((z[:-1] * z[1:]).sum())
+        den += float((z * z).sum()) * (w.size - 1) / w.size
+        pairs += w.size - 1
+    if pairs == 0 or den <= 0:
+        return 0.0, 0
+    return float(np.clip(num / den, 0.0, 0.95)), pairs
+

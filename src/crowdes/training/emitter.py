@@ -42,6 +42,7 @@ from crowdes.training._emit_data import (
     crop_recording,
     dihedral_maps,
     dihedral_points,
+    fit_population_correlation,
     prepare_recording,
     relabel_semantics,
 )
@@ -427,6 +428,9 @@ def train_emitter(
         max_population: K.
         settings: Hyper-parameters.
         layout_config / denoiser_config / scheduler_config / emitter_config: Architectures.
+            Without an ``emitter_config``, its ``population_correlation`` is
+            fitted on the recordings (:func:`fit_population_correlation`:
+            the persistence of their population from one window to the next).
         progress: Show tqdm progress bars.
 
     Returns:
@@ -444,6 +448,7 @@ def train_emitter(
     t0 = time.perf_counter()
     data = []
     is_crop: list[bool] = []
+    counts: list[np.ndarray] = []
     crop_rng = np.random.default_rng(seed + 2)
     for rec in recordings:
         tracks = rec.tracks if rec.tracks.fps == ecfg.fps else rec.tracks.resample(ecfg.fps)
@@ -451,6 +456,7 @@ def train_emitter(
         if rec.scene.length is not None:
             n_frames = math.floor((rec.scene.length - 1) * ecfg.fps / rec.tracks.fps + 1e-9) + 1
             n_frames = max(n_frames, tracks.n_frames)
+        counts.append(np.bincount(tracks.frame, minlength=n_frames or 0))
         kw = dict(resolution=lcfg.resolution, max_population=lcfg.max_population,
                   window_frames=ecfg.window_frames, stride=st.window_stride, blur_cells=ecfg.map_blur_cells,
                   n_frames=n_frames)
@@ -463,6 +469,9 @@ def train_emitter(
             data.append(prepare_recording(f"{rec.name}/{sub.name}", cut, sub, **kw))  # type: ignore[arg-type]
             is_crop.append(True)
     t_prep = time.perf_counter() - t0
+    rho, rho_pairs = fit_population_correlation(counts, ecfg.window_frames)
+    if emitter_config is None:  # an explicit config is kept as given
+        ecfg = ecfg.model_copy(update={"population_correlation": rho})
     layout_net, l_losses = _train_layout(data, lcfg, st, seed=seed, device=dev, progress=progress)
     pop_info = _fit_population_head([d for d, c in zip(data, is_crop, strict=True) if not c], layout_net,
                                     seed=seed, device=dev)
@@ -487,6 +496,7 @@ def train_emitter(
         "layout_loss_first_last": [float(np.mean(l_losses[:20])), float(np.mean(l_losses[-20:]))],
         "diffusion_loss_first_last": [float(np.mean(d_losses[:50])), float(np.mean(d_losses[-50:]))],
         "torch_threads": torch.get_num_threads(),
+        "population_correlation_fit": {"rho": round(rho, 4), "window_pairs": rho_pairs},
         **pop_info,
     }
     em = Emitter(layout_net.cpu(), denoiser.cpu(), scheduler, stats, ecfg, training_info=info)
