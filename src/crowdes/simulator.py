@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+import numba as nb
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -346,6 +347,183 @@ def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]
     return out[m : m + n]
 
 
+# ------------------------------------------------------------ per-frame kernels
+# The per-frame bookkeeping of every agent, compiled: a frame costs a few kernel calls instead of
+# ~100 small numpy calls (at ETH/UCY scale the numpy version was ~45 % of the simulator's time).
+# Same arithmetic as the vectorised rules (no fastmath), so the output is the same bit for bit,
+# except where one agent gets 3+ separation pushes in one iteration (another summation order).
+
+
+@nb.njit(cache=True)
+def _advance_kernel(
+    f: int, status: Any, external: Any, finishing: Any, entry: Any, plan: Any, plan_out: Any, plan_pos: Any,
+    hist: Any, hist_mask: Any,
+) -> Any:
+    """Frame ``f``: walking agents take their segment's next point, pending agents due enter.
+
+    Returns the (m,) slots of the crowd agents present at ``f`` (ascending).
+    """
+    n, th, tf = hist.shape[0], hist.shape[1], plan.shape[1]
+    act = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        if external[i]:
+            continue
+        if status[i] == _ACTIVE:
+            if finishing[i] and plan_pos[i] >= tf:  # reached the goal on the final straight walk
+                status[i] = _DONE
+                continue
+            k = plan_pos[i]
+            for t in range(th - 1):
+                hist[i, t, 0] = hist[i, t + 1, 0]
+                hist[i, t, 1] = hist[i, t + 1, 1]
+                hist_mask[i, t] = hist_mask[i, t + 1]
+            hist[i, th - 1, 0] = plan[i, k, 0]
+            hist[i, th - 1, 1] = plan[i, k, 1]
+            hist_mask[i, th - 1] = True
+            plan_pos[i] = k + 1
+            if plan_out[i, k]:  # left the image (not emitted)
+                status[i] = _DONE
+                continue
+        elif status[i] == _PENDING and entry[i] <= f:
+            status[i] = _ACTIVE  # its history (and maybe a first segment) is already there
+        else:
+            continue
+        act[m] = i
+        m += 1
+    return act[:m]
+
+
+@nb.njit(cache=True)
+def _separate_kernel(p0: Any, fixed: Any, sep: float) -> Any:
+    """(n, 2) positions pushed apart to ``sep`` (3 Jacobi iterations) and away from ``fixed`` (M, 2).
+
+    Close pairs come from a sweep along x (O(n log n) for spread-out crowds).
+    """
+    p = p0.copy()
+    n, nf = p.shape[0], fixed.shape[0]
+    if sep <= 0 or (n < 2 and nf == 0):
+        return p
+    push = np.zeros_like(p)
+    for _ in range(3):
+        push[:] = 0.0
+        hit = False
+        order = np.argsort(p[:, 0])
+        for a in range(n):
+            ia = order[a]
+            for b in range(a + 1, n):
+                ib = order[b]
+                if p[ib, 0] - p[ia, 0] > sep:
+                    break
+                i, j = min(ia, ib), max(ia, ib)  # the (i < j) orientation of a KD-tree's pairs
+                dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
+                dist = np.sqrt(dx * dx + dy * dy)
+                if dist > sep:
+                    continue
+                hit = True
+                if dist < 1e-9:  # coincident: split along a fixed, order-dependent axis
+                    ux, uy = 1.0, 0.0
+                else:
+                    ux, uy = dx / max(dist, 1e-9), dy / max(dist, 1e-9)
+                h = 0.5 * (sep - dist)
+                push[i, 0] += h * ux
+                push[i, 1] += h * uy
+                push[j, 0] += -(h * ux)
+                push[j, 1] += -(h * uy)
+        for i in range(n):
+            for k in range(nf):
+                dx, dy = p[i, 0] - fixed[k, 0], p[i, 1] - fixed[k, 1]
+                dist = np.sqrt(dx * dx + dy * dy)
+                if dist < sep:
+                    hit = True
+                    if dist < 1e-9:
+                        ux, uy = 1.0, 0.0
+                    else:
+                        ux, uy = dx / max(dist, 1e-9), dy / max(dist, 1e-9)
+                    push[i, 0] += (sep - dist) * ux
+                    push[i, 1] += (sep - dist) * uy
+        if not hit:
+            break
+        p = p + push
+    return p
+
+
+@nb.njit(cache=True)
+def _rules_kernel(
+    f: int, act: Any, p: Any, hist: Any, hist_mask: Any, plan: Any, plan_out: Any,
+    plan_pos: Any, status: Any, finishing: Any, armed: Any, goal: Any, agent_ints: Any, pace: Any,
+    consts: Any, finish_at_goal: bool, out_i: Any, out_f: Any, r0: int,
+) -> int:
+    """Frame ``f`` after the separation / projection ``p`` (m, 2) of agents ``act``.
+
+    Moves their positions (and the rest of their segments) to ``p``, writes their rows
+    (id, type, frame into ``out_i[r0:]``, x, y into ``out_f[r0:]``) and applies the
+    arrival and lifetime rules. ``agent_ints`` (N, 5): id, type, entry, expected,
+    max_life; ``consts``: fps, goal_radius, pass_radius. Returns the new row count.
+    """
+    th, tf = hist.shape[1], plan.shape[1]
+    fps, goal_radius, pass_radius = consts[0], consts[1], consts[2]
+    for a in range(act.shape[0]):
+        i = act[a]
+        dx, dy = p[a, 0] - hist[i, th - 1, 0], p[a, 1] - hist[i, th - 1, 1]
+        if abs(dx) + abs(dy) > 0:  # the displacement is carried to the rest of the segment
+            hist[i, th - 1, 0], hist[i, th - 1, 1] = p[a, 0], p[a, 1]
+            for t in range(tf):
+                plan[i, t, 0] += dx
+                plan[i, t, 1] += dy
+        px, py = hist[i, th - 1, 0], hist[i, th - 1, 1]
+        r = r0 + a
+        out_i[r, 0], out_i[r, 1], out_i[r, 2] = agent_ints[i, 0], agent_ints[i, 1], f
+        out_f[r, 0], out_f[r, 1] = px, py
+        # arrival, lifetime
+        gx, gy = goal[i, 0], goal[i, 1]
+        dgoal = np.sqrt((gx - px) * (gx - px) + (gy - py) * (gy - py))
+        age = f - agent_ints[i, 2]
+        expected = agent_ints[i, 3]
+        has_prev = th >= 2 and hist_mask[i, th - 2]
+        dseg, dprev = dgoal, np.inf
+        if has_prev:
+            qx, qy = hist[i, th - 2, 0], hist[i, th - 2, 1]
+            # closest approach on the last step (a fast agent may step over the goal disc)
+            sx, sy = px - qx, py - qy
+            tt = min(max(((gx - qx) * sx + (gy - qy) * sy) / max(sx * sx + sy * sy, 1e-12), 0.0), 1.0)
+            ex, ey = qx + tt * sx - gx, qy + tt * sy - gy
+            dseg = np.sqrt(ex * ex + ey * ey)
+            dprev = np.sqrt((gx - qx) * (gx - qx) + (gy - qy) * (gy - qy))
+        # armed once it has been away from the goal, or has walked its expected travel time
+        arm = armed[i] or age >= expected
+        arrived = arm and (
+            dseg < goal_radius or (dprev < pass_radius and dgoal > dprev + 0.01 and 2 * age >= expected)  # passed by
+        )
+        armed[i] = arm or dgoal > goal_radius
+        arrived = arrived and not finishing[i]
+        too_old = age >= agent_ints[i, 4]
+        if (finish_at_goal and arrived and not too_old and dgoal < goal_radius and dgoal <= dprev
+                and dgoal > 1e-6):
+            # inside the goal disc and not moving away: walk the rest straight to the goal at the
+            # agent's pace (a track ends at its goal; removing it 0.5 m early shortens it)
+            step = max(pace[i] / fps, 1e-3)
+            k = min(max(np.int64(np.ceil(dgoal / step)), 1), tf)
+            for t in range(tf):
+                frac = min((t + 1.0) / k, 1.0)
+                plan[i, t, 0] = px + frac * (gx - px)
+                plan[i, t, 1] = py + frac * (gy - py)
+                plan_out[i, t] = t + 1 > k  # nothing is emitted after the goal
+            plan_pos[i] = 0
+            finishing[i] = True
+        elif arrived or too_old:
+            status[i] = _DONE
+    return r0 + act.shape[0]
+
+
+def _walk_on(hist: np.ndarray[Any, Any], mask: np.ndarray[Any, Any], steps: Any) -> np.ndarray[Any, Any]:
+    """(n, S, 2) positions ``steps`` (S,) or (n, S) frames after the last of ``hist`` (n, T_h, 2) at its last velocity."""
+    last = hist[:, -1]
+    v = np.where(mask[:, -2:-1], last - hist[:, -2], 0.0) if hist.shape[1] >= 2 else np.zeros_like(last)
+    k = np.broadcast_to(np.asarray(steps, np.float64), (hist.shape[0], np.shape(steps)[-1]))
+    return last[:, None, :] + k[..., None] * v[:, None, :]  # type: ignore[no-any-return]
+
+
 class Simulator:
     """The learned crowd simulator (orchestration around :class:`SimulatorNet`).
 
@@ -477,8 +655,9 @@ class Simulator:
         state.start = cat(state.start, start)
         state.entry = cat(state.entry, entry)
         state.status = cat(state.status, np.full(n, _PENDING))
-        state.hist = cat(state.hist, np.zeros((n, th, 2)))
-        state.hist_mask = cat(state.hist_mask, np.zeros((n, th), bool))
+        hist, hist_mask = self._entry_history(start, goal, pace, navmesh)
+        state.hist = cat(state.hist, hist)
+        state.hist_mask = cat(state.hist_mask, hist_mask)
         state.plan = cat(state.plan, np.zeros((n, tf, 2)))
         state.plan_out = cat(state.plan_out, np.zeros((n, tf), bool))
         state.plan_pos = cat(state.plan_pos, np.full(n, tf))
@@ -491,6 +670,28 @@ class Simulator:
         state.finishing = cat(state.finishing, np.zeros(n, bool))
         state.external = cat(state.external, np.zeros(n, bool))
         state.ext_vel = cat(state.ext_vel, np.zeros((n, 2)))
+
+    def _entry_history(
+        self, start: np.ndarray[Any, Any], goal: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], nav: NavMeshLike
+    ) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+        """(n, T_h, 2) history and (n, T_h) mask an agent has when it enters.
+
+        With ``warm_start`` the agent arrives walking: a straight history at its
+        pace towards its control point; else one (masked-in) frame at its start.
+        """
+        c = self.config
+        th = c.history
+        hist = np.repeat(start[:, None, :], th, axis=1)
+        mask = np.zeros((start.shape[0], th), bool)
+        mask[:, -1] = True
+        if self.rules.warm_start and start.shape[0]:
+            cp = np.asarray(nav.control_points(start, goal, pace * c.nav_horizon_s), np.float64)
+            d = cp - start
+            u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+            back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
+            hist = start[:, None, :] - back[None, :, None] * (pace / c.fps)[:, None, None] * u[:, None, :]
+            mask[:] = True
+        return hist, mask
 
     def set_external(
         self,
@@ -579,9 +780,23 @@ class Simulator:
         generator: torch.Generator | None = None,
         n_frames: int | None = None,
     ) -> None:
-        """Advance the rollout by ``n_frames`` frames (default T_f), batching network calls per frame."""
-        for _ in range(self.config.future if n_frames is None else int(n_frames)):
-            self._frame(state, navmesh, generator)
+        """Advance the rollout by ``n_frames`` frames (default T_f), batching network calls per frame.
+
+        The step's rows are appended to ``state.rows`` as one chunk (frame by frame).
+        """
+        st = state
+        n = self.config.future if n_frames is None else int(n_frames)
+        r = self.rules
+        out_i = np.empty((n * st.ids.size, 3), np.int64)  # id, type, frame
+        out_f = np.empty((n * st.ids.size, 2))  # x, y
+        agent_ints = np.stack([st.ids, st.types, st.entry, st.expected, st.max_life], axis=1)
+        consts = np.array([self.config.fps, r.goal_radius, r.pass_radius])
+        n_rows = 0
+        for _ in range(n):
+            n_rows = self._frame(st, navmesh, generator, (out_i, out_f, n_rows, agent_ints, consts))
+        if n_rows:
+            st.rows.append((out_i[:n_rows, 0].copy(), out_i[:n_rows, 1].copy(), out_i[:n_rows, 2].copy(),
+                            out_f[:n_rows, 0].copy(), out_f[:n_rows, 1].copy()))
 
     def simulate(
         self,
@@ -616,86 +831,38 @@ class Simulator:
         return st.to_scenario(fps=fps, rate=self.config.fps, smoothing_s=smooth, navmesh=navmesh)
 
     # ------------------------------------------------------------ internals
-    def _frame(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None) -> None:
+    def _frame(
+        self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None, rows: tuple[Any, ...]
+    ) -> int:
+        """Simulate frame ``st.frame``; ``rows``: the step's row buffers, row count and per-step constants.
+
+        Returns the new row count.
+        """
         f = st.frame
         r = self.rules
-        th, tf = st.history, st.future
-        ext = np.flatnonzero(st.external & (st.status == _ACTIVE))
+        tf = st.future
+        out_i, out_f, n_rows, agent_ints, consts = rows
+        ext = np.flatnonzero(st.external & (st.status == _ACTIVE)) if st.external.any() else np.zeros(0, np.int64)
         if ext.size:  # external agents move on their own line; they only show up as neighbours
             mv = ext[st.last_progress[ext] < f]  # last_progress: frame of an external's last history entry
             pos = st.start[mv] + st.ext_vel[mv] * ((f - st.entry[mv]) / self.config.fps)[:, None]
             st.hist[mv] = np.concatenate([st.hist[mv, 1:], pos[:, None]], axis=1)
             st.last_progress[mv] = f
-        walking = np.flatnonzero((st.status == _ACTIVE) & ~st.external)
-        if walking.size:
-            done = st.finishing[walking] & (st.plan_pos[walking] >= tf)
-            if done.any():  # reached the goal on the final straight walk
-                st.status[walking[done]] = _DONE
-                walking = walking[~done]
-        # 1) agents in the middle of a segment take its next point
-        if walking.size:
-            k = st.plan_pos[walking]
-            pos = st.plan[walking, k]
-            out = st.plan_out[walking, k]
-            st.plan_pos[walking] = k + 1
-            st.hist[walking] = np.concatenate([st.hist[walking, 1:], pos[:, None]], axis=1)
-            st.hist_mask[walking] = np.concatenate([st.hist_mask[walking, 1:], np.ones((walking.size, 1), bool)], axis=1)
-            gone = walking[out]
-            st.status[gone] = _DONE  # left the image (not emitted)
-        # 2) new agents enter at their own frame
-        new = np.flatnonzero((st.status == _PENDING) & (st.entry <= f))
-        if new.size:
-            st.status[new] = _ACTIVE
-            st.hist[new] = st.start[new, None, :]
-            st.hist_mask[new] = False
-            st.hist_mask[new, -1] = True
-            st.plan_pos[new] = tf
-            if r.warm_start:
-                # the agent arrives walking: a straight history at its pace towards its control point
-                c = self.config
-                s0 = st.start[new]
-                cp = np.asarray(nav.control_points(s0, st.goal[new], st.pace[new] * c.nav_horizon_s), np.float64)
-                d = cp - s0
-                u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
-                back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
-                st.hist[new] = s0[:, None, :] - back[None, :, None] * (st.pace[new] / c.fps)[:, None, None] * u[:, None, :]
-                st.hist_mask[new] = True
-        act = np.flatnonzero((st.status == _ACTIVE) & ~st.external)
+        # 1) agents in the middle of a segment take its next point, 2) new agents enter
+        act = _advance_kernel(f, st.status, st.external, st.finishing, st.entry, st.plan, st.plan_out,
+                              st.plan_pos, st.hist, st.hist_mask)
         if act.size:
-            self._settle(st, act, nav, fixed=st.hist[ext, -1] if ext.size else None)
-            p = st.hist[act, -1]
-            st.rows.append((st.ids[act].copy(), st.types[act].copy(), np.full(act.size, f, np.int64), p[:, 0].copy(), p[:, 1].copy()))
-            # 3) arrival, lifetime
-            g = st.goal[act]
-            dgoal = np.linalg.norm(g - p, axis=1)
-            age = f - st.entry[act]
-            has_prev = st.hist_mask[act, -2] if th >= 2 else np.zeros(act.size, bool)
-            q = st.hist[act, -2] if th >= 2 else p
-            # closest approach on the last step (a fast agent may step over the goal disc)
-            seg = p - q
-            tt = np.clip(((g - q) * seg).sum(axis=1) / np.maximum((seg**2).sum(axis=1), 1e-12), 0.0, 1.0)
-            dseg = np.where(has_prev, np.linalg.norm(q + tt[:, None] * seg - g, axis=1), dgoal)
-            dprev = np.where(has_prev, np.linalg.norm(g - q, axis=1), np.inf)
-            # armed once it has been away from the goal, or has walked its expected travel time
-            armed = st.armed[act] | (age >= st.expected[act])
-            arrived = armed & (
-                (dseg < r.goal_radius)
-                | ((dprev < r.pass_radius) & (dgoal > dprev + 0.01) & (2 * age >= st.expected[act]))  # passed by
-            )
-            st.armed[act] = armed | (dgoal > r.goal_radius)
-            fin = st.finishing[act]
-            arrived &= ~fin
-            too_old = age >= st.max_life[act]
-            if r.finish_at_goal and arrived.any():
-                # inside the goal disc and not moving away: walk the rest straight to the goal at
-                # the agent's pace (a track ends at its goal; removing it 0.5 m early shortens it)
-                walk = arrived & ~too_old & (dgoal < r.goal_radius) & (dgoal <= dprev) & (dgoal > 1e-6)
-                if walk.any():
-                    self._finish(st, act[walk], p[walk], g[walk], dgoal[walk])
-                    arrived &= ~walk
-            st.status[act[arrived | too_old]] = _DONE
+            # minimum separation, then projection onto the walkable area; 3) arrival, lifetime
+            p = _separate_kernel(st.hist[act, -1], st.hist[ext, -1], float(r.min_separation))
+            inside = np.asarray(nav.contains(p), bool)
+            if not inside.all():
+                p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
+            n_rows = _rules_kernel(f, act, p, st.hist, st.hist_mask, st.plan, st.plan_out, st.plan_pos, st.status,
+                                   st.finishing, st.armed, st.goal, agent_ints, st.pace, consts,
+                                   bool(r.finish_at_goal), out_i, out_f, n_rows)
         # 4) new segments for agents that need one (one batch)
         need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
+        stuck = np.zeros(0, bool)
         if need.size:
             rem = np.asarray(nav.path_length(st.hist[need, -1], st.goal[need]), np.float64)
             better = rem < st.best_remaining[need] - r.stall_distance
@@ -704,91 +871,28 @@ class Simulator:
             waited = f - st.last_progress[need]
             stalled = waited > r.stall_s * self.config.fps
             st.status[need[stalled]] = _DONE
-            stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else None
+            stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else stuck
             need = need[~stalled]
+        nxt = f - f % tf + tf  # the next frame at which phase-aligned agents replan
+        if r.phase_align:
+            # agents entering before then get their first segment now, in the same batch (planned
+            # as at their entry frame), instead of one network call per entry frame
+            ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
+            need = np.concatenate([need, ahead])
         if need.size:
-            self._plan(st, need, nav, gen, stuck=stuck)
-            phase = f % tf
-            if r.phase_align and phase:
-                # keep the first k points of a segment planned off-phase (an agent that has just
-                # entered), shifted to the end of the plan: it replans with everyone at the next
-                # multiple of T_f, in one batch (~T_f / 2 times fewer network calls)
-                keep = tf - phase
-                st.plan[need, tf - keep :] = st.plan[need, :keep].copy()
-                st.plan_out[need, tf - keep :] = st.plan_out[need, :keep].copy()
-                st.plan_pos[need] = tf - keep
+            self._plan(st, need, nav, gen, stuck=np.pad(stuck, (0, need.size - stuck.size)) if stuck.size else None)
+            if r.phase_align:
+                # keep the first k points of a segment started off-phase (an agent entering),
+                # shifted to the end of the plan: it replans with everyone at the next multiple
+                # of T_f, in one batch (~T_f / 2 times fewer network calls)
+                begins = np.where(st.status[need] == _PENDING, st.entry[need], f)
+                for keep in np.unique(nxt - begins[begins > nxt - tf]).tolist():
+                    rows = need[nxt - begins == keep]
+                    st.plan[rows, tf - keep :] = st.plan[rows, :keep].copy()
+                    st.plan_out[rows, tf - keep :] = st.plan_out[rows, :keep].copy()
+                    st.plan_pos[rows] = tf - keep
         st.frame = f + 1
-
-    def _finish(
-        self, st: SimulationState, idx: np.ndarray[Any, Any], pos: np.ndarray[Any, Any],
-        goal: np.ndarray[Any, Any], dist: np.ndarray[Any, Any],
-    ) -> None:
-        """Replace the segment of agents ``idx`` by a straight walk to the goal at their pace."""
-        tf = st.future
-        step = np.maximum(st.pace[idx] / self.config.fps, 1e-3)
-        k = np.clip(np.ceil(dist / step).astype(np.int64), 1, tf)
-        j = np.arange(1, tf + 1, dtype=np.float64)[None, :]
-        frac = np.minimum(j / k[:, None], 1.0)  # (n, T_f): 1/k .. 1 then stays at the goal
-        st.plan[idx] = pos[:, None, :] + frac[..., None] * (goal - pos)[:, None, :]
-        st.plan_out[idx] = j > k[:, None]  # nothing is emitted after the goal
-        st.plan_pos[idx] = 0
-        st.finishing[idx] = True
-
-    def _settle(
-        self, st: SimulationState, act: np.ndarray[Any, Any], nav: NavMeshLike, *, fixed: Any = None
-    ) -> None:
-        """Minimum separation + projection onto the navmesh of this frame's positions.
-
-        Pairs closer than ``min_separation`` are pushed apart symmetrically
-        (a few Jacobi iterations; close pairs are found with a KD-tree, O(N log N)),
-        agents closer than that to a ``fixed`` point (external agents, (M, 2))
-        are pushed away from it by the whole overlap, then points off the
-        walkable area are projected with ``nearest_walkable``. The
-        displacement is carried over to the rest of each agent's segment so
-        that the motion stays smooth.
-        """
-        p0 = st.hist[act, -1]
-        p = p0.copy()
-        sep = self.rules.min_separation
-        fx = None if fixed is None or len(fixed) == 0 else np.asarray(fixed, np.float64)
-        if sep > 0 and (act.size > 1 or fx is not None):
-            from scipy.spatial import cKDTree
-
-            for _ in range(3):
-                push = np.zeros_like(p)
-                hit = False
-                if act.size > 1:
-                    pairs = cKDTree(p).query_pairs(sep, output_type="ndarray")
-                    if pairs.size:
-                        hit = True
-                        i, j = pairs[:, 0], pairs[:, 1]
-                        d = p[i] - p[j]
-                        dist = np.sqrt((d**2).sum(axis=1))
-                        u = d / np.maximum(dist, 1e-9)[:, None]
-                        u[dist < 1e-9] = (1.0, 0.0)  # coincident: split along a fixed, order-dependent axis
-                        w = (0.5 * (sep - dist))[:, None] * u
-                        np.add.at(push, i, w)
-                        np.add.at(push, j, -w)
-                if fx is not None:
-                    d = p[:, None, :] - fx[None, :, :]
-                    dist = np.sqrt((d**2).sum(axis=-1))
-                    ii, jj = np.nonzero(dist < sep)
-                    if ii.size:
-                        hit = True
-                        u = d[ii, jj] / np.maximum(dist[ii, jj], 1e-9)[:, None]
-                        u[dist[ii, jj] < 1e-9] = (1.0, 0.0)
-                        np.add.at(push, ii, (sep - dist[ii, jj])[:, None] * u)
-                if not hit:
-                    break
-                p = p + push
-        inside = np.asarray(nav.contains(p), bool)
-        if not inside.all():
-            p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
-        delta = p - p0
-        moved = np.abs(delta).sum(axis=1) > 0
-        if moved.any():
-            st.hist[act[moved], -1] = p[moved]
-            st.plan[act[moved]] += delta[moved, None, :]
+        return n_rows
 
     def _walking_states(self) -> torch.Tensor:
         """(B,) bool: states whose anchor makes at least half-pace progress towards c_nav."""
@@ -803,6 +907,97 @@ class Simulator:
                 ws = torch.ones_like(ws)
             self._walking_cache = ws
         return ws
+
+    def _neighbour_tracks(
+        self, st: SimulationState, idx: np.ndarray[Any, Any], pos: np.ndarray[Any, Any]
+    ) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+        """(n, K, T_h, 2) world past of the K nearest neighbours of agents ``idx`` at ``pos``, and its mask.
+
+        A pending agent (planned ahead) sees its neighbours as they will be at its
+        entry frame, as far as that is known now (:meth:`_tracks_ahead`).
+        """
+        c = self.config
+        k, th = c.n_neighbours, c.history
+        npos = np.zeros((idx.size, k, th, 2))
+        nmask = np.zeros((idx.size, k, th), bool)
+        if k == 0:
+            return npos, nmask
+        at = np.where(st.status[idx] == _PENDING, st.entry[idx], st.frame)
+        ahead = None
+        for e in np.unique(at).tolist():
+            rows = np.flatnonzero(at == e)
+            if e == st.frame:
+                cand = np.flatnonzero(st.status == _ACTIVE)
+                c_xy, c_mask = st.hist[cand], st.hist_mask[cand]
+            else:
+                if ahead is None:
+                    ahead = self._tracks_ahead(st, int(at.max()) - st.frame)
+                slots, xy, mask, alive = ahead
+                d = e - st.frame
+                here = alive[:, d]
+                cand = slots[here]
+                c_xy, c_mask = xy[here, d : d + th], mask[here, d : d + th]
+            if cand.size == 0:
+                continue
+            nb = gather_neighbours(pos[rows], st.ids[idx[rows]], c_xy[:, -1], st.ids[cand], k=k, radius=c.neighbour_radius)
+            sel = np.maximum(nb, 0)  # (rows, K)
+            npos[rows] = c_xy[sel]
+            nmask[rows] = c_mask[sel] & (nb >= 0)[:, :, None]
+        return npos, nmask
+
+    def _tracks_ahead(self, st: SimulationState, n: int) -> tuple[np.ndarray[Any, Any], ...]:
+        """Every agent's track over frames ``f - T_h + 1 .. f + n`` as known at frame ``f`` (now).
+
+        Walking agents follow their plans (without the separation pushes still to
+        come), external agents their lines, and pending agents walk on along their
+        entry history (at their pace towards their control point) from their
+        entry frame.
+
+        Returns:
+            ``(slots (M,), xy (M, T_h + n, 2), mask (M, T_h + n), alive (M, n + 1))``
+            with ``alive[:, j]``: the agent is present at frame ``f + j``.
+        """
+        f, th, tf = st.frame, st.history, st.future
+        walk = (st.status == _ACTIVE) & ~st.external
+        ext = (st.status == _ACTIVE) & st.external
+        pend = (st.status == _PENDING) & (st.entry <= f + n)
+        slots = np.flatnonzero(walk | ext | pend)
+        m = slots.size
+        j = np.arange(1, n + 1)
+        xy = np.concatenate([st.hist[slots], np.zeros((m, n, 2))], axis=1)
+        mask = np.concatenate([st.hist_mask[slots], np.ones((m, n), bool)], axis=1)
+        alive = np.ones((m, n + 1), bool)
+        w = np.flatnonzero(walk[slots])
+        if w.size:
+            s = slots[w]
+            k = st.plan_pos[s, None] + j[None, :] - 1  # plan index used at frame f + j
+            kc = np.minimum(k, tf - 1)
+            xy[w, th:] = np.take_along_axis(st.plan[s], kc[..., None], axis=1)
+            out = np.take_along_axis(st.plan_out[s], kc, axis=1) | (k >= tf)  # left, or its (final) segment is over
+            alive[w, 1:] = ~np.logical_or.accumulate(out, axis=1)
+            # agents replanned in this very batch have no plan yet: they walk on at their last velocity
+            re = np.flatnonzero((st.plan_pos[s] >= tf) & ~st.finishing[s])
+            if re.size:
+                xy[w[re], th:] = _walk_on(st.hist[s[re]], st.hist_mask[s[re]], j)
+                alive[w[re]] = True
+        x = np.flatnonzero(ext[slots])
+        if x.size:
+            s = slots[x]
+            t = (f + j[None, :] - st.entry[s, None]) / self.config.fps
+            xy[x, th:] = st.start[s, None, :] + st.ext_vel[s, None, :] * t[..., None]
+        p = np.flatnonzero(pend[slots])
+        if p.size:
+            s = slots[p]
+            e = st.entry[s]
+            hist, hmask = st.hist[s], st.hist_mask[s]
+            i = np.arange(th + n)[None, :] - (e - f)[:, None]  # index into the entry history (T_h - 1: entry)
+            ic = np.clip(i, 0, th - 1)
+            line = _walk_on(hist, hmask, np.maximum(i - (th - 1), 0))
+            before = i < th
+            xy[p] = np.where(before[..., None], np.take_along_axis(hist, ic[..., None], axis=1), line)
+            mask[p] = np.where(before, np.take_along_axis(hmask, ic, axis=1) & (i >= 0), True)
+            alive[p] = np.arange(n + 1)[None, :] >= (e - f)[:, None]
+        return slots, xy, mask, alive
 
     @torch.inference_mode()
     def _plan(
@@ -823,19 +1018,9 @@ class Simulator:
         hist = to_local(st.hist[idx], fr)
         goal_local = to_local(goal[:, None, :], fr)[:, 0]
         agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
-        k = c.n_neighbours
-        nbr = np.zeros((idx.size, k, th, 2))
-        nmask = np.zeros((idx.size, k, th), bool)
-        act = np.flatnonzero(st.status == _ACTIVE)
-        if k > 0 and act.size:
-            nb = gather_neighbours(pos, st.ids[idx], st.hist[act, -1], st.ids[act], k=k, radius=c.neighbour_radius)
-            has = nb >= 0
-            sel = act[np.maximum(nb, 0)]  # (n, K)
-            npos = st.hist[sel]  # (n, K, T_h, 2)
-            nval = st.hist_mask[sel] & has[:, :, None]
-            loc = to_local(npos.reshape(idx.size, -1, 2), fr).reshape(npos.shape)
-            nbr = np.where(nval[..., None], loc, 0.0)
-            nmask = nval
+        npos, nmask = self._neighbour_tracks(st, idx, pos)
+        loc = to_local(npos.reshape(idx.size, -1, 2), fr).reshape(npos.shape)
+        nbr = np.where(nmask[..., None], loc, 0.0)
         maps = st.maps.crops(fr, grid=c.map_grid, extent=c.map_extent)
         dev = self.device
         batch = SimBatch.from_numpy(
@@ -873,7 +1058,7 @@ class Simulator:
         flat = world.reshape(-1, 2)
         px = st.scene.world_to_pixels(flat)
         out = (px[:, 0] < 0) | (px[:, 0] >= st.scene.width) | (px[:, 1] < 0) | (px[:, 1] >= st.scene.height)
-        st.plan[idx] = world  # projected onto the navmesh frame by frame (_settle)
+        st.plan[idx] = world  # projected onto the navmesh frame by frame (_frame)
         st.plan_out[idx] = out.reshape(idx.size, tf)
         st.plan_pos[idx] = 0
         st.prev_state[idx] = state.cpu().numpy()
