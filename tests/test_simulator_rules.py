@@ -243,6 +243,63 @@ def test_phase_align_replans_everyone_together(sim: Simulator, scene: Scene, nav
         s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=40)
         calls[align] = frames
         assert st.to_scenario().n_agents == 7
-    entries = set(range(7))
-    assert all(f % tf == 0 or f in entries for f in calls[True])  # after entering: only at multiples of T_f
+    # entering agents are planned ahead with everyone: network calls only at multiples of T_f
+    assert all(f % tf == 0 for f in calls[True])
     assert len(calls[True]) < len(calls[False])
+
+
+def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+    """An agent planned ahead sees its neighbours where they will be at its entry frame."""
+    s = Simulator(sim.net, rules=RolloutRules(phase_align=True, min_separation=0.0, smoothing_s=0.0))
+    th = s.config.history
+    g = torch.Generator().manual_seed(0)
+    st = s.init_state(scene)
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, y), end=(19.0, y)) for y in (2.0, 8.0)], nav)
+    s.step(st, nav, generator=g, n_frames=2)  # frames 0, 1
+    s.add_agents(st, [AgentParams(pace=1.2, start_time=0.8, start=(2.0, 5.0), end=(6.0, 5.0))], nav)  # enters at 4
+    seen = []
+    orig = s._tracks_ahead
+
+    def spy(st_, n):  # type: ignore[no-untyped-def]
+        seen.append((st_.frame, n, orig(st_, n + 2)))
+        return orig(st_, n)
+
+    s._tracks_ahead = spy  # type: ignore[method-assign]
+    s.step(st, nav, generator=g, n_frames=3)  # frames 2, 3, 4; planned ahead at frame 2
+    assert [(f, n) for f, n, _ in seen] == [(2, 2)]
+    slots, xy, _, alive = seen[0][2]
+    for k, slot in enumerate(slots.tolist()):  # no pushes here: the tracks are exact
+        np.testing.assert_allclose(st.hist[slot], xy[k, 2 : 2 + th], atol=1e-9)
+    pend = int(np.flatnonzero(slots == slots[-1])[0])  # the entrant is the last slot
+    assert alive[pend].tolist() == [False, False, True, True, True]
+    steps = np.linalg.norm(np.diff(xy[pend, th + 1 :], axis=0), axis=1)  # after entering: on at its pace
+    np.testing.assert_allclose(steps, 1.2 / s.config.fps, rtol=1e-9)
+
+
+def test_separation_kernel_matches_pairwise_reference() -> None:
+    from crowdes.simulator import _separate_kernel
+
+    rng = np.random.default_rng(0)
+    sep = 0.3
+    for n in (2, 7, 40):
+        p = rng.uniform(0, 1.5, (n, 2))
+        fixed = rng.uniform(0, 1.5, (3, 2))
+        ref = p.copy()
+        for _ in range(3):  # all pairs, the previous vectorised rule
+            d = ref[:, None] - ref[None]
+            dist = np.sqrt((d**2).sum(-1))
+            close = np.triu(dist <= sep, 1)
+            df = ref[:, None] - fixed[None]
+            distf = np.sqrt((df**2).sum(-1))
+            if not close.any() and not (distf < sep).any():
+                break
+            i, j = np.nonzero(close)
+            w = (0.5 * (sep - dist[i, j]))[:, None] * d[i, j] / dist[i, j, None]
+            push = np.zeros_like(ref)
+            np.add.at(push, i, w)
+            np.add.at(push, j, -w)
+            ii, jj = np.nonzero(distf < sep)
+            np.add.at(push, ii, (sep - distf[ii, jj])[:, None] * df[ii, jj] / distf[ii, jj, None])
+            ref = ref + push
+        np.testing.assert_allclose(_separate_kernel(p, fixed, sep), ref, atol=1e-12)
+    np.testing.assert_array_equal(_separate_kernel(p, np.zeros((0, 2)), 0.0), p)  # off

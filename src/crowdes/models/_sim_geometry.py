@@ -1,4 +1,4 @@
-"""Numpy geometry shared by simulator training and rollout (no torch).
+"""Numpy (and numba) geometry shared by simulator training and rollout (no torch).
 
 Everything the simulator network sees is expressed in an *agent frame*: the
 origin is the agent's current position ``c_t``, the x axis points towards its
@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from crowdes._types import FloatArray, IntArray, as_generator
@@ -287,27 +288,18 @@ class SceneMaps:
         n = frames.origin.shape[0]
         c = (np.arange(grid) + 0.5) * (extent / grid) - extent / 2.0
         gy, gx = np.meshgrid(c, c, indexing="ij")
-        local = np.broadcast_to(np.stack([gx, gy], axis=-1).reshape(1, -1, 2), (n, grid * grid, 2)).copy()
-        if flip is not None:
-            f = np.asarray(flip, bool)
-            local[f, :, 1] *= -1.0
-        world = to_world(local, frames)
-        h = self.inv_h
-        w = h[2, 0] * world[..., 0] + h[2, 1] * world[..., 1] + h[2, 2]
-        col = (h[0, 0] * world[..., 0] + h[0, 1] * world[..., 1] + h[0, 2]) / w
-        row = (h[1, 0] * world[..., 0] + h[1, 1] * world[..., 1] + h[1, 2]) / w
-        ci = np.floor(col).astype(np.int64)
-        ri = np.floor(row).astype(np.int64)
-        inside = (ci >= 0) & (ci < self.width) & (ri >= 0) & (ri < self.height)
-        flat = np.where(inside, ri * self.width + ci, self.height * self.width)  # last LUT row = outside
-        out = self._lut()[flat]  # (N, G*G, C)
+        cells = np.ascontiguousarray(np.stack([gx, gy], axis=-1).reshape(-1, 2))
+        f = np.zeros(n, bool) if flip is None else np.broadcast_to(np.asarray(flip, bool), (n,))
+        out = np.empty((n, MAP_CHANNELS, grid * grid), np.float32)
+        _crop_kernel(np.ascontiguousarray(frames.origin), np.ascontiguousarray(frames.rot), cells,
+                     np.ascontiguousarray(f), self.inv_h, self._lut(), self.height, self.width, out)
         use_sem = np.broadcast_to(np.asarray(use_semantics, bool), (n,))
         if not use_sem.all():
-            out[~use_sem, :, 1:9] = 0.0
+            out[~use_sem, 1:9] = 0.0
         use_pop = np.broadcast_to(np.asarray(use_population, bool), (n,))
         if not use_pop.all():
-            out[~use_pop, :, 9:11] = 0.0
-        return np.ascontiguousarray(out.transpose(0, 2, 1)).reshape(n, MAP_CHANNELS, grid, grid)
+            out[~use_pop, 9:11] = 0.0
+        return out.reshape(n, MAP_CHANNELS, grid, grid)
 
     def _lut(self) -> np.ndarray[Any, np.dtype[np.float32]]:
         """(H*W + 1, C) per-pixel channel values (the last row: outside the image)."""
@@ -326,6 +318,36 @@ class SceneMaps:
                 lut[:hw, 10] = 1.0
             self._lut_cache = lut
         return lut
+
+
+@nb.njit(cache=True)
+def _crop_kernel(
+    origin: Any, rot: Any, cells: Any, flip: Any, inv_h: Any, lut: Any, height: int, width: int, out: Any
+) -> None:
+    """Fill ``out`` (N, C, G*G) with the LUT rows of the pixels under each agent's crop cells.
+
+    Same arithmetic as :func:`to_world` followed by the homography (one pass, no
+    (N, G*G, C) temporary: the crops are a large part of a rollout's network call).
+    """
+    h = inv_h
+    outside = height * width  # last LUT row
+    rows = np.empty(cells.shape[0], np.int64)
+    for a in range(origin.shape[0]):
+        for c in range(cells.shape[0]):
+            lx, ly = cells[c, 0], cells[c, 1]
+            if flip[a]:
+                ly = -ly
+            wx = lx * rot[a, 0, 0] + ly * rot[a, 0, 1] + origin[a, 0]
+            wy = lx * rot[a, 1, 0] + ly * rot[a, 1, 1] + origin[a, 1]
+            w = h[2, 0] * wx + h[2, 1] * wy + h[2, 2]
+            col = (h[0, 0] * wx + h[0, 1] * wy + h[0, 2]) / w
+            row = (h[1, 0] * wx + h[1, 1] * wy + h[1, 2]) / w
+            rows[c] = outside
+            if col >= 0 and col < width and row >= 0 and row < height:  # False for NaN
+                rows[c] = np.int64(np.floor(row)) * width + np.int64(np.floor(col))
+        for ch in range(lut.shape[1]):  # contiguous writes; the crop's LUT rows stay in cache
+            for c in range(cells.shape[0]):
+                out[a, ch, c] = lut[rows[c], ch]
 
 
 def population_map(
