@@ -210,7 +210,8 @@ class SimulationState:
         plan: (N, T_f, 2) the current segment; plan_out (N, T_f) raw point off-image;
         plan_pos: next index into ``plan`` (T_f = a new segment is needed).
         prev_state: last behaviour state (B = none yet).
-        rows: emitted (agent_id, type, frame, x, y) chunks.
+        rows: emitted (agent_id, type, frame, x, y) chunks (one per :meth:`Simulator.step`,
+            frame by frame).
     """
 
     scene: Scene
@@ -415,7 +416,7 @@ def _separate_kernel(p0: Any, fixed: Any, sep: float) -> Any:
                 ib = order[b]
                 if p[ib, 0] - p[ia, 0] > sep:
                     break
-                i, j = min(ia, ib), max(ia, ib)  # the (i < j) orientation of a KD-tree's pairs
+                i, j = min(ia, ib), max(ia, ib)  # pairs oriented by slot (the coincident case)
                 dx, dy = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1]
                 dist = np.sqrt(dx * dx + dy * dy)
                 if dist > sep:
@@ -873,10 +874,10 @@ class Simulator:
             st.status[need[stalled]] = _DONE
             stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else stuck
             need = need[~stalled]
-        nxt = f - f % tf + tf  # the next frame at which phase-aligned agents replan
         if r.phase_align:
-            # agents entering before then get their first segment now, in the same batch (planned
-            # as at their entry frame), instead of one network call per entry frame
+            # agents entering before the next multiple of T_f get their first segment now, in the
+            # same batch (planned as at their entry frame), instead of one network call per entry frame
+            nxt = f - f % tf + tf
             ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
             need = np.concatenate([need, ahead])
         if need.size:
@@ -1004,6 +1005,12 @@ class Simulator:
         self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None,
         *, stuck: np.ndarray[Any, Any] | None = None,
     ) -> None:
+        """A new segment (``plan``, ``plan_out``, ``plan_pos = 0``, ``prev_state``) for agents ``idx``, one batch.
+
+        Walking agents start it from their current position; pending agents
+        (planned ahead) from their entry history, seeing their neighbours as they
+        will be at their entry frame. ``stuck`` (len(idx),): sample only walking states.
+        """
         c = self.config
         r = self.rules
         th, tf, b = c.history, c.future, c.n_states

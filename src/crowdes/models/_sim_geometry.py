@@ -291,8 +291,10 @@ class SceneMaps:
         cells = np.ascontiguousarray(np.stack([gx, gy], axis=-1).reshape(-1, 2))
         f = np.zeros(n, bool) if flip is None else np.broadcast_to(np.asarray(flip, bool), (n,))
         out = np.empty((n, MAP_CHANNELS, grid * grid), np.float32)
+        code, pop = self._rasters()
         _crop_kernel(np.ascontiguousarray(frames.origin), np.ascontiguousarray(frames.rot), cells,
-                     np.ascontiguousarray(f), self.inv_h, self._lut(), self.height, self.width, out)
+                     np.ascontiguousarray(f), self.inv_h, code, pop, self.semantics_known,
+                     self.population is not None, self.height, self.width, out)
         use_sem = np.broadcast_to(np.asarray(use_semantics, bool), (n,))
         if not use_sem.all():
             out[~use_sem, 1:9] = 0.0
@@ -301,39 +303,44 @@ class SceneMaps:
             out[~use_pop, 9:11] = 0.0
         return out.reshape(n, MAP_CHANNELS, grid, grid)
 
-    def _lut(self) -> np.ndarray[Any, np.dtype[np.float32]]:
-        """(H*W + 1, C) per-pixel channel values (the last row: outside the image)."""
-        lut: np.ndarray[Any, np.dtype[np.float32]] | None = getattr(self, "_lut_cache", None)
-        if lut is None:
+    def _rasters(self) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], np.ndarray[Any, np.dtype[np.float32]]]:
+        """Per-pixel ``code`` (H*W + 1,) uint8 and population (H*W + 1,) float32; the last entry: outside.
+
+        ``code`` = walkable + 2 x (semantic class + 1) (0: no known class). Compact,
+        so that a rollout's scattered crop reads stay in cache (a float (H*W, C) table did not).
+        """
+        cached: tuple[Any, Any] | None = getattr(self, "_raster_cache", None)
+        if cached is None:
             hw = self.height * self.width
-            lut = np.zeros((hw + 1, MAP_CHANNELS), np.float32)
-            lut[:hw, 0] = self.walkable.reshape(-1)
+            code = np.zeros(hw + 1, np.uint8)
+            code[:hw] = self.walkable.reshape(-1)
             if self.semantics_known and self.semantic is not None:
                 cls = self.semantic.reshape(-1).astype(np.int64)
-                ok = cls < 7
-                lut[np.flatnonzero(ok), 1 + cls[ok]] = 1.0
-                lut[:hw, 8] = 1.0
+                code[:hw] += np.where(cls < 7, 2 * (cls + 1), 0).astype(np.uint8)
+            pop = np.zeros(hw + 1, np.float32)
             if self.population is not None:
-                lut[:hw, 9] = self.population.reshape(-1)
-                lut[:hw, 10] = 1.0
-            self._lut_cache = lut
-        return lut
+                pop[:hw] = self.population.reshape(-1)
+            cached = (code, pop)
+            self._raster_cache = cached
+        return cached
 
 
 @nb.njit(cache=True)
 def _crop_kernel(
-    origin: Any, rot: Any, cells: Any, flip: Any, inv_h: Any, lut: Any, height: int, width: int, out: Any
+    origin: Any, rot: Any, cells: Any, flip: Any, inv_h: Any, code: Any, pop: Any, sem_known: bool,
+    pop_known: bool, height: int, width: int, out: Any,
 ) -> None:
-    """Fill ``out`` (N, C, G*G) with the LUT rows of the pixels under each agent's crop cells.
+    """Fill ``out`` (N, MAP_CHANNELS, G*G) with the channels of the pixels under each agent's crop cells.
 
-    Same arithmetic as :func:`to_world` followed by the homography (one pass, no
-    (N, G*G, C) temporary: the crops are a large part of a rollout's network call).
+    Same arithmetic as :func:`to_world` followed by the homography; ``code`` / ``pop``
+    from :meth:`SceneMaps._rasters`.
     """
     h = inv_h
-    outside = height * width  # last LUT row
-    rows = np.empty(cells.shape[0], np.int64)
+    outside = height * width  # the last raster entry
+    n_cells = cells.shape[0]
+    px = np.empty(n_cells, np.int64)
     for a in range(origin.shape[0]):
-        for c in range(cells.shape[0]):
+        for c in range(n_cells):
             lx, ly = cells[c, 0], cells[c, 1]
             if flip[a]:
                 ly = -ly
@@ -342,12 +349,19 @@ def _crop_kernel(
             w = h[2, 0] * wx + h[2, 1] * wy + h[2, 2]
             col = (h[0, 0] * wx + h[0, 1] * wy + h[0, 2]) / w
             row = (h[1, 0] * wx + h[1, 1] * wy + h[1, 2]) / w
-            rows[c] = outside
+            px[c] = outside
             if col >= 0 and col < width and row >= 0 and row < height:  # False for NaN
-                rows[c] = np.int64(np.floor(row)) * width + np.int64(np.floor(col))
-        for ch in range(lut.shape[1]):  # contiguous writes; the crop's LUT rows stay in cache
-            for c in range(cells.shape[0]):
-                out[a, ch, c] = lut[rows[c], ch]
+                px[c] = np.int64(np.floor(row)) * width + np.int64(np.floor(col))
+        for c in range(n_cells):
+            k = px[c]
+            v = code[k]
+            inside = k < outside
+            out[a, 0, c] = v & 1
+            for ch in range(1, 8):
+                out[a, ch, c] = 1.0 if v >> 1 == ch else 0.0
+            out[a, 8, c] = 1.0 if sem_known and inside else 0.0
+            out[a, 9, c] = pop[k]
+            out[a, 10, c] = 1.0 if pop_known and inside else 0.0
 
 
 def population_map(
