@@ -357,16 +357,18 @@ def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]
 
 @nb.njit(cache=True)
 def _advance_kernel(
-    f: int, status: Any, external: Any, finishing: Any, entry: Any, plan: Any, plan_out: Any, plan_pos: Any,
-    hist: Any, hist_mask: Any,
-) -> Any:
+    f: int, nxt: int, status: Any, external: Any, finishing: Any, entry: Any, plan: Any, plan_out: Any,
+    plan_pos: Any, hist: Any, hist_mask: Any,
+) -> tuple[Any, int]:
     """Frame ``f``: walking agents take their segment's next point, pending agents due enter.
 
-    Returns the (m,) slots of the crowd agents present at ``f`` (ascending).
+    Returns the (m,) slots of the crowd agents present at ``f`` (ascending) and the
+    number of pending agents without a segment that enter before frame ``nxt``.
     """
     n, th, tf = hist.shape[0], hist.shape[1], plan.shape[1]
     act = np.empty(n, np.int64)
     m = 0
+    ahead = 0
     for i in range(n):
         if external[i]:
             continue
@@ -389,10 +391,12 @@ def _advance_kernel(
         elif status[i] == _PENDING and entry[i] <= f:
             status[i] = _ACTIVE  # its history (and maybe a first segment) is already there
         else:
+            if status[i] == _PENDING and entry[i] < nxt and plan_pos[i] >= tf:
+                ahead += 1
             continue
         act[m] = i
         m += 1
-    return act[:m]
+    return act[:m], ahead
 
 
 @nb.njit(cache=True)
@@ -454,16 +458,18 @@ def _rules_kernel(
     f: int, act: Any, p: Any, hist: Any, hist_mask: Any, plan: Any, plan_out: Any,
     plan_pos: Any, status: Any, finishing: Any, armed: Any, goal: Any, agent_ints: Any, pace: Any,
     consts: Any, finish_at_goal: bool, out_i: Any, out_f: Any, r0: int,
-) -> int:
+) -> tuple[int, int]:
     """Frame ``f`` after the separation / projection ``p`` (m, 2) of agents ``act``.
 
     Moves their positions (and the rest of their segments) to ``p``, writes their rows
     (id, type, frame into ``out_i[r0:]``, x, y into ``out_f[r0:]``) and applies the
     arrival and lifetime rules. ``agent_ints`` (N, 5): id, type, entry, expected,
-    max_life; ``consts``: fps, goal_radius, pass_radius. Returns the new row count.
+    max_life; ``consts``: fps, goal_radius, pass_radius. Returns the new row count and the
+    number of these agents that need a new segment.
     """
     th, tf = hist.shape[1], plan.shape[1]
     fps, goal_radius, pass_radius = consts[0], consts[1], consts[2]
+    need = 0
     for a in range(act.shape[0]):
         i = act[a]
         dx, dy = p[a, 0] - hist[i, th - 1, 0], p[a, 1] - hist[i, th - 1, 1]
@@ -514,7 +520,9 @@ def _rules_kernel(
             finishing[i] = True
         elif arrived or too_old:
             status[i] = _DONE
-    return r0 + act.shape[0]
+        elif plan_pos[i] >= tf and not finishing[i]:
+            need += 1
+    return r0 + act.shape[0], need
 
 
 def _walk_on(hist: np.ndarray[Any, Any], mask: np.ndarray[Any, Any], steps: Any) -> np.ndarray[Any, Any]:
@@ -849,19 +857,35 @@ class Simulator:
             pos = st.start[mv] + st.ext_vel[mv] * ((f - st.entry[mv]) / self.config.fps)[:, None]
             st.hist[mv] = np.concatenate([st.hist[mv, 1:], pos[:, None]], axis=1)
             st.last_progress[mv] = f
+        # phase-aligned: agents entering before the next multiple of T_f get their first segment
+        # now, in the batch of this frame (planned as at their entry frame), instead of one
+        # network call per entry frame
+        nxt = f - f % tf + tf if r.phase_align else f + 1
         # 1) agents in the middle of a segment take its next point, 2) new agents enter
-        act = _advance_kernel(f, st.status, st.external, st.finishing, st.entry, st.plan, st.plan_out,
-                              st.plan_pos, st.hist, st.hist_mask)
+        act, n_ahead = _advance_kernel(f, nxt, st.status, st.external, st.finishing, st.entry, st.plan,
+                                       st.plan_out, st.plan_pos, st.hist, st.hist_mask)
+        n_need = 0
         if act.size:
             # minimum separation, then projection onto the walkable area; 3) arrival, lifetime
             p = _separate_kernel(st.hist[act, -1], st.hist[ext, -1], float(r.min_separation))
             inside = np.asarray(nav.contains(p), bool)
             if not inside.all():
                 p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
-            n_rows = _rules_kernel(f, act, p, st.hist, st.hist_mask, st.plan, st.plan_out, st.plan_pos, st.status,
-                                   st.finishing, st.armed, st.goal, agent_ints, st.pace, consts,
-                                   bool(r.finish_at_goal), out_i, out_f, n_rows)
-        # 4) new segments for agents that need one (one batch)
+            n_rows, n_need = _rules_kernel(
+                f, act, p, st.hist, st.hist_mask, st.plan, st.plan_out, st.plan_pos, st.status, st.finishing,
+                st.armed, st.goal, agent_ints, st.pace, consts, bool(r.finish_at_goal), out_i, out_f, n_rows,
+            )
+        if n_need or n_ahead:
+            self._replan(st, nav, gen, nxt)
+        st.frame = f + 1
+        return n_rows
+
+    def _replan(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None, nxt: int) -> None:
+        """4) New segments, in one batch, for the walking agents that need one and the pending
+        agents entering before frame ``nxt`` (stall and unstick rules first)."""
+        f = st.frame
+        r = self.rules
+        tf = st.future
         need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
         stuck = np.zeros(0, bool)
         if need.size:
@@ -874,12 +898,8 @@ class Simulator:
             st.status[need[stalled]] = _DONE
             stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else stuck
             need = need[~stalled]
-        if r.phase_align:
-            # agents entering before the next multiple of T_f get their first segment now, in the
-            # same batch (planned as at their entry frame), instead of one network call per entry frame
-            nxt = f - f % tf + tf
-            ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
-            need = np.concatenate([need, ahead])
+        ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
+        need = np.concatenate([need, ahead])
         if need.size:
             self._plan(st, need, nav, gen, stuck=np.pad(stuck, (0, need.size - stuck.size)) if stuck.size else None)
             if r.phase_align:
@@ -892,8 +912,6 @@ class Simulator:
                     st.plan[rows, tf - keep :] = st.plan[rows, :keep].copy()
                     st.plan_out[rows, tf - keep :] = st.plan_out[rows, :keep].copy()
                     st.plan_pos[rows] = tf - keep
-        st.frame = f + 1
-        return n_rows
 
     def _walking_states(self) -> torch.Tensor:
         """(B,) bool: states whose anchor makes at least half-pace progress towards c_nav."""
