@@ -2,9 +2,13 @@
 
 Runs both on the ground-truth agents of one ETH/UCY test recording and prints
 agent-frames per second and the ratio learned / ORCA (same machine, same run).
-Also times one training step of the default network (batch 512).
+Also times one training step of the default network (batch 512). ``--generate``
+instead times the simulator inside ``CrowdES.generate`` (issue 7's ETH/UCY-scale
+case: campus, ``Controls(population=20)``, 5 fps, shipped default model) and
+prints its CPU seconds per hour of crowd.
 
     python benchmarks/bench_simulator.py --data-dir ../shared/data [--checkpoint DIR] [--recording crowds_zara01]
+    python benchmarks/bench_simulator.py --generate [--duration 600] [--repeats 2]
 """
 
 from __future__ import annotations
@@ -16,14 +20,50 @@ import numpy as np
 import torch
 
 
+def bench_generate(duration: float, repeats: int) -> None:
+    """CPU time of ``Simulator.step`` and of the whole ``generate`` per hour of crowd (campus, population 20)."""
+    from crowdes import Controls, CrowdES, scenes
+
+    model = CrowdES.from_pretrained()
+    scene = scenes.load("campus")
+    sim = model.simulator
+    spent = [0.0]
+    step = sim.step
+
+    def timed(*a: object, **k: object) -> None:
+        c0 = time.process_time()
+        step(*a, **k)  # type: ignore[arg-type]
+        spent[0] += time.process_time() - c0
+
+    sim.step = timed  # type: ignore[method-assign]
+    model.generate(scene, 10, Controls(population=5), seed=0, progress=False)  # warm-up (numba, caches)
+    per_hour = 3600.0 / duration
+    for _ in range(repeats):
+        spent[0] = 0.0
+        c0 = time.process_time()
+        out = model.generate(scene, duration, Controls(population=20), seed=0, progress=False)
+        total = time.process_time() - c0
+        print(f"generate {duration:g} s (campus, population 20, {out.n_agents} agents): simulator CPU "
+              f"{spent[0] * per_hour:.2f} s per hour, generate CPU {total * per_hour:.2f} s per hour "
+              f"(target: simulator <= 6 s, generate <= 10 s)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--data-dir", required=True)
+    ap.add_argument("--generate", action="store_true", help="time the simulator inside CrowdES.generate")
+    ap.add_argument("--duration", type=float, default=600.0, help="--generate: seconds of crowd")
+    ap.add_argument("--repeats", type=int, default=2, help="--generate: runs")
+    ap.add_argument("--data-dir", default=None)
     ap.add_argument("--recording", default="crowds_zara01")
     ap.add_argument("--checkpoint", default=None, help="trained simulator (default: random weights)")
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
+    if args.generate:
+        bench_generate(args.duration, args.repeats)
+        return
+    if args.data_dir is None:
+        ap.error("--data-dir is required (unless --generate)")
 
     from crowdes.baselines import OrcaSimulator, orca_available
     from crowdes.datasets import load

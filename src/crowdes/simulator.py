@@ -530,7 +530,7 @@ def _walk_on(hist: np.ndarray[Any, Any], mask: np.ndarray[Any, Any], steps: Any)
     last = hist[:, -1]
     v = np.where(mask[:, -2:-1], last - hist[:, -2], 0.0) if hist.shape[1] >= 2 else np.zeros_like(last)
     k = np.broadcast_to(np.asarray(steps, np.float64), (hist.shape[0], np.shape(steps)[-1]))
-    return last[:, None, :] + k[..., None] * v[:, None, :]  # type: ignore[no-any-return]
+    return last[:, None, :] + k[..., None] * v[:, None, :]
 
 
 class Simulator:
@@ -641,7 +641,7 @@ class Simulator:
             ids.append(aid)
             state.params[aid] = p if p.agent_id == aid else p.model_copy(update={"agent_id": aid})
         n = len(agents)
-        th, tf = state.history, state.future
+        tf = state.future
         start = np.array([p.start for p in agents], np.float64)
         goal = np.array([p.end for p in agents], np.float64)
         pace = np.array([p.pace for p in agents], np.float64)
@@ -878,7 +878,7 @@ class Simulator:
         if n_need or n_ahead:
             self._replan(st, nav, gen, nxt)
         st.frame = f + 1
-        return n_rows
+        return int(n_rows)
 
     def _replan(self, st: SimulationState, nav: NavMeshLike, gen: torch.Generator | None, nxt: int) -> None:
         """4) New segments, in one batch, for the walking agents that need one and the pending
