@@ -14,7 +14,10 @@ from the Markov chain
 decoder produces the segment. All agents needing a segment at the same frame
 are predicted in one batch. Agents enter at their own frame (no waiting for a
 step boundary): each agent has its own phase, so one :meth:`Simulator.step`
-(``T_f`` frames) may run the network on a few batches.
+(``T_f`` frames) may run the network on a few batches. With
+``RolloutRules.phase_align`` everyone replans at multiples of ``T_f`` and agents
+entering in between are planned ahead (in the batch of the multiple of ``T_f``
+before, or of the first frame after they were added).
 
 Rules (:class:`RolloutRules`): positions are projected onto the navmesh
 (``nearest_walkable``, no pixel snapping) after pushing apart agents closer
@@ -206,9 +209,10 @@ class SimulationState:
         frame: The next frame to simulate.
         ids, types, pace, goal, entry: per agent slot (id, type, m/s, (2,) m, frame).
         status: 0 waiting to enter, 1 walking, 2 gone.
-        hist: (N, T_h, 2) last positions; hist_mask (N, T_h).
+        hist: (N, T_h, 2) last positions (a pending agent: its entry history); hist_mask (N, T_h).
         plan: (N, T_f, 2) the current segment; plan_out (N, T_f) raw point off-image;
-        plan_pos: next index into ``plan`` (T_f = a new segment is needed).
+        plan_pos: next index into ``plan`` (T_f = a new segment is needed; a pending agent
+            below T_f was planned ahead).
         prev_state: last behaviour state (B = none yet).
         rows: emitted (agent_id, type, frame, x, y) chunks (one per :meth:`Simulator.step`,
             frame by frame).
