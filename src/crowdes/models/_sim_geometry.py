@@ -1,4 +1,4 @@
-"""Numpy geometry shared by simulator training and rollout (no torch).
+"""Numpy (and numba) geometry shared by simulator training and rollout (no torch).
 
 Everything the simulator network sees is expressed in an *agent frame*: the
 origin is the agent's current position ``c_t``, the x axis points towards its
@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from crowdes._types import FloatArray, IntArray, as_generator
@@ -287,45 +288,80 @@ class SceneMaps:
         n = frames.origin.shape[0]
         c = (np.arange(grid) + 0.5) * (extent / grid) - extent / 2.0
         gy, gx = np.meshgrid(c, c, indexing="ij")
-        local = np.broadcast_to(np.stack([gx, gy], axis=-1).reshape(1, -1, 2), (n, grid * grid, 2)).copy()
-        if flip is not None:
-            f = np.asarray(flip, bool)
-            local[f, :, 1] *= -1.0
-        world = to_world(local, frames)
-        h = self.inv_h
-        w = h[2, 0] * world[..., 0] + h[2, 1] * world[..., 1] + h[2, 2]
-        col = (h[0, 0] * world[..., 0] + h[0, 1] * world[..., 1] + h[0, 2]) / w
-        row = (h[1, 0] * world[..., 0] + h[1, 1] * world[..., 1] + h[1, 2]) / w
-        ci = np.floor(col).astype(np.int64)
-        ri = np.floor(row).astype(np.int64)
-        inside = (ci >= 0) & (ci < self.width) & (ri >= 0) & (ri < self.height)
-        flat = np.where(inside, ri * self.width + ci, self.height * self.width)  # last LUT row = outside
-        out = self._lut()[flat]  # (N, G*G, C)
+        cells = np.ascontiguousarray(np.stack([gx, gy], axis=-1).reshape(-1, 2))
+        f = np.zeros(n, bool) if flip is None else np.broadcast_to(np.asarray(flip, bool), (n,))
+        out = np.empty((n, MAP_CHANNELS, grid * grid), np.float32)
+        code, pop = self._rasters()
+        _crop_kernel(np.ascontiguousarray(frames.origin), np.ascontiguousarray(frames.rot), cells,
+                     np.ascontiguousarray(f), self.inv_h, code, pop, self.semantics_known,
+                     self.population is not None, self.height, self.width, out)
         use_sem = np.broadcast_to(np.asarray(use_semantics, bool), (n,))
         if not use_sem.all():
-            out[~use_sem, :, 1:9] = 0.0
+            out[~use_sem, 1:9] = 0.0
         use_pop = np.broadcast_to(np.asarray(use_population, bool), (n,))
         if not use_pop.all():
-            out[~use_pop, :, 9:11] = 0.0
-        return np.ascontiguousarray(out.transpose(0, 2, 1)).reshape(n, MAP_CHANNELS, grid, grid)
+            out[~use_pop, 9:11] = 0.0
+        return out.reshape(n, MAP_CHANNELS, grid, grid)
 
-    def _lut(self) -> np.ndarray[Any, np.dtype[np.float32]]:
-        """(H*W + 1, C) per-pixel channel values (the last row: outside the image)."""
-        lut: np.ndarray[Any, np.dtype[np.float32]] | None = getattr(self, "_lut_cache", None)
-        if lut is None:
+    def _rasters(self) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], np.ndarray[Any, np.dtype[np.float32]]]:
+        """Per-pixel ``code`` (H*W + 1,) uint8 and population (H*W + 1,) float32; the last entry: outside.
+
+        ``code`` = walkable + 2 x (semantic class + 1) (0: no known class). Compact,
+        so that a rollout's scattered crop reads stay in cache (a float (H*W, C) table did not).
+        """
+        cached: tuple[Any, Any] | None = getattr(self, "_raster_cache", None)
+        if cached is None:
             hw = self.height * self.width
-            lut = np.zeros((hw + 1, MAP_CHANNELS), np.float32)
-            lut[:hw, 0] = self.walkable.reshape(-1)
+            code = np.zeros(hw + 1, np.uint8)
+            code[:hw] = self.walkable.reshape(-1)
             if self.semantics_known and self.semantic is not None:
                 cls = self.semantic.reshape(-1).astype(np.int64)
-                ok = cls < 7
-                lut[np.flatnonzero(ok), 1 + cls[ok]] = 1.0
-                lut[:hw, 8] = 1.0
+                code[:hw] += np.where(cls < 7, 2 * (cls + 1), 0).astype(np.uint8)
+            pop = np.zeros(hw + 1, np.float32)
             if self.population is not None:
-                lut[:hw, 9] = self.population.reshape(-1)
-                lut[:hw, 10] = 1.0
-            self._lut_cache = lut
-        return lut
+                pop[:hw] = self.population.reshape(-1)
+            cached = (code, pop)
+            self._raster_cache = cached
+        return cached
+
+
+@nb.njit(cache=True)
+def _crop_kernel(
+    origin: Any, rot: Any, cells: Any, flip: Any, inv_h: Any, code: Any, pop: Any, sem_known: bool,
+    pop_known: bool, height: int, width: int, out: Any,
+) -> None:
+    """Fill ``out`` (N, MAP_CHANNELS, G*G) with the channels of the pixels under each agent's crop cells.
+
+    Same arithmetic as :func:`to_world` followed by the homography; ``code`` / ``pop``
+    from :meth:`SceneMaps._rasters`.
+    """
+    h = inv_h
+    outside = height * width  # the last raster entry
+    n_cells = cells.shape[0]
+    px = np.empty(n_cells, np.int64)
+    for a in range(origin.shape[0]):
+        for c in range(n_cells):
+            lx, ly = cells[c, 0], cells[c, 1]
+            if flip[a]:
+                ly = -ly
+            wx = lx * rot[a, 0, 0] + ly * rot[a, 0, 1] + origin[a, 0]
+            wy = lx * rot[a, 1, 0] + ly * rot[a, 1, 1] + origin[a, 1]
+            w = h[2, 0] * wx + h[2, 1] * wy + h[2, 2]
+            col = (h[0, 0] * wx + h[0, 1] * wy + h[0, 2]) / w
+            row = (h[1, 0] * wx + h[1, 1] * wy + h[1, 2]) / w
+            px[c] = outside
+            if col >= 0 and col < width and row >= 0 and row < height:  # False for NaN
+                px[c] = np.int64(np.floor(row)) * width + np.int64(np.floor(col))
+        for c in range(n_cells):
+            k = px[c]
+            v = code[k]
+            inside = k < outside
+            out[a, 0, c] = v & 1
+            for ch in range(1, 8):
+                out[a, ch, c] = 1.0 if v >> 1 == ch else 0.0
+            out[a, 8, c] = 1.0 if sem_known and inside else 0.0
+            out[a, 9, c] = pop[k]
+            out[a, 10, c] = 1.0 if pop_known and inside else 0.0
 
 
 def population_map(
