@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="override EmitterConfig.population_correlation (0 = redraw N_P every window, the paper)")
     ap.add_argument("--guidance", type=int, default=None,
                     help="override EmitterConfig.guidance_candidates (appearance-map guidance; 1 = off)")
-    ap.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps of the main comparison")
+    ap.add_argument("--ddim-steps", type=int, default=None, help="sampler steps of the main comparison")
+    ap.add_argument("--sampler", choices=["ddim", "dpmpp_2m"], default=None, help="override EmitterConfig.sampler")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     results: dict[str, dict[str, object]] = {}
@@ -88,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             em.config = em.config.model_copy(update={"population_correlation": args.population_correlation})
         if args.guidance is not None:
             em.config = em.config.model_copy(update={"guidance_candidates": args.guidance})
+        if args.sampler is not None:
+            em.config = em.config.model_copy(update={"sampler": args.sampler})
         if args.ddim_steps is not None:
             em.config = em.config.model_copy(update={"num_inference_steps": args.ddim_steps})
         fps = em.config.fps

@@ -67,7 +67,13 @@ class _Oracle(torch.nn.Module):
     def encode_condition(self, cond: torch.Tensor) -> torch.Tensor:
         return cond  # unused by the oracle
 
-    def forward(self, x, t, mask, cond, glob):  # type: ignore[no-untyped-def]
+    def prepare(self, mask, cond, anchor):  # type: ignore[no-untyped-def]
+        return None
+
+    def time_terms(self, t, glob):  # type: ignore[no-untyped-def]
+        return list(t)  # (S, B) -> S rows of (B,) timesteps
+
+    def denoise(self, x, prep, t):  # type: ignore[no-untyped-def]
         ab = self.sched.alphas_cumprod[t].to(x.dtype).view(-1, 1, 1)
         return (x - ab.sqrt() * self.x0) / (1 - ab).sqrt()
 
@@ -213,3 +219,32 @@ def test_start_anchor_is_an_input_of_the_denoiser() -> None:
     out = pipe(cond[:1], glob[:1], torch.ones(1, 4, dtype=torch.bool), num_inference_steps=3,
                generator=torch.Generator().manual_seed(0), num_samples=2, anchor=torch.zeros(2, 4, 2))
     assert out.shape == (2, 4, 7) and torch.isfinite(out).all()
+
+
+def test_prepared_sampling_path_matches_forward_and_shares_the_condition() -> None:
+    """The sampling loop's hoisted terms (prepare / time_terms / denoise) and k samples sharing one
+    condition (no repeated condition tensors) give forward's numbers."""
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        net = AgentDenoiser(SMALL.model_copy(update={"start_anchor": True}))
+        torch.nn.init.normal_(net.out.weight, std=0.5)
+    net.eval()
+    g = torch.Generator().manual_seed(2)
+    cond = torch.rand((1, 12, 32, 32), generator=g)
+    x = torch.randn((3, 5, 7), generator=g)
+    glob = torch.randn((1, 4), generator=g).expand(3, -1)
+    anc = torch.randn((3, 5, 2), generator=g)
+    ts = torch.tensor([40, 25, 3])
+    for mask in (torch.ones(3, 5, dtype=torch.bool), torch.rand((3, 5), generator=g) > 0.4):
+        with torch.no_grad():
+            enc = net.encode_condition(cond)
+            rep = enc._replace(tokens=enc.tokens.expand(3, -1, -1), features=enc.features.expand(3, -1, -1, -1),
+                               maps=enc.maps.expand(3, -1, -1, -1))
+            prep = net.prepare(mask, enc, anc)
+            assert prep.group == 3
+            terms = net.time_terms(ts[:, None].expand(-1, 3), glob)
+            for t, tt in zip(ts.tolist(), terms, strict=True):
+                ref = net(x, torch.full((3,), t), mask, rep, glob, anchor=anc)
+                out = net.denoise(x, prep, tt)
+                assert torch.allclose(out, ref, atol=1e-5)
+                assert torch.all(out[~mask] == 0)

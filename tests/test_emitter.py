@@ -262,7 +262,7 @@ def test_appearance_guidance_emits_valid_agents(trained) -> None:  # type: ignor
             assert num_samples == 4
             return torch.from_numpy(z.astype(np.float32))
 
-    em2.pipeline = _Stub()  # type: ignore[assignment]
+    em2._pipelines[em2.config.sampler] = _Stub()  # type: ignore[assignment]
     out = em2._sample_diffusion(lay, np.zeros((0, 2)), 12, torch.Generator().manual_seed(0), 5, 0.0)
     assert np.allclose(out[:, 3:5], good, atol=1e-5)
 

@@ -34,7 +34,7 @@ import math
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -46,7 +46,12 @@ from crowdes._types import FloatArray
 from crowdes.errors import CheckpointError, SceneError, ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
-from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.models.scheduler import (
+    AgentDiffusionPipeline,
+    DDIMScheduler,
+    DPMSolverMultistepScheduler,
+    SchedulerConfig,
+)
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, AgentType
 from crowdes.scene import Scene, SemanticClass
@@ -86,8 +91,15 @@ class EmitterConfig(BaseModel):
         fps: Frame rate of the emitter's windows (frames per second).
         window_frames: Default T_w, frames per window.
         max_agents: Padding size: most agents emitted in one window.
-        num_inference_steps: Default DDIM steps.
-        eta: Default DDIM stochasticity (0 = deterministic DDIM).
+        sampler: The reverse-diffusion solver: ``"dpmpp_2m"``
+            (:class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler`,
+            DPM-Solver++(2M) from SNR 0.02, deterministic; the default) or
+            ``"ddim"`` (:class:`~crowdes.models.scheduler.DDIMScheduler`, from
+            t = M-1; what checkpoints saved before this field was added use).
+        num_inference_steps: Default sampler steps (network evaluations per
+            window): 5 (with ``"dpmpp_2m"`` as good as DDIM's 10 on the held-out
+            ETH/UCY scenes, at half the cost).
+        eta: Default DDIM stochasticity (0 = deterministic; ``"ddim"`` only).
         map_blur_cells: Gaussian sigma (cells) of the M_A / M_P labels.
         population_correlation: Per-window correlation ``rho`` of the latent
             Gaussian behind the stream's target population ``N_P`` (its law
@@ -110,7 +122,8 @@ class EmitterConfig(BaseModel):
     fps: float = Field(default=5.0, gt=0.0)
     window_frames: int = Field(default=50, ge=1)
     max_agents: int = Field(default=64, ge=1)
-    num_inference_steps: int = Field(default=10, ge=1)
+    sampler: Literal["ddim", "dpmpp_2m"] = "dpmpp_2m"
+    num_inference_steps: int = Field(default=5, ge=1)
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.9, ge=0.0, lt=1.0)
@@ -330,7 +343,10 @@ class Emitter:
         self.layout_net = layout_net.eval()
         self.denoiser = denoiser.eval()
         self.scheduler = scheduler
-        self.pipeline = AgentDiffusionPipeline(self.denoiser, self.scheduler)
+        self._pipelines = {
+            "ddim": AgentDiffusionPipeline(self.denoiser, scheduler),
+            "dpmpp_2m": AgentDiffusionPipeline(self.denoiser, DPMSolverMultistepScheduler(scheduler.config)),
+        }
         self.stats = stats
         self.config = config or EmitterConfig()
         self.training_info = dict(training_info or {})
@@ -342,6 +358,11 @@ class Emitter:
         self._pop_states: weakref.WeakKeyDictionary[torch.Generator, PopulationState] = (
             weakref.WeakKeyDictionary()
         )
+
+    @property
+    def pipeline(self) -> AgentDiffusionPipeline:
+        """The sampling loop of ``config.sampler``."""
+        return self._pipelines[self.config.sampler]
 
     # -------------------------------------------------------------- persistence
     def to(self, device: str | torch.device) -> Emitter:
@@ -400,7 +421,8 @@ class Emitter:
             denoiser = AgentDenoiser(DenoiserConfig(**cfg["denoiser"]))
             scheduler = DDIMScheduler(SchedulerConfig(**cfg["scheduler"]))
             stats = EmitterStats(**cfg["stats"])
-            config = EmitterConfig(**cfg["emitter"])
+            # checkpoints saved before the sampler field chose their steps for DDIM
+            config = EmitterConfig(**{"sampler": "ddim", **cfg["emitter"]})
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{cfg_path}: invalid config: {exc}") from None
         try:
@@ -520,8 +542,8 @@ class Emitter:
             n_agents: Emit exactly this many agents instead of sampling the population.
             diffusion: False = ablation: starts/ends from M_A, types/paces from
                 training statistics, uniform appearance times.
-            num_inference_steps: DDIM steps (default ``config.num_inference_steps``).
-            eta: DDIM stochasticity (default ``config.eta``).
+            num_inference_steps: Sampler steps (default ``config.num_inference_steps``).
+            eta: DDIM stochasticity (default ``config.eta``; ``"ddim"`` sampler only).
             current_goals: Optional (N, 2) goals of the current agents, with
                 ``current_paces`` (N,) m/s: then ``N_current`` in the population
                 rule counts only the agents that will still be in the scene at the

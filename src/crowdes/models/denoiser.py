@@ -12,11 +12,17 @@ x, y, end x, y; z-scored). Per block the agents
    scene-level scalars (scene size in metres, set size, current population).
 
 The condition tokens are computed once per window (:meth:`AgentDenoiser.encode_condition`)
-and reused for every diffusion step, which keeps sampling cheap.
+and reused for every diffusion step, which keeps sampling cheap. A sampling loop
+also hoists everything that does not depend on the noisy sample out of the step
+loop: :meth:`AgentDenoiser.prepare` (masks, cross-attention keys/values, the
+start-proposal term) once per window, :meth:`AgentDenoiser.time_terms` (the
+timestep/scene embedding and every block's modulation) once for all the steps,
+then :meth:`AgentDenoiser.denoise` per step; ``forward`` is these three in a row.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -25,7 +31,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
-__all__ = ["AgentDenoiser", "ConditionEncoding", "DenoiserConfig", "timestep_embedding"]
+__all__ = ["AgentDenoiser", "ConditionEncoding", "DenoiserConfig", "Prepared", "TimeTerms", "timestep_embedding"]
 
 
 class DenoiserConfig(BaseModel):
@@ -89,6 +95,40 @@ class ConditionEncoding(NamedTuple):
     kv: tuple[tuple[torch.Tensor, torch.Tensor], ...] | None = None
 
 
+class Prepared(NamedTuple):
+    """What :meth:`AgentDenoiser.denoise` needs besides x_t and the timestep
+    (from :meth:`AgentDenoiser.prepare`; constant over a sampling loop).
+
+    Attributes:
+        cond: The condition of the B / ``group`` condition items, with the
+            cross-attention keys/values cached.
+        group: k: consecutive samples ``i * k .. (i + 1) * k - 1`` share
+            condition item ``i`` (so the condition is never repeated: the
+            cross-attention and map look-ups of the k samples run as one).
+        fm: (B, N, 1) float mask of the real agents; None when all are real.
+        keep: (B, 1, 1, N) bool self-attention key mask; None when all are real.
+        anchor: (B, N, d_model) start-proposal term of the tokens, or None.
+    """
+
+    cond: ConditionEncoding
+    group: int
+    fm: torch.Tensor | None
+    keep: torch.Tensor | None
+    anchor: torch.Tensor | None
+
+
+class TimeTerms(NamedTuple):
+    """The terms of one diffusion timestep (from :meth:`AgentDenoiser.time_terms`).
+
+    Attributes:
+        c: (B, 1, d_model) timestep + scene embedding added to every token.
+        mods: Per block, the MLP modulation ``(1 + scale, shift)``, each (B, 1, d_model).
+    """
+
+    c: torch.Tensor
+    mods: tuple[tuple[torch.Tensor, torch.Tensor], ...]
+
+
 def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
     """Sinusoidal embedding of (B,) timesteps -> (B, dim)."""
     half = dim // 2
@@ -100,8 +140,9 @@ def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0)
     return emb
 
 
+@functools.lru_cache(maxsize=8)
 def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Tensor:
-    """(h*w, 4*n_freq) sin/cos features of the normalised cell centres."""
+    """(h*w, 4*n_freq) sin/cos features of the normalised cell centres (constant: cached)."""
     ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
     xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
     gy, gx = torch.meshgrid(ys, xs, indexing="ij")
@@ -121,6 +162,21 @@ def _merge(x: torch.Tensor) -> torch.Tensor:
     """(B, heads, N, d / heads) -> (B, N, d)."""
     b, h, n, e = x.shape
     return x.transpose(1, 2).reshape(b, n, h * e)
+
+
+def _linear(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``m(x)`` for an ``nn.Linear`` without the module-call overhead (tiny tensors)."""
+    return F.linear(x, m.weight, m.bias)  # type: ignore[arg-type]
+
+
+def _mlp(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``m(x)`` for an ``nn.Sequential(Linear, GELU, Linear)``."""
+    return _linear(m[2], F.gelu(_linear(m[0], x)))  # type: ignore[index]
+
+
+def _norm(m: nn.LayerNorm, x: torch.Tensor) -> torch.Tensor:
+    """``m(x)`` without the module-call overhead."""
+    return F.layer_norm(x, m.normalized_shape, m.weight, m.bias, m.eps)
 
 
 class _Block(nn.Module):
@@ -149,25 +205,40 @@ class _Block(nn.Module):
         k, v = F.linear(tokens, w[d:], b[d:]).chunk(2, dim=-1)
         return _heads(k, self.n_heads), _heads(v, self.n_heads)
 
+    def modulation(self, c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(..., d) timestep/scene embedding -> the MLP's (1 + scale, shift), each (..., 1, d)."""
+        scale, shift = _linear(self.mod, c).unsqueeze(-2).chunk(2, dim=-1)
+        return 1.0 + scale, shift
+
     def forward(
-        self, h: torch.Tensor, keep: torch.Tensor, tokens: torch.Tensor, c: torch.Tensor,
-        kv: tuple[torch.Tensor, torch.Tensor] | None = None,
+        self, h: torch.Tensor, keep: torch.Tensor | None, kv: tuple[torch.Tensor, torch.Tensor],
+        mod: tuple[torch.Tensor, torch.Tensor], group: int,
     ) -> torch.Tensor:
-        """``keep``: (B, 1, 1, N) bool, True = a key that may be attended to (a real agent)."""
-        d = h.shape[-1]
+        """One block on (B, N, d) tokens.
+
+        Args:
+            h: (B, N, d) agent tokens.
+            keep: (B, 1, 1, N) bool, True = a key that may be attended to (a
+                real agent); None = every key.
+            kv: Cross-attention keys/values of the B / ``group`` condition items.
+            mod: From :meth:`modulation`.
+            group: Consecutive samples sharing one condition item.
+        """
+        b, n, d = h.shape
+        nh = self.n_heads
         sa = self.self_attn
         assert sa.in_proj_weight is not None and sa.in_proj_bias is not None
-        q, k, v = F.linear(self.n1(h), sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
-        nh = self.n_heads
+        q, k, v = F.linear(_norm(self.n1, h), sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
         att = F.scaled_dot_product_attention(_heads(q, nh), _heads(k, nh), _heads(v, nh), attn_mask=keep)
-        h = h + sa.out_proj(_merge(att))
+        h = h + _linear(sa.out_proj, _merge(att))
         ca = self.cross_attn
         assert ca.in_proj_weight is not None and ca.in_proj_bias is not None
-        ck, cv = kv if kv is not None else self.cross_kv(tokens)
-        cq = F.linear(self.n2(h), ca.in_proj_weight[:d], ca.in_proj_bias[:d])
-        h = h + ca.out_proj(_merge(F.scaled_dot_product_attention(_heads(cq, nh), ck, cv)))
-        scale, shift = self.mod(c).unsqueeze(1).chunk(2, dim=-1)
-        return h + self.ff(self.n3(h) * (1.0 + scale) + shift)
+        # the `group` samples of one condition item attend to its tokens as one set of queries
+        cq = F.linear(_norm(self.n2, h), ca.in_proj_weight[:d], ca.in_proj_bias[:d]).view(b // group, group * n, d)
+        ck, cv = kv
+        h = h + _linear(ca.out_proj, _merge(F.scaled_dot_product_attention(_heads(cq, nh), ck, cv)).view(b, n, d))
+        scale1, shift = mod
+        return h + _mlp(self.ff, torch.addcmul(shift, _norm(self.n3, h), scale1))
 
 
 class AgentDenoiser(nn.Module):
@@ -187,6 +258,7 @@ class AgentDenoiser(nn.Module):
 
     pos_mean: torch.Tensor
     pos_std: torch.Tensor
+    fourier_freqs: torch.Tensor
     local_proj: nn.Module | None
     anchor_proj: nn.Module | None
 
@@ -217,6 +289,12 @@ class AgentDenoiser(nn.Module):
         # z-score statistics of the position numbers (set by the trainer, saved with the weights)
         self.register_buffer("pos_mean", torch.full((max(2 * n_pairs, 1),), 0.5))
         self.register_buffer("pos_std", torch.full((max(2 * n_pairs, 1),), 0.35))
+        # constants of the look-up and the Fourier features (not saved: derived from the config)
+        cols = [i for pair in cfg.position_pairs for i in pair]
+        contiguous = bool(cols) and cols == list(range(cols[0], cols[0] + len(cols)))
+        self._pos_cols: slice | list[int] = slice(cols[0], cols[0] + len(cols)) if contiguous else cols
+        self.register_buffer("fourier_freqs", (2.0 ** torch.arange(cfg.n_fourier, dtype=torch.float32))
+                             * (math.pi / 4), persistent=False)
         self.cond_mlp = nn.Sequential(nn.Linear(d + cfg.global_dim, d), nn.GELU(), nn.Linear(d, d))
         self.blocks = nn.ModuleList(_Block(d, cfg.n_heads, cfg.ff_mult) for _ in range(cfg.n_layers))
         self.out_norm = nn.LayerNorm(d)
@@ -235,8 +313,8 @@ class AgentDenoiser(nn.Module):
         f = self.map_encoder(cond_maps)
         h, w = f.shape[-2:]
         tok = f.flatten(2).transpose(1, 2)
-        pos = self.token_pos(_grid_features(h, w, 4, cond_maps.device))
-        return ConditionEncoding(self.token_norm(tok + pos.unsqueeze(0)), f, cond_maps)
+        pos = _linear(self.token_pos, _grid_features(h, w, 4, cond_maps.device))
+        return ConditionEncoding(_norm(self.token_norm, tok + pos.unsqueeze(0)), f, cond_maps)
 
     def cache_condition(self, cond: ConditionEncoding) -> ConditionEncoding:
         """``cond`` with every block's cross-attention keys/values precomputed
@@ -244,25 +322,110 @@ class AgentDenoiser(nn.Module):
         kv = tuple(blk.cross_kv(cond.tokens) for blk in self.blocks)  # type: ignore[operator]
         return cond._replace(kv=kv)
 
-    def _local(self, x: torch.Tensor, cond: ConditionEncoding) -> torch.Tensor:
+    def prepare(
+        self, mask: torch.Tensor, cond: ConditionEncoding, anchor: torch.Tensor | None = None,
+    ) -> Prepared:
+        """The per-window inputs of :meth:`denoise` that do not depend on x_t or t.
+
+        Args:
+            mask: (B, N) bool, True = real agent.
+            cond: From :meth:`encode_condition` (keys/values cached if not yet)
+                for B / k condition items: samples ``i * k .. (i + 1) * k - 1``
+                share item ``i``.
+            anchor: (B, N, 2) z-scored start proposals (required iff
+                ``config.start_anchor``).
+
+        Raises:
+            ValueError: a start proposal is missing, or B is not a multiple of
+                the condition's batch.
+        """
+        real = mask.to(torch.bool)
+        b = real.shape[0]
+        bc = cond.tokens.shape[0]
+        if b % bc:
+            raise ValueError(f"{b} samples cannot share {bc} conditions")
+        if cond.kv is None:
+            cond = self.cache_condition(cond)
+        fm = keep = None
+        if not bool(real.all()):
+            fm = real.to(torch.float32).unsqueeze(-1)
+            # a window with no real agent would make every attention key masked (NaN): unmask slot 0
+            keep = real.clone()
+            keep[~real.any(dim=1), 0] = True
+            keep = keep[:, None, None, :]
+        anc = None
+        if self.anchor_proj is not None:
+            if anchor is None:
+                raise ValueError("this denoiser needs start proposals (anchor=...)")
+            anchor = anchor.to(torch.float32)
+            anc = _mlp(self.anchor_proj, self._fourier(anchor if fm is None else anchor * fm))
+        return Prepared(cond, b // bc, fm, keep, anc)
+
+    def time_terms(self, t: torch.Tensor, global_cond: torch.Tensor) -> list[TimeTerms]:
+        """The timestep-dependent terms of :meth:`denoise`, for S timesteps at once.
+
+        Args:
+            t: (S, B) int timesteps (a sampling loop: row s = step s's timestep for every sample).
+            global_cond: (B, G) scene-level scalars.
+
+        Returns:
+            S :class:`TimeTerms`, one per row of ``t``.
+        """
+        s, b = t.shape
+        temb = timestep_embedding(t.reshape(-1), self.config.d_model,
+                                  max_period=10.0 * self.config.num_train_timesteps).view(s, b, -1)
+        g = global_cond.to(temb.dtype).expand(s, b, -1)
+        c = _mlp(self.cond_mlp, torch.cat([temb, g], dim=-1))  # (S, B, d)
+        mods = [blk.modulation(c) for blk in self.blocks]  # type: ignore[operator]
+        cu = c.unsqueeze(2)
+        return [TimeTerms(cu[i], tuple((m[0][i], m[1][i]) for m in mods)) for i in range(s)]
+
+    def _local(self, x: torch.Tensor, cond: ConditionEncoding, group: int) -> torch.Tensor:
         """Features of the condition at each agent's current (noisy) start and end."""
-        idx = [i for pair in self.config.position_pairs for i in pair]
-        uv = x[..., idx] * self.pos_std.to(x.dtype) + self.pos_mean.to(x.dtype)
+        p = len(self.config.position_pairs)
+        uv = x[..., self._pos_cols] * self.pos_std + self.pos_mean
         b, n = x.shape[:2]
-        grid = (2.0 * uv - 1.0).clamp(-1.5, 1.5).reshape(b, n * len(self.config.position_pairs), 1, 2)
+        # the `group` samples of one condition item are looked up as one set of points
+        grid = (2.0 * uv - 1.0).clamp(-1.5, 1.5).reshape(b // group, group * n * p, 1, 2)
         parts = []
         for src in (cond.features, cond.maps):
-            smp = F.grid_sample(src.to(x.dtype), grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-            parts.append(smp[..., 0].transpose(1, 2).reshape(b, n, len(self.config.position_pairs), -1))
+            smp = F.grid_sample(src, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+            parts.append(smp[..., 0].transpose(1, 2).reshape(b, n, p, -1))
         return torch.cat(parts, dim=-1).reshape(b, n, -1)
 
     def _fourier(self, x: torch.Tensor) -> torch.Tensor:
-        n = self.config.n_fourier
-        if n == 0:
+        if self.config.n_fourier == 0:
             return x
-        f = (2.0 ** torch.arange(n, dtype=x.dtype, device=x.device)) * (math.pi / 4)
-        a = x[..., None] * f
+        a = x[..., None] * self.fourier_freqs
         return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
+
+    def denoise(self, x: torch.Tensor, prep: Prepared, tt: TimeTerms) -> torch.Tensor:
+        """Predict the noise of (B, N, D) x_t at the timestep of ``tt``.
+
+        Args:
+            x: (B, N, D) noisy agent vectors x_t (float32).
+            prep: From :meth:`prepare`.
+            tt: One element of :meth:`time_terms`.
+
+        Returns:
+            (B, N, D) predicted noise; padded rows are exactly zero.
+        """
+        fm = prep.fm
+        if fm is not None:
+            x = x * fm  # padded values are never read
+        h = _mlp(self.in_proj, self._fourier(x)) + tt.c
+        if self.local_proj is not None:
+            h = h + _mlp(self.local_proj, self._local(x, prep.cond, prep.group))
+        if prep.anchor is not None:
+            h = h + prep.anchor
+        kv = prep.cond.kv
+        assert kv is not None
+        for blk, blk_kv, mod in zip(self.blocks, kv, tt.mods, strict=True):
+            h = blk(h, prep.keep, blk_kv, mod, prep.group)
+            if fm is not None:
+                h = h * fm
+        out = _linear(self.out, _norm(self.out_norm, h))
+        return out if fm is None else out * fm
 
     def forward(
         self,
@@ -273,13 +436,13 @@ class AgentDenoiser(nn.Module):
         global_cond: torch.Tensor,
         anchor: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Predict the noise.
+        """Predict the noise (:meth:`prepare`, :meth:`time_terms` and :meth:`denoise` in a row).
 
         Args:
             x: (B, N, D) noisy agent vectors x_t.
             t: (B,) int timesteps.
             mask: (B, N) bool, True = real agent.
-            cond: From :meth:`encode_condition`.
+            cond: From :meth:`encode_condition` (batch B, or B / k shared by k consecutive samples).
             global_cond: (B, G) scene-level scalars.
             anchor: (B, N, 2) z-scored start proposals (required iff
                 ``config.start_anchor``).
@@ -287,25 +450,5 @@ class AgentDenoiser(nn.Module):
         Returns:
             (B, N, D) predicted noise; padded rows are exactly zero.
         """
-        real = mask.to(torch.bool)
-        fm = real.to(x.dtype).unsqueeze(-1)
-        # a window with no real agent would make every attention key masked (NaN): unmask slot 0
-        none = ~real.any(dim=1)
-        pad = ~real
-        if bool(none.any()):
-            pad = pad.clone()
-            pad[none, 0] = False
-        x = x * fm  # padded values are never read
-        temb = timestep_embedding(t, self.config.d_model, max_period=10.0 * self.config.num_train_timesteps)
-        c = self.cond_mlp(torch.cat([temb, global_cond.to(x.dtype)], dim=-1))
-        h = self.in_proj(self._fourier(x)) + c.unsqueeze(1)
-        if self.local_proj is not None:
-            h = h + self.local_proj(self._local(x, cond))
-        if self.anchor_proj is not None:
-            if anchor is None:
-                raise ValueError("this denoiser needs start proposals (anchor=...)")
-            h = h + self.anchor_proj(self._fourier(anchor.to(x.dtype) * fm))
-        keep = (~pad)[:, None, None, :]
-        for i, blk in enumerate(self.blocks):
-            h = blk(h, keep, cond.tokens, c, None if cond.kv is None else cond.kv[i]) * fm
-        return self.out(self.out_norm(h)) * fm
+        prep = self.prepare(mask, cond, anchor)
+        return self.denoise(x, prep, self.time_terms(t[None], global_cond)[0])

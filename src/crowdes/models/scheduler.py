@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from crowdes.errors import ValidationError
 
-__all__ = ["AgentDiffusionPipeline", "DDIMScheduler", "SchedulerConfig"]
+__all__ = ["AgentDiffusionPipeline", "DDIMScheduler", "DPMSolverMultistepScheduler", "SchedulerConfig"]
 
 
 class SchedulerConfig(BaseModel):
@@ -60,18 +60,11 @@ def _betas(cfg: SchedulerConfig) -> torch.Tensor:
     return torch.tensor(b, dtype=torch.float64)
 
 
-class DDIMScheduler:
-    """DDPM forward process and DDIM reverse steps over a fixed beta schedule.
+class _NoiseSchedule:
+    """The DDPM forward process over a fixed beta schedule, shared by the samplers.
 
     Args:
         config: The schedule; defaults to ``SchedulerConfig()`` (M = 50, cosine).
-
-    Example:
-        >>> s = DDIMScheduler()
-        >>> s.set_timesteps(5).tolist()
-        [49, 39, 29, 19, 9]
-        >>> bool(s.alphas_cumprod[0] > 0.99 and s.alphas_cumprod[-1] < 1e-3)
-        True
     """
 
     def __init__(self, config: SchedulerConfig | None = None) -> None:
@@ -86,6 +79,16 @@ class DDIMScheduler:
         """M."""
         return self.config.num_train_timesteps
 
+    @staticmethod
+    def _check_steps(num_inference_steps: int, m: int) -> int:
+        """``num_inference_steps`` as an int in ``1..m``."""
+        ok = isinstance(num_inference_steps, (int, float)) and not isinstance(num_inference_steps, bool)
+        if not ok or int(num_inference_steps) != num_inference_steps or not 1 <= int(num_inference_steps) <= m:
+            raise ValidationError(
+                f"num_inference_steps must be an integer in 1..{m}, got {num_inference_steps!r}"
+            )
+        return int(num_inference_steps)
+
     def set_timesteps(self, num_inference_steps: int) -> torch.Tensor:
         """Choose ``S`` sampling timesteps ("trailing" spacing: always starts at M-1).
 
@@ -96,13 +99,7 @@ class DDIMScheduler:
             ValidationError: ``S`` not in ``1..M``.
         """
         m = self.num_train_timesteps
-        ok = isinstance(num_inference_steps, (int, float)) and not isinstance(num_inference_steps, bool)
-        if not ok or int(num_inference_steps) != num_inference_steps or not 1 <= int(num_inference_steps) <= m:
-            raise ValidationError(
-                f"num_inference_steps must be an integer in 1..{m} (the training steps), "
-                f"got {num_inference_steps!r}"
-            )
-        s = int(num_inference_steps)
+        s = self._check_steps(num_inference_steps, m)
         # trailing spacing: t_i = round(M - i*M/S) - 1, so the first step sees pure noise
         ts = [round(m - i * m / s) - 1 for i in range(s)]
         self.timesteps = torch.tensor(ts, dtype=torch.int64)
@@ -119,6 +116,21 @@ class DDIMScheduler:
         ab = self.alphas_cumprod.to(device=x0.device)[t.to(x0.device)].to(x0.dtype)
         ab = ab.reshape(-1, *([1] * (x0.dim() - 1)))
         return ab.sqrt() * x0 + (1.0 - ab).sqrt() * noise
+
+
+class DDIMScheduler(_NoiseSchedule):
+    """DDPM forward process and DDIM reverse steps over a fixed beta schedule.
+
+    Args:
+        config: The schedule; defaults to ``SchedulerConfig()`` (M = 50, cosine).
+
+    Example:
+        >>> s = DDIMScheduler()
+        >>> s.set_timesteps(5).tolist()
+        [49, 39, 29, 19, 9]
+        >>> bool(s.alphas_cumprod[0] > 0.99 and s.alphas_cumprod[-1] < 1e-3)
+        True
+    """
 
     def _prev_timestep(self, t: int) -> int:
         ts = self.timesteps.tolist()
@@ -168,15 +180,143 @@ class DDIMScheduler:
         return x_prev, x0
 
 
+class DPMSolverMultistepScheduler(_NoiseSchedule):
+    """DPM-Solver++(2M) (Lu et al. 2022): a second-order multistep ODE solver.
+
+    Each step turns the predicted noise into the predicted clean sample x0
+    (clipped like DDIM's) and integrates the probability-flow ODE in log-SNR
+    time ``lambda = log(alpha / sigma)``; from the second step on it also uses
+    the previous step's x0 (a linear extrapolation in lambda), so it costs one
+    network evaluation per step like DDIM but is second-order accurate. Its
+    first step is exactly a DDIM step; the last one (to sigma = 0) returns x0
+    (first order, "lower order final"). Deterministic (no ``eta``).
+
+    Timesteps: "trailing" spacing over ``0 .. t_start`` where ``t_start`` is
+    the largest timestep whose signal-to-noise ratio ``abar / (1 - abar)`` is
+    at least ``start_snr``, and the sampling loop's standard-normal start
+    sample stands for x at ``t_start``. Why not ``t = M - 1`` as DDIM: there
+    the SNR is ~1e-6 (the cosine schedule's last beta is 0.999), so the
+    x0 = (x - sigma eps) / alpha of an epsilon-predicting network is its
+    error amplified 1000x (97 % of the components hit the clip) and the first
+    step injects +-clip x alpha_next of garbage; at t_start (SNR 0.025,
+    alpha = 0.16, t = 44 of M = 50) x is still almost pure noise, so the
+    standard normal is a close stand-in. Measured on the held-out ETH/UCY
+    scenes (``benchmarks/bench_emitter.py``), 5 steps from t = 44 match or
+    beat DDIM's 10 from t = 49 (docs/emitter.md).
+
+    The solver keeps the previous x0 between calls of :meth:`step`;
+    :meth:`set_timesteps` starts a new trajectory.
+
+    Args:
+        config: The schedule the network was trained with.
+        start_snr: SNR of the first timestep (see above).
+
+    Example:
+        >>> s = DPMSolverMultistepScheduler()
+        >>> s.set_timesteps(5).tolist()
+        [44, 35, 26, 17, 8]
+    """
+
+    def __init__(self, config: SchedulerConfig | None = None, *, start_snr: float = 0.02) -> None:
+        super().__init__(config)
+        ab = self.alphas_cumprod
+        ok = torch.nonzero(ab / (1.0 - ab) >= start_snr).flatten()
+        if ok.numel() == 0:
+            raise ValidationError(f"no timestep has an SNR >= start_snr={start_snr!r}")
+        self.start_timestep = int(ok.max())
+        # per step: 1 / alpha_t, sigma_t, the coefficients of x_t and x0 of the first-order
+        # update, and the step ratio r = h_prev / h of the multistep correction (0 = first order)
+        self._coef: list[tuple[float, float, float, float, float]] = []
+        self._prev_x0: torch.Tensor | None = None
+        self._index = 0
+
+    def set_timesteps(self, num_inference_steps: int) -> torch.Tensor:
+        """Choose ``S`` timesteps (trailing spacing from ``start_timestep``) and reset the solver.
+
+        Returns:
+            (S,) int64 timesteps, decreasing.
+
+        Raises:
+            ValidationError: ``S`` not in ``1..start_timestep + 1``.
+        """
+        m = self.start_timestep + 1
+        s = self._check_steps(num_inference_steps, m)
+        ts = [round(m - i * m / s) - 1 for i in range(s)]
+        self.timesteps = torch.tensor(ts, dtype=torch.int64)
+        ab = self.alphas_cumprod.tolist()
+        alpha = [math.sqrt(ab[t]) for t in ts] + [1.0]
+        sigma = [math.sqrt(1.0 - ab[t]) for t in ts] + [0.0]
+        lam = [math.log(a / sg) for a, sg in zip(alpha[:-1], sigma[:-1], strict=True)]
+        self._coef = []
+        for i in range(s):
+            if i + 1 == s:  # to sigma = 0: x0 itself
+                self._coef.append((1.0 / alpha[i], sigma[i], 0.0, 1.0, 0.0))
+                continue
+            h = lam[i + 1] - lam[i]
+            r = (lam[i] - lam[i - 1]) / h if i > 0 else 0.0
+            self._coef.append((1.0 / alpha[i], sigma[i], sigma[i + 1] / sigma[i], -alpha[i + 1] * math.expm1(-h), r))
+        self._prev_x0 = None
+        self._index = 0
+        return self.timesteps
+
+    def step(
+        self,
+        model_output: torch.Tensor,
+        t: int,
+        sample: torch.Tensor,
+        *,
+        eta: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """One solver step from ``t`` to the next scheduled timestep.
+
+        Args:
+            model_output: Predicted noise, same shape as ``sample``.
+            t: Current timestep: the next element of :attr:`timesteps` (the
+                steps are taken in order after :meth:`set_timesteps`).
+            sample: x_t.
+            eta: Must be 0 (the solver is deterministic).
+            generator: Unused (the signature is the DDIM scheduler's).
+
+        Returns:
+            (x_prev, x0_pred).
+
+        Raises:
+            ValidationError: ``eta != 0``, or ``t`` is not the expected timestep.
+        """
+        if eta != 0:
+            raise ValidationError(f"DPMSolverMultistepScheduler is deterministic: eta must be 0, got {eta!r}")
+        i = self._index
+        if i >= len(self._coef) or int(t) != int(self.timesteps[i]):
+            raise ValidationError(f"timestep {t} out of order (call set_timesteps first)")
+        inv_alpha, sigma, c_x, c_0, r = self._coef[i]
+        x0 = (sample - sigma * model_output) * inv_alpha
+        clip = self.config.clip_sample
+        if clip is not None:
+            x0 = x0.clamp(-clip, clip)
+        d = x0
+        if r > 0 and self._prev_x0 is not None:
+            d = x0 + (0.5 / r) * (x0 - self._prev_x0)  # D = x0 + (x0 - x0_prev) / (2 r)
+        x_prev = c_x * sample + c_0 * d
+        self._prev_x0 = x0
+        self._index = i + 1
+        return x_prev, x0
+
+
 class AgentDiffusionPipeline:
     """The reverse-diffusion loop for sets of agents (network + scheduler).
 
+    The network must offer ``encode_condition``, ``prepare``, ``time_terms``
+    and ``denoise`` (see :class:`~crowdes.models.denoiser.AgentDenoiser`): the
+    loop computes everything that does not depend on the noisy sample once,
+    before the first step.
+
     Args:
         denoiser: An :class:`~crowdes.models.denoiser.AgentDenoiser`.
-        scheduler: A :class:`DDIMScheduler`.
+        scheduler: A :class:`DDIMScheduler` or :class:`DPMSolverMultistepScheduler`.
     """
 
-    def __init__(self, denoiser: torch.nn.Module, scheduler: DDIMScheduler) -> None:
+    def __init__(self, denoiser: torch.nn.Module, scheduler: DDIMScheduler | DPMSolverMultistepScheduler) -> None:
         self.denoiser: Any = denoiser
         self.scheduler = scheduler
 
@@ -199,7 +339,7 @@ class AgentDiffusionPipeline:
             cond_maps: (B, C, R, R) condition maps C_e.
             global_cond: (B, G) scene-level scalars (see the denoiser).
             mask: (B, N) bool, True for real agents (False = padding).
-            num_inference_steps: DDIM steps S (1..M).
+            num_inference_steps: Sampler steps S (1..M).
             eta: DDIM stochasticity.
             generator: CPU ``torch.Generator`` for the initial noise (and ``eta > 0``).
             num_samples: Independent samples per condition (the condition is
@@ -217,22 +357,20 @@ class AgentDiffusionPipeline:
         k = int(num_samples)
         if k < 1:
             raise ValidationError(f"num_samples must be >= 1, got {num_samples!r}")
-        cond = net.encode_condition(cond_maps)
         if k > 1:
-            cond = type(cond)(*(f.repeat_interleave(k, dim=0) if isinstance(f, torch.Tensor) else f for f in cond))
             global_cond = global_cond.repeat_interleave(k, dim=0)
             mask = mask.repeat_interleave(k, dim=0)
-        if hasattr(net, "cache_condition"):
-            cond = net.cache_condition(cond)
+        prep = net.prepare(mask, net.encode_condition(cond_maps), anchor)
         b, n = mask.shape
         d = int(net.config.agent_dim)
         x = torch.randn((b, n, d), generator=generator, dtype=torch.float32, device="cpu").to(dev)
-        fmask = mask.to(x.dtype).unsqueeze(-1)
-        x = x * fmask
-        for t in self.scheduler.set_timesteps(num_inference_steps).tolist():
-            tt = torch.full((b,), t, dtype=torch.int64, device=dev)
-            eps = net(x, tt, mask, cond, global_cond) if anchor is None else net(
-                x, tt, mask, cond, global_cond, anchor=anchor)
-            x, _ = self.scheduler.step(eps, t, x, eta=eta, generator=generator)
+        fmask = None if bool(mask.all()) else mask.to(x.dtype).unsqueeze(-1)
+        if fmask is not None:
             x = x * fmask
+        ts = self.scheduler.set_timesteps(num_inference_steps)
+        terms = net.time_terms(ts.to(dev)[:, None].expand(-1, b), global_cond)
+        for t, tt in zip(ts.tolist(), terms, strict=True):
+            x, _ = self.scheduler.step(net.denoise(x, prep, tt), t, x, eta=eta, generator=generator)
+            if fmask is not None:
+                x = x * fmask
         return x
