@@ -11,7 +11,8 @@ For each ETH/UCY split, on the held-out recording(s):
   (m/s), inter-arrival times (s) and per-second population counts -- for the
   diffusion emitter and for the ablation (starts/ends from M_A, types/paces
   from training statistics, uniform appearance times);
-* quality vs DDIM steps (50, 20, 10, 5): joint EMD and milliseconds per window.
+* quality vs sampler steps (DDIM: 50, 20, 10, 5; DPM-Solver++: 20, 10, 5, 4, 3): joint EMD and
+  milliseconds per window.
 
 Generation is emitter-only: agents walk their navmesh shortest path at their
 pace (an ideal walker instead of the simulator), so this measures what the
@@ -23,6 +24,7 @@ Usage::
     OMP_NUM_THREADS=1 python benchmarks/bench_emitter.py --checkpoints CKPT --data-dir ../shared/data \
         [--splits eth hotel univ zara1 zara2] [--seeds 20] [--steps-seeds 3] [--json out.json] \
         [--oracle-population] [--paper-rule] [--population-correlation RHO] [--guidance K] [--ddim-steps S]
+        [--sampler ddim|dpmpp_2m]
 """
 
 from __future__ import annotations
@@ -116,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.steps_seeds > 0:
             rec = sp.test[0]
             real, n_frames = _real(rec, fps)
-            for steps in (50, 20, 10, 5):
+            # the DPM solver starts at t = 44 of M = 50: at most 45 steps
+            for steps in (50, 20, 10, 5) if em.config.sampler == "ddim" else (20, 10, 5, 4, 3):
                 vals, tms = [], []
                 for seed in range(args.steps_seeds):
                     gen, timing = rollout(em, rec.scene, n_frames=n_frames, seed=100 + seed,
@@ -153,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                   summ["no_diffusion"]["pop_mean_gen"], summ["diffusion"]["n_real"], summ["diffusion"]["n_gen"],
                   summ["no_diffusion"]["n_gen"]))
         if steps_rows:
-            print("DDIM steps: " + "  ".join(
+            print(f"{em.config.sampler} steps: " + "  ".join(
                 f"{s}: joint {r['joint']:.3f} pop {r['population']:.2f} ({r['ms_per_window']:.1f} ms/win)"
                 for s, r in steps_rows.items()))
     print("\n| split | joint diff / abl | start | pace | inter-arrival | population | P mean pred / true | "

@@ -7,7 +7,12 @@ import torch
 
 from crowdes.errors import ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
-from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.models.scheduler import (
+    AgentDiffusionPipeline,
+    DDIMScheduler,
+    DPMSolverMultistepScheduler,
+    SchedulerConfig,
+)
 
 SMALL = DenoiserConfig(d_model=32, n_heads=4, n_layers=2, cond_channels=12)
 
@@ -87,6 +92,71 @@ def test_ddim_loop_recovers_clean_sample_with_oracle(steps: int) -> None:
     out = pipe(torch.zeros(2, 1), torch.zeros(2, 4), mask, num_inference_steps=steps,
                generator=torch.Generator().manual_seed(0))
     assert torch.allclose(out, x0, atol=1e-3)
+
+
+@pytest.mark.parametrize("steps", [45, 20, 5, 4, 1])
+def test_dpm_solver_recovers_clean_sample_with_oracle(steps: int) -> None:
+    sched = DPMSolverMultistepScheduler(SchedulerConfig(clip_sample=None))
+    x0 = torch.randn(2, 5, 7)
+    pipe = AgentDiffusionPipeline(_Oracle(x0, sched), sched)
+    out = pipe(torch.zeros(2, 1), torch.zeros(2, 4), torch.ones(2, 5, dtype=torch.bool), num_inference_steps=steps,
+               generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(out, x0, atol=1e-4)
+
+
+def test_dpm_solver_schedule_and_errors() -> None:
+    s = DPMSolverMultistepScheduler()
+    ab = s.alphas_cumprod
+    t0 = s.start_timestep
+    assert ab[t0] / (1 - ab[t0]) >= 0.02 > ab[t0 + 1] / (1 - ab[t0 + 1])
+    assert s.set_timesteps(5).tolist() == [44, 35, 26, 17, 8]
+    for bad in (0, t0 + 2, 2.5, True):
+        with pytest.raises(ValidationError):
+            s.set_timesteps(bad)  # type: ignore[arg-type]
+    s.set_timesteps(3)
+    x = torch.randn(1, 2, 7)
+    with pytest.raises(ValidationError, match="eta"):
+        s.step(x, 44, x, eta=0.5)
+    with pytest.raises(ValidationError, match="order"):
+        s.step(x, 30, x)
+
+
+def _gaussian_eps(x: torch.Tensor, t: int, ab: torch.Tensor, mu: float, sd: float) -> torch.Tensor:
+    """Exact noise prediction E[eps | x_t] for data x0 ~ N(mu, sd^2)."""
+    a, sg = float(ab[t]) ** 0.5, (1.0 - float(ab[t])) ** 0.5
+    x0 = mu + sd**2 * a * (x - a * mu) / (a * a * sd**2 + sg * sg)
+    return (x - a * x0) / sg
+
+
+def test_dpm_solver_is_more_accurate_than_ddim_on_the_same_grid() -> None:
+    """Gaussian data: the probability-flow ODE has a closed form, x_t = alpha mu + (alpha^2 sd^2 +
+    sigma^2)^(1/2) z. Up to the last timestep (the final jump to sigma = 0 returns x0 in both), the
+    second-order solver's error is far below DDIM's on the same grid and shrinks with the steps."""
+    mu, sd = 1.5, 0.3
+    cfg = SchedulerConfig(clip_sample=None)
+    x_start = torch.randn(1, 64, 7, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    errs: dict[tuple[str, int], float] = {}
+    for steps in (4, 8, 16):
+        for name, sched in (("dpm", DPMSolverMultistepScheduler(cfg)), ("ddim", DDIMScheduler(cfg))):
+            grid = DPMSolverMultistepScheduler(cfg).set_timesteps(steps)
+            if name == "dpm":
+                sched.set_timesteps(steps)
+            else:
+                sched.timesteps = grid
+            ab = sched.alphas_cumprod.tolist()
+
+            def scale(t: int) -> float:
+                return (ab[t] * sd**2 + 1.0 - ab[t]) ** 0.5  # noqa: B023
+
+            z = (x_start - ab[int(grid[0])] ** 0.5 * mu) / scale(int(grid[0]))
+            x = x_start
+            for t in grid[:-1].tolist():
+                x, _ = sched.step(_gaussian_eps(x, t, sched.alphas_cumprod, mu, sd), t, x)
+            t_last = int(grid[-1])
+            errs[name, steps] = float((x - (ab[t_last] ** 0.5 * mu + scale(t_last) * z)).abs().max())
+    assert errs["dpm", 4] < errs["ddim", 4]
+    assert errs["dpm", 8] < 0.25 * errs["ddim", 8] and errs["dpm", 16] < 0.25 * errs["ddim", 16]
+    assert errs["dpm", 16] < errs["dpm", 8] < 0.5 * errs["dpm", 4]
 
 
 def test_ddpm_ancestral_sampling_with_oracle_is_close() -> None:

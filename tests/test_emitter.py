@@ -294,6 +294,32 @@ def test_save_load_identity(trained, tmp_path: Path) -> None:  # type: ignore[no
     assert size < 2.5e6
 
 
+def test_sampler_choice_and_old_checkpoints(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """New configs sample with DPM-Solver++; a checkpoint saved before the ``sampler`` field
+    keeps DDIM (its step count was chosen for DDIM); both emit valid, reproducible agents."""
+    em, _, rec = trained
+    assert EmitterConfig().sampler == "dpmpp_2m" and EmitterConfig().num_inference_steps == 5
+    assert em.config.sampler == "dpmpp_2m"
+    em.save_pretrained(tmp_path / "ck")
+    cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
+    del cfg["emitter"]["sampler"]
+    (tmp_path / "ck" / "config.json").write_text(json.dumps(cfg))
+    old = Emitter.from_pretrained(tmp_path / "ck")
+    assert old.config.sampler == "ddim" and old.pipeline.scheduler is old.scheduler
+    lay = em.layout(rec.scene)
+    cur = np.array([[8.0, 6.0]])
+    runs = {}
+    for name, e in (("dpm", em), ("ddim", old)):
+        a, b = (e.emit(rec.scene, lay, cur, 25, 25, generator=torch.Generator().manual_seed(4), n_agents=6)
+                for _ in range(2))
+        assert a == b and len(a) == 6
+        _check_valid(e, rec, a, 25, 25)
+        runs[name] = a
+    assert runs["dpm"] != runs["ddim"]
+    with pytest.raises(ValidationError, match="eta"):
+        em.emit(rec.scene, lay, cur, 0, generator=torch.Generator().manual_seed(0), n_agents=2, eta=0.5)
+
+
 def test_checkpoint_errors(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     em, _, _ = trained
     with pytest.raises(CheckpointError, match="not an emitter checkpoint"):

@@ -646,7 +646,11 @@ class Emitter:
         self, layout: Layout, cur_uv: FloatArray, n: int, generator: torch.Generator | None,
         steps: int, eta: float,
     ) -> FloatArray:
-        cond = torch.from_numpy(layout.condition_maps(cur_uv).astype(np.float32))[None].to(self.device)
+        cache = layout._centroids
+        if "cond_static" not in cache:  # the maps of C_e that do not change between windows
+            cache["cond_static"] = torch.from_numpy(layout.condition_maps(np.zeros((0, 2)))[:-1].astype(np.float32))
+        m_d = torch.from_numpy(positions_map(cur_uv, layout.resolution).astype(np.float32))
+        cond = torch.cat([cache["cond_static"], m_d[None]])[None].to(self.device)
         g = global_condition(layout.extent_m[0], layout.extent_m[1], n, cur_uv.shape[0])
         gc = torch.from_numpy(g.astype(np.float32))[None].to(self.device)
         mask = torch.ones((1, n), dtype=torch.bool, device=self.device)
@@ -662,7 +666,7 @@ class Emitter:
         if k == 1:
             out: FloatArray = raw[0]
             return out
-        w = self._appearance_at(layout, raw[..., 3:5]) * self._appearance_at(layout, raw[..., 5:7])  # (k, n)
+        w = self._appearance_at(layout, raw[..., 3:7].reshape(k, n, 2, 2)).prod(axis=-1)  # M_A(start) M_A(end)
         pick = torch.multinomial(torch.as_tensor(w.T), 1, generator=generator)[:, 0].numpy()
         chosen: FloatArray = raw[pick, np.arange(n)]
         return chosen
@@ -690,11 +694,13 @@ class Emitter:
 
     @staticmethod
     def _appearance_weights(layout: Layout) -> FloatArray:
-        """M_A restricted to walkable cells (the walkable map if that is empty)."""
-        wts: FloatArray = layout.appearance * (layout.scene_maps[0] > 0)
-        if wts.sum() <= 0:
-            wts = layout.scene_maps[0].copy()
-        return wts
+        """M_A restricted to walkable cells (the walkable map if that is empty); cached per layout."""
+        cache = layout._centroids
+        if "wts" not in cache:
+            wts = layout.appearance * (layout.scene_maps[0] > 0)
+            cache["wts"] = wts if wts.sum() > 0 else layout.scene_maps[0].copy()
+        out: FloatArray = cache["wts"]
+        return out
 
     def _sample_ablation(self, layout: Layout, n: int, generator: torch.Generator | None) -> FloatArray:
         st = self.stats

@@ -259,6 +259,7 @@ class AgentDenoiser(nn.Module):
     pos_mean: torch.Tensor
     pos_std: torch.Tensor
     fourier_freqs: torch.Tensor
+    temb_table: torch.Tensor
     local_proj: nn.Module | None
     anchor_proj: nn.Module | None
 
@@ -289,12 +290,15 @@ class AgentDenoiser(nn.Module):
         # z-score statistics of the position numbers (set by the trainer, saved with the weights)
         self.register_buffer("pos_mean", torch.full((max(2 * n_pairs, 1),), 0.5))
         self.register_buffer("pos_std", torch.full((max(2 * n_pairs, 1),), 0.35))
-        # constants of the look-up and the Fourier features (not saved: derived from the config)
+        # constants of the look-up, the Fourier features and the timestep embedding (not saved:
+        # derived from the config)
         cols = [i for pair in cfg.position_pairs for i in pair]
         contiguous = bool(cols) and cols == list(range(cols[0], cols[0] + len(cols)))
         self._pos_cols: slice | list[int] = slice(cols[0], cols[0] + len(cols)) if contiguous else cols
         self.register_buffer("fourier_freqs", (2.0 ** torch.arange(cfg.n_fourier, dtype=torch.float32))
                              * (math.pi / 4), persistent=False)
+        self.register_buffer("temb_table", timestep_embedding(
+            torch.arange(cfg.num_train_timesteps), d, max_period=10.0 * cfg.num_train_timesteps), persistent=False)
         self.cond_mlp = nn.Sequential(nn.Linear(d + cfg.global_dim, d), nn.GELU(), nn.Linear(d, d))
         self.blocks = nn.ModuleList(_Block(d, cfg.n_heads, cfg.ff_mult) for _ in range(cfg.n_layers))
         self.out_norm = nn.LayerNorm(d)
@@ -372,8 +376,7 @@ class AgentDenoiser(nn.Module):
             S :class:`TimeTerms`, one per row of ``t``.
         """
         s, b = t.shape
-        temb = timestep_embedding(t.reshape(-1), self.config.d_model,
-                                  max_period=10.0 * self.config.num_train_timesteps).view(s, b, -1)
+        temb = self.temb_table[t]  # (S, B, d)
         g = global_cond.to(temb.dtype).expand(s, b, -1)
         c = _mlp(self.cond_mlp, torch.cat([temb, g], dim=-1))  # (S, B, d)
         mods = [blk.modulation(c) for blk in self.blocks]  # type: ignore[operator]
