@@ -108,6 +108,8 @@ class Prepared(NamedTuple):
         fm: (B, N, 1) float mask of the real agents; None when all are real.
         keep: (B, 1, 1, N) bool self-attention key mask; None when all are real.
         anchor: (B, N, d_model) start-proposal term of the tokens, or None.
+        weights: The network's parameters bound as plain tensors (module
+            attribute look-ups cost ~1 us each, a step made about 100).
     """
 
     cond: ConditionEncoding
@@ -115,6 +117,7 @@ class Prepared(NamedTuple):
     fm: torch.Tensor | None
     keep: torch.Tensor | None
     anchor: torch.Tensor | None
+    weights: _Weights
 
 
 class TimeTerms(NamedTuple):
@@ -164,6 +167,14 @@ def _merge(x: torch.Tensor) -> torch.Tensor:
     return x.transpose(1, 2).reshape(b, n, h * e)
 
 
+Affine = tuple[torch.Tensor, torch.Tensor]
+"""(weight, bias) of a linear or layer-norm layer, bound as plain tensors."""
+
+
+def _affine(m: nn.Module) -> Affine:
+    return m.weight, m.bias  # type: ignore[return-value]
+
+
 def _linear(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
     """``m(x)`` for an ``nn.Linear`` without the module-call overhead (tiny tensors)."""
     return F.linear(x, m.weight, m.bias)  # type: ignore[arg-type]
@@ -177,6 +188,29 @@ def _mlp(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
 def _norm(m: nn.LayerNorm, x: torch.Tensor) -> torch.Tensor:
     """``m(x)`` without the module-call overhead."""
     return F.layer_norm(x, m.normalized_shape, m.weight, m.bias, m.eps)
+
+
+def _fourier(x: torch.Tensor, freqs: torch.Tensor) -> torch.Tensor:
+    """(..., D) -> (..., D (1 + 2 n)): x, then sin and cos of x times each of the n frequencies."""
+    if freqs.numel() == 0:
+        return x
+    a = x[..., None] * freqs
+    return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
+
+
+class _BlockWeights(NamedTuple):
+    """A block's parameters as plain tensors, bound once per sampling loop (:meth:`_Block.bind`):
+    a module attribute look-up costs about 1 us, and a step made about 100 of them."""
+
+    n1: Affine
+    qkv: Affine
+    sa_out: Affine
+    n2: Affine
+    cq: Affine
+    ca_out: Affine
+    ff1: Affine
+    ff2: Affine
+    eps: float
 
 
 class _Block(nn.Module):
@@ -210,9 +244,21 @@ class _Block(nn.Module):
         scale, shift = _linear(self.mod, c).unsqueeze(-2).chunk(2, dim=-1)
         return 1.0 + scale, shift
 
+    def bind(self) -> _BlockWeights:
+        """The parameters :meth:`forward` uses, as plain tensors."""
+        sa, ca = self.self_attn, self.cross_attn
+        wq, bq = sa.in_proj_weight, sa.in_proj_bias
+        wc, bc = ca.in_proj_weight, ca.in_proj_bias
+        assert wq is not None and bq is not None and wc is not None and bc is not None
+        d = wc.shape[1]
+        return _BlockWeights(
+            _affine(self.n1), (wq, bq), _affine(sa.out_proj), _affine(self.n2), (wc[:d], bc[:d]),
+            _affine(ca.out_proj), _affine(self.ff[0]), _affine(self.ff[2]), self.n1.eps,
+        )
+
     def forward(
         self, h: torch.Tensor, keep: torch.Tensor | None, kv: tuple[torch.Tensor, torch.Tensor],
-        mod: tuple[torch.Tensor, torch.Tensor], group: int,
+        mod: tuple[torch.Tensor, torch.Tensor], group: int, w: _BlockWeights,
     ) -> torch.Tensor:
         """One block on (B, N, d) tokens.
 
@@ -223,22 +269,37 @@ class _Block(nn.Module):
             kv: Cross-attention keys/values of the B / ``group`` condition items.
             mod: From :meth:`modulation`.
             group: Consecutive samples sharing one condition item.
+            w: From :meth:`bind`.
         """
         b, n, d = h.shape
         nh = self.n_heads
-        sa = self.self_attn
-        assert sa.in_proj_weight is not None and sa.in_proj_bias is not None
-        q, k, v = F.linear(_norm(self.n1, h), sa.in_proj_weight, sa.in_proj_bias).chunk(3, dim=-1)
-        att = F.scaled_dot_product_attention(_heads(q, nh), _heads(k, nh), _heads(v, nh), attn_mask=keep)
-        h = h + _linear(sa.out_proj, _merge(att))
-        ca = self.cross_attn
-        assert ca.in_proj_weight is not None and ca.in_proj_bias is not None
+        qkv = F.linear(F.layer_norm(h, (d,), *w.n1, w.eps), *w.qkv)
+        q, k, v = qkv.view(b, n, 3, nh, d // nh).permute(2, 0, 3, 1, 4).unbind(0)  # (B, heads, N, d / heads)
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=keep)
+        h = h + F.linear(_merge(att), *w.sa_out)
         # the `group` samples of one condition item attend to its tokens as one set of queries
-        cq = F.linear(_norm(self.n2, h), ca.in_proj_weight[:d], ca.in_proj_bias[:d]).view(b // group, group * n, d)
+        cq = F.linear(F.layer_norm(h, (d,), *w.n2, w.eps), *w.cq)
         ck, cv = kv
-        h = h + _linear(ca.out_proj, _merge(F.scaled_dot_product_attention(_heads(cq, nh), ck, cv)).view(b, n, d))
+        att = F.scaled_dot_product_attention(cq.view(b // group, group * n, nh, d // nh).transpose(1, 2), ck, cv)
+        h = h + F.linear(att.transpose(1, 2).reshape(b, n, d), *w.ca_out)
         scale1, shift = mod
-        return h + _mlp(self.ff, torch.addcmul(shift, _norm(self.n3, h), scale1))
+        z = torch.addcmul(shift, F.layer_norm(h, (d,), None, None, w.eps), scale1)
+        return h + F.linear(F.gelu(F.linear(z, *w.ff1)), *w.ff2)
+
+
+class _Weights(NamedTuple):
+    """:meth:`AgentDenoiser.denoise`'s parameters and buffers as plain tensors (see :class:`_BlockWeights`)."""
+
+    in1: Affine
+    in2: Affine
+    local1: Affine | None
+    local2: Affine | None
+    out_norm: Affine
+    out: Affine
+    pos_std: torch.Tensor
+    pos_mean: torch.Tensor
+    freqs: torch.Tensor
+    blocks: tuple[_BlockWeights, ...]
 
 
 class AgentDenoiser(nn.Module):
@@ -362,8 +423,15 @@ class AgentDenoiser(nn.Module):
             if anchor is None:
                 raise ValueError("this denoiser needs start proposals (anchor=...)")
             anchor = anchor.to(torch.float32)
-            anc = _mlp(self.anchor_proj, self._fourier(anchor if fm is None else anchor * fm))
-        return Prepared(cond, b // bc, fm, keep, anc)
+            anc = _mlp(self.anchor_proj, _fourier(anchor if fm is None else anchor * fm, self.fourier_freqs))
+        loc = self.local_proj
+        w = _Weights(
+            _affine(self.in_proj[0]), _affine(self.in_proj[2]),  # type: ignore[index]
+            None if loc is None else _affine(loc[0]), None if loc is None else _affine(loc[2]),  # type: ignore[index]
+            _affine(self.out_norm), _affine(self.out), self.pos_std, self.pos_mean, self.fourier_freqs,
+            tuple(blk.bind() for blk in self.blocks),  # type: ignore[operator]
+        )
+        return Prepared(cond, b // bc, fm, keep, anc, w)
 
     def time_terms(self, t: torch.Tensor, global_cond: torch.Tensor) -> list[TimeTerms]:
         """The timestep-dependent terms of :meth:`denoise`, for S timesteps at once.
@@ -383,24 +451,19 @@ class AgentDenoiser(nn.Module):
         cu = c.unsqueeze(2)
         return [TimeTerms(cu[i], tuple((m[0][i], m[1][i]) for m in mods)) for i in range(s)]
 
-    def _local(self, x: torch.Tensor, cond: ConditionEncoding, group: int) -> torch.Tensor:
+    def _local(self, x: torch.Tensor, prep: Prepared) -> torch.Tensor:
         """Features of the condition at each agent's current (noisy) start and end."""
         p = len(self.config.position_pairs)
-        uv = x[..., self._pos_cols] * self.pos_std + self.pos_mean
+        w = prep.weights
+        uv = x[..., self._pos_cols] * w.pos_std + w.pos_mean
         b, n = x.shape[:2]
         # the `group` samples of one condition item are looked up as one set of points
-        grid = (2.0 * uv - 1.0).clamp(-1.5, 1.5).reshape(b // group, group * n * p, 1, 2)
+        grid = (2.0 * uv - 1.0).clamp(-1.5, 1.5).reshape(b // prep.group, prep.group * n * p, 1, 2)
         parts = []
-        for src in (cond.features, cond.maps):
+        for src in (prep.cond.features, prep.cond.maps):
             smp = F.grid_sample(src, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
             parts.append(smp[..., 0].transpose(1, 2).reshape(b, n, p, -1))
         return torch.cat(parts, dim=-1).reshape(b, n, -1)
-
-    def _fourier(self, x: torch.Tensor) -> torch.Tensor:
-        if self.config.n_fourier == 0:
-            return x
-        a = x[..., None] * self.fourier_freqs
-        return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
 
     def denoise(self, x: torch.Tensor, prep: Prepared, tt: TimeTerms) -> torch.Tensor:
         """Predict the noise of (B, N, D) x_t at the timestep of ``tt``.
@@ -413,21 +476,21 @@ class AgentDenoiser(nn.Module):
         Returns:
             (B, N, D) predicted noise; padded rows are exactly zero.
         """
-        fm = prep.fm
+        fm, w = prep.fm, prep.weights
         if fm is not None:
             x = x * fm  # padded values are never read
-        h = _mlp(self.in_proj, self._fourier(x)) + tt.c
-        if self.local_proj is not None:
-            h = h + _mlp(self.local_proj, self._local(x, prep.cond, prep.group))
+        h = F.linear(F.gelu(F.linear(_fourier(x, w.freqs), *w.in1)), *w.in2) + tt.c
+        if w.local1 is not None and w.local2 is not None:
+            h = h + F.linear(F.gelu(F.linear(self._local(x, prep), *w.local1)), *w.local2)
         if prep.anchor is not None:
             h = h + prep.anchor
         kv = prep.cond.kv
         assert kv is not None
-        for blk, blk_kv, mod in zip(self.blocks, kv, tt.mods, strict=True):
-            h = blk(h, prep.keep, blk_kv, mod, prep.group)
+        for blk, blk_kv, mod, bw in zip(self.blocks, kv, tt.mods, w.blocks, strict=True):
+            h = blk.forward(h, prep.keep, blk_kv, mod, prep.group, bw)
             if fm is not None:
                 h = h * fm
-        out = _linear(self.out, _norm(self.out_norm, h))
+        out = F.linear(F.layer_norm(h, h.shape[-1:], *w.out_norm), *w.out)
         return out if fm is None else out * fm
 
     def forward(

@@ -290,14 +290,14 @@ class DPMSolverMultistepScheduler(_NoiseSchedule):
         if i >= len(self._coef) or int(t) != int(self.timesteps[i]):
             raise ValidationError(f"timestep {t} out of order (call set_timesteps first)")
         inv_alpha, sigma, c_x, c_0, r = self._coef[i]
-        x0 = (sample - sigma * model_output) * inv_alpha
+        x0 = torch.add(sample, model_output, alpha=-sigma).mul_(inv_alpha)
         clip = self.config.clip_sample
         if clip is not None:
-            x0 = x0.clamp(-clip, clip)
+            x0 = x0.clamp_(-clip, clip)
         d = x0
         if r > 0 and self._prev_x0 is not None:
-            d = x0 + (0.5 / r) * (x0 - self._prev_x0)  # D = x0 + (x0 - x0_prev) / (2 r)
-        x_prev = c_x * sample + c_0 * d
+            d = torch.lerp(x0, self._prev_x0, -0.5 / r)  # D = x0 + (x0 - x0_prev) / (2 r)
+        x_prev = torch.mul(sample, c_x).add_(d, alpha=c_0)
         self._prev_x0 = x0
         self._index = i + 1
         return x_prev, x0
