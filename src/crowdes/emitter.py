@@ -11,8 +11,9 @@ emitter (section 3.2):
   slowly mixing chain per stream, :class:`PopulationState`, instead of the
   paper's independent redraw, which ratchets the population above P) and
   ``max(N_P - N_current, 0)`` new agents (half in the warm-up window);
-* the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`
-  + :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
+* the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`,
+  sampled by :class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler` or
+  :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
   agents' type, appearance time, pace, start and end *jointly*, conditioned on
   the maps and on where the current agents are. Its starts and ends are used
   (projected onto the walkable area, start and end in the same walkable

@@ -2,19 +2,26 @@
 
 * :mod:`crowdes.models.layout` -- :class:`LayoutNet` (M_A, M_P, P from the scene maps).
 * :mod:`crowdes.models.denoiser` -- :class:`AgentDenoiser` (the emitter's diffusion network).
-* :mod:`crowdes.models.scheduler` -- :class:`DDIMScheduler` (noise schedule) and
+* :mod:`crowdes.models.scheduler` -- :class:`DDIMScheduler` (noise schedule, DDIM steps),
+  :class:`DPMSolverMultistepScheduler` (DPM-Solver++(2M) steps) and
   :class:`AgentDiffusionPipeline` (the sampling loop).
 * ``crowdes.models.simulator_net`` -- the simulator's networks (import it directly).
 """
 
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig, population_logits
-from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.models.scheduler import (
+    AgentDiffusionPipeline,
+    DDIMScheduler,
+    DPMSolverMultistepScheduler,
+    SchedulerConfig,
+)
 
 __all__ = [
     "AgentDenoiser",
     "AgentDiffusionPipeline",
     "DDIMScheduler",
+    "DPMSolverMultistepScheduler",
     "DenoiserConfig",
     "LayoutNet",
     "LayoutNetConfig",

@@ -426,7 +426,7 @@ class AgentDenoiser(nn.Module):
             anc = _mlp(self.anchor_proj, _fourier(anchor if fm is None else anchor * fm, self.fourier_freqs))
         loc = self.local_proj
         w = _Weights(
-            _affine(self.in_proj[0]), _affine(self.in_proj[2]),  # type: ignore[index]
+            _affine(self.in_proj[0]), _affine(self.in_proj[2]),
             None if loc is None else _affine(loc[0]), None if loc is None else _affine(loc[2]),  # type: ignore[index]
             _affine(self.out_norm), _affine(self.out), self.pos_std, self.pos_mean, self.fourier_freqs,
             tuple(blk.bind() for blk in self.blocks),  # type: ignore[operator]

@@ -1,16 +1,19 @@
-"""DDPM/DDIM noise schedule and the sampling loop, as two separate objects.
+"""DDPM noise schedule, the reverse-step samplers and the sampling loop, as separate objects.
 
 The split follows the usual diffusion-library layout: the *network*
-(:class:`crowdes.models.denoiser.AgentDenoiser`) only predicts noise, the
-*scheduler* (:class:`DDIMScheduler`) owns the noise schedule (forward process
-``add_noise`` for training, one reverse ``step`` for sampling) and the
-*pipeline* (:class:`AgentDiffusionPipeline`) runs the loop: draw Gaussian noise,
-encode the condition once, call the network and the scheduler per step.
+(:class:`crowdes.models.denoiser.AgentDenoiser`) only predicts noise, a
+*scheduler* owns the noise schedule (forward process ``add_noise`` for
+training) and the reverse ``step`` of one sampler -- :class:`DDIMScheduler`
+or :class:`DPMSolverMultistepScheduler` (DPM-Solver++(2M)), interchangeable --
+and the *pipeline* (:class:`AgentDiffusionPipeline`) runs the loop: draw
+Gaussian noise, encode the condition once, call the network and the scheduler
+per step.
 
 Timesteps follow the 0-based convention: ``t = 0 .. M-1`` with
 ``alpha_bar[t] = prod_{s <= t} (1 - beta[s])``; ``t = M-1`` is (almost) pure
-noise. Training is DDPM (``M = 50`` by default); sampling is DDIM with any number
-of steps ``1 <= S <= M`` (``eta = 1`` with ``S = M`` is ancestral DDPM sampling).
+noise. Training is DDPM (``M = 50`` by default); DDIM samples with any number of
+steps ``1 <= S <= M`` from ``t = M-1`` (``eta = 1`` with ``S = M`` is ancestral
+DDPM sampling), DPM-Solver++ from the first timestep with SNR >= 0.02.
 """
 
 from __future__ import annotations
