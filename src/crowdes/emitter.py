@@ -721,7 +721,9 @@ class Emitter:
     def _island_fix(self, layout: Layout, starts: FloatArray, ends: FloatArray) -> FloatArray:
         """Move ends that lie in another walkable island than their start into the start's island."""
         nm = layout.navmesh
-        cs, ce = nm.component(starts), nm.component(ends)
+        n = starts.shape[0]
+        comp = nm.component(np.concatenate([starts, ends]))  # one call: the look-up is per point
+        cs, ce = comp[:n], comp[n:]
         bad = np.flatnonzero((cs != ce) & (cs >= 0))
         if bad.size == 0:
             return ends
@@ -747,8 +749,9 @@ class Emitter:
     ) -> list[AgentParams]:
         st = self.stats
         seen = [t for t in range(3) if st.type_probs[t] > 0] or [0]
-        types = np.clip(np.rint(raw[:, 0]), 0, 2).astype(np.int64)
-        types = np.array([t if t in seen else min(seen, key=lambda s, t=t: abs(s - t)) for t in types.tolist()])
+        # each of the 3 type ids -> the nearest one that occurred in training
+        nearest = np.array([min(seen, key=lambda s, t=t: abs(s - t)) for t in range(3)])  # type: ignore[misc]
+        types = nearest[np.clip(np.rint(raw[:, 0]), 0, 2).astype(np.int64)]
         paces = raw[:, 2].copy()
         for t in range(3):
             lo, hi = st.pace_range.get(str(t), _DEFAULT_PACE_RANGE[t])
@@ -758,10 +761,11 @@ class Emitter:
         frames = np.clip(np.floor(np.nan_to_num(raw[:, 1], nan=0.5) * w), 0, w - 1).astype(np.int64)
         uv_s = np.nan_to_num(raw[:, 3:5], nan=0.5)
         uv_e = np.nan_to_num(raw[:, 5:7], nan=0.5)
-        nm = layout.navmesh
-        starts = nm.nearest_walkable(self._uv_to_world(scene, uv_s))
-        ends = nm.nearest_walkable(self._uv_to_world(scene, uv_e))
-        ends = self._island_fix(layout, starts, ends)
+        n = raw.shape[0]
+        # starts and ends in one call each (both maps are per point)
+        se = layout.navmesh.nearest_walkable(self._uv_to_world(scene, np.concatenate([uv_s, uv_e])))
+        starts = se[:n]
+        ends = self._island_fix(layout, starts, se[n:])
         fps = self.config.fps
         out = []
         for i in range(raw.shape[0]):
