@@ -210,7 +210,7 @@ class _BlockWeights(NamedTuple):
     ca_out: Affine
     ff1: Affine
     ff2: Affine
-    eps: float
+    eps: float  # of the three layer norms (all built with the default)
 
 
 class _Block(nn.Module):
