@@ -7,7 +7,12 @@ import torch
 
 from crowdes.errors import ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
-from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.models.scheduler import (
+    AgentDiffusionPipeline,
+    DDIMScheduler,
+    DPMSolverMultistepScheduler,
+    SchedulerConfig,
+)
 
 SMALL = DenoiserConfig(d_model=32, n_heads=4, n_layers=2, cond_channels=12)
 
@@ -67,7 +72,13 @@ class _Oracle(torch.nn.Module):
     def encode_condition(self, cond: torch.Tensor) -> torch.Tensor:
         return cond  # unused by the oracle
 
-    def forward(self, x, t, mask, cond, glob):  # type: ignore[no-untyped-def]
+    def prepare(self, mask, cond, anchor):  # type: ignore[no-untyped-def]
+        return None
+
+    def time_terms(self, t, glob):  # type: ignore[no-untyped-def]
+        return list(t)  # (S, B) -> S rows of (B,) timesteps
+
+    def denoise(self, x, prep, t):  # type: ignore[no-untyped-def]
         ab = self.sched.alphas_cumprod[t].to(x.dtype).view(-1, 1, 1)
         return (x - ab.sqrt() * self.x0) / (1 - ab).sqrt()
 
@@ -81,6 +92,71 @@ def test_ddim_loop_recovers_clean_sample_with_oracle(steps: int) -> None:
     out = pipe(torch.zeros(2, 1), torch.zeros(2, 4), mask, num_inference_steps=steps,
                generator=torch.Generator().manual_seed(0))
     assert torch.allclose(out, x0, atol=1e-3)
+
+
+@pytest.mark.parametrize("steps", [45, 20, 5, 4, 1])
+def test_dpm_solver_recovers_clean_sample_with_oracle(steps: int) -> None:
+    sched = DPMSolverMultistepScheduler(SchedulerConfig(clip_sample=None))
+    x0 = torch.randn(2, 5, 7)
+    pipe = AgentDiffusionPipeline(_Oracle(x0, sched), sched)
+    out = pipe(torch.zeros(2, 1), torch.zeros(2, 4), torch.ones(2, 5, dtype=torch.bool), num_inference_steps=steps,
+               generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(out, x0, atol=1e-4)
+
+
+def test_dpm_solver_schedule_and_errors() -> None:
+    s = DPMSolverMultistepScheduler()
+    ab = s.alphas_cumprod
+    t0 = s.start_timestep
+    assert ab[t0] / (1 - ab[t0]) >= 0.02 > ab[t0 + 1] / (1 - ab[t0 + 1])
+    assert s.set_timesteps(5).tolist() == [44, 35, 26, 17, 8]
+    for bad in (0, t0 + 2, 2.5, True):
+        with pytest.raises(ValidationError):
+            s.set_timesteps(bad)  # type: ignore[arg-type]
+    s.set_timesteps(3)
+    x = torch.randn(1, 2, 7)
+    with pytest.raises(ValidationError, match="eta"):
+        s.step(x, 44, x, eta=0.5)
+    with pytest.raises(ValidationError, match="order"):
+        s.step(x, 30, x)
+
+
+def _gaussian_eps(x: torch.Tensor, t: int, ab: torch.Tensor, mu: float, sd: float) -> torch.Tensor:
+    """Exact noise prediction E[eps | x_t] for data x0 ~ N(mu, sd^2)."""
+    a, sg = float(ab[t]) ** 0.5, (1.0 - float(ab[t])) ** 0.5
+    x0 = mu + sd**2 * a * (x - a * mu) / (a * a * sd**2 + sg * sg)
+    return (x - a * x0) / sg
+
+
+def test_dpm_solver_is_more_accurate_than_ddim_on_the_same_grid() -> None:
+    """Gaussian data: the probability-flow ODE has a closed form, x_t = alpha mu + (alpha^2 sd^2 +
+    sigma^2)^(1/2) z. Up to the last timestep (the final jump to sigma = 0 returns x0 in both), the
+    second-order solver's error is far below DDIM's on the same grid and shrinks with the steps."""
+    mu, sd = 1.5, 0.3
+    cfg = SchedulerConfig(clip_sample=None)
+    x_start = torch.randn(1, 64, 7, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    errs: dict[tuple[str, int], float] = {}
+    for steps in (4, 8, 16):
+        for name, sched in (("dpm", DPMSolverMultistepScheduler(cfg)), ("ddim", DDIMScheduler(cfg))):
+            grid = DPMSolverMultistepScheduler(cfg).set_timesteps(steps)
+            if name == "dpm":
+                sched.set_timesteps(steps)
+            else:
+                sched.timesteps = grid
+            ab = sched.alphas_cumprod.tolist()
+
+            def scale(t: int) -> float:
+                return (ab[t] * sd**2 + 1.0 - ab[t]) ** 0.5  # noqa: B023
+
+            z = (x_start - ab[int(grid[0])] ** 0.5 * mu) / scale(int(grid[0]))
+            x = x_start
+            for t in grid[:-1].tolist():
+                x, _ = sched.step(_gaussian_eps(x, t, sched.alphas_cumprod, mu, sd), t, x)
+            t_last = int(grid[-1])
+            errs[name, steps] = float((x - (ab[t_last] ** 0.5 * mu + scale(t_last) * z)).abs().max())
+    assert errs["dpm", 4] < errs["ddim", 4]
+    assert errs["dpm", 8] < 0.25 * errs["ddim", 8] and errs["dpm", 16] < 0.25 * errs["ddim", 16]
+    assert errs["dpm", 16] < errs["dpm", 8] < 0.5 * errs["dpm", 4]
 
 
 def test_ddpm_ancestral_sampling_with_oracle_is_close() -> None:
@@ -213,3 +289,32 @@ def test_start_anchor_is_an_input_of_the_denoiser() -> None:
     out = pipe(cond[:1], glob[:1], torch.ones(1, 4, dtype=torch.bool), num_inference_steps=3,
                generator=torch.Generator().manual_seed(0), num_samples=2, anchor=torch.zeros(2, 4, 2))
     assert out.shape == (2, 4, 7) and torch.isfinite(out).all()
+
+
+def test_prepared_sampling_path_matches_forward_and_shares_the_condition() -> None:
+    """The sampling loop's hoisted terms (prepare / time_terms / denoise) and k samples sharing one
+    condition (no repeated condition tensors) give forward's numbers."""
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        net = AgentDenoiser(SMALL.model_copy(update={"start_anchor": True}))
+        torch.nn.init.normal_(net.out.weight, std=0.5)
+    net.eval()
+    g = torch.Generator().manual_seed(2)
+    cond = torch.rand((1, 12, 32, 32), generator=g)
+    x = torch.randn((3, 5, 7), generator=g)
+    glob = torch.randn((1, 4), generator=g).expand(3, -1)
+    anc = torch.randn((3, 5, 2), generator=g)
+    ts = torch.tensor([40, 25, 3])
+    for mask in (torch.ones(3, 5, dtype=torch.bool), torch.rand((3, 5), generator=g) > 0.4):
+        with torch.no_grad():
+            enc = net.encode_condition(cond)
+            rep = enc._replace(tokens=enc.tokens.expand(3, -1, -1), features=enc.features.expand(3, -1, -1, -1),
+                               maps=enc.maps.expand(3, -1, -1, -1))
+            prep = net.prepare(mask, enc, anc)
+            assert prep.group == 3
+            terms = net.time_terms(ts[:, None].expand(-1, 3), glob)
+            for t, tt in zip(ts.tolist(), terms, strict=True):
+                ref = net(x, torch.full((3,), t), mask, rep, glob, anchor=anc)
+                out = net.denoise(x, prep, tt)
+                assert torch.allclose(out, ref, atol=1e-5)
+                assert torch.all(out[~mask] == 0)

@@ -11,8 +11,9 @@ emitter (section 3.2):
   slowly mixing chain per stream, :class:`PopulationState`, instead of the
   paper's independent redraw, which ratchets the population above P) and
   ``max(N_P - N_current, 0)`` new agents (half in the warm-up window);
-* the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`
-  + :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
+* the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`,
+  sampled by :class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler` or
+  :class:`~crowdes.models.scheduler.DDIMScheduler`) that generates the new
   agents' type, appearance time, pace, start and end *jointly*, conditioned on
   the maps and on where the current agents are. Its starts and ends are used
   (projected onto the walkable area, start and end in the same walkable
@@ -34,7 +35,7 @@ import math
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -46,7 +47,12 @@ from crowdes._types import FloatArray
 from crowdes.errors import CheckpointError, SceneError, ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
-from crowdes.models.scheduler import AgentDiffusionPipeline, DDIMScheduler, SchedulerConfig
+from crowdes.models.scheduler import (
+    AgentDiffusionPipeline,
+    DDIMScheduler,
+    DPMSolverMultistepScheduler,
+    SchedulerConfig,
+)
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, AgentType
 from crowdes.scene import Scene, SemanticClass
@@ -86,8 +92,15 @@ class EmitterConfig(BaseModel):
         fps: Frame rate of the emitter's windows (frames per second).
         window_frames: Default T_w, frames per window.
         max_agents: Padding size: most agents emitted in one window.
-        num_inference_steps: Default DDIM steps.
-        eta: Default DDIM stochasticity (0 = deterministic DDIM).
+        sampler: The reverse-diffusion solver: ``"dpmpp_2m"``
+            (:class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler`,
+            DPM-Solver++(2M) from SNR 0.02, deterministic; the default) or
+            ``"ddim"`` (:class:`~crowdes.models.scheduler.DDIMScheduler`, from
+            t = M-1; what checkpoints saved before this field was added use).
+        num_inference_steps: Default sampler steps (network evaluations per
+            window): 5 (with ``"dpmpp_2m"`` as good as DDIM's 10 on the held-out
+            ETH/UCY scenes, at half the cost).
+        eta: Default DDIM stochasticity (0 = deterministic; ``"ddim"`` only).
         map_blur_cells: Gaussian sigma (cells) of the M_A / M_P labels.
         population_correlation: Per-window correlation ``rho`` of the latent
             Gaussian behind the stream's target population ``N_P`` (its law
@@ -110,7 +123,8 @@ class EmitterConfig(BaseModel):
     fps: float = Field(default=5.0, gt=0.0)
     window_frames: int = Field(default=50, ge=1)
     max_agents: int = Field(default=64, ge=1)
-    num_inference_steps: int = Field(default=10, ge=1)
+    sampler: Literal["ddim", "dpmpp_2m"] = "dpmpp_2m"
+    num_inference_steps: int = Field(default=5, ge=1)
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.9, ge=0.0, lt=1.0)
@@ -330,7 +344,10 @@ class Emitter:
         self.layout_net = layout_net.eval()
         self.denoiser = denoiser.eval()
         self.scheduler = scheduler
-        self.pipeline = AgentDiffusionPipeline(self.denoiser, self.scheduler)
+        self._pipelines = {
+            "ddim": AgentDiffusionPipeline(self.denoiser, scheduler),
+            "dpmpp_2m": AgentDiffusionPipeline(self.denoiser, DPMSolverMultistepScheduler(scheduler.config)),
+        }
         self.stats = stats
         self.config = config or EmitterConfig()
         self.training_info = dict(training_info or {})
@@ -342,6 +359,11 @@ class Emitter:
         self._pop_states: weakref.WeakKeyDictionary[torch.Generator, PopulationState] = (
             weakref.WeakKeyDictionary()
         )
+
+    @property
+    def pipeline(self) -> AgentDiffusionPipeline:
+        """The sampling loop of ``config.sampler``."""
+        return self._pipelines[self.config.sampler]
 
     # -------------------------------------------------------------- persistence
     def to(self, device: str | torch.device) -> Emitter:
@@ -400,7 +422,8 @@ class Emitter:
             denoiser = AgentDenoiser(DenoiserConfig(**cfg["denoiser"]))
             scheduler = DDIMScheduler(SchedulerConfig(**cfg["scheduler"]))
             stats = EmitterStats(**cfg["stats"])
-            config = EmitterConfig(**cfg["emitter"])
+            # checkpoints saved before the sampler field chose their steps for DDIM
+            config = EmitterConfig(**{"sampler": "ddim", **cfg["emitter"]})
         except (KeyError, TypeError, ValueError) as exc:
             raise CheckpointError(f"{cfg_path}: invalid config: {exc}") from None
         try:
@@ -520,8 +543,8 @@ class Emitter:
             n_agents: Emit exactly this many agents instead of sampling the population.
             diffusion: False = ablation: starts/ends from M_A, types/paces from
                 training statistics, uniform appearance times.
-            num_inference_steps: DDIM steps (default ``config.num_inference_steps``).
-            eta: DDIM stochasticity (default ``config.eta``).
+            num_inference_steps: Sampler steps (default ``config.num_inference_steps``).
+            eta: DDIM stochasticity (default ``config.eta``; ``"ddim"`` sampler only).
             current_goals: Optional (N, 2) goals of the current agents, with
                 ``current_paces`` (N,) m/s: then ``N_current`` in the population
                 rule counts only the agents that will still be in the scene at the
@@ -624,7 +647,11 @@ class Emitter:
         self, layout: Layout, cur_uv: FloatArray, n: int, generator: torch.Generator | None,
         steps: int, eta: float,
     ) -> FloatArray:
-        cond = torch.from_numpy(layout.condition_maps(cur_uv).astype(np.float32))[None].to(self.device)
+        cache = layout._centroids
+        if "cond_static" not in cache:  # the maps of C_e that do not change between windows
+            cache["cond_static"] = torch.from_numpy(layout.condition_maps(np.zeros((0, 2)))[:-1].astype(np.float32))
+        m_d = torch.from_numpy(positions_map(cur_uv, layout.resolution).astype(np.float32))
+        cond = torch.cat([cache["cond_static"], m_d[None]])[None].to(self.device)
         g = global_condition(layout.extent_m[0], layout.extent_m[1], n, cur_uv.shape[0])
         gc = torch.from_numpy(g.astype(np.float32))[None].to(self.device)
         mask = torch.ones((1, n), dtype=torch.bool, device=self.device)
@@ -640,7 +667,7 @@ class Emitter:
         if k == 1:
             out: FloatArray = raw[0]
             return out
-        w = self._appearance_at(layout, raw[..., 3:5]) * self._appearance_at(layout, raw[..., 5:7])  # (k, n)
+        w = self._appearance_at(layout, raw[..., 3:7].reshape(k, n, 2, 2)).prod(axis=-1)  # M_A(start) M_A(end)
         pick = torch.multinomial(torch.as_tensor(w.T), 1, generator=generator)[:, 0].numpy()
         chosen: FloatArray = raw[pick, np.arange(n)]
         return chosen
@@ -668,11 +695,13 @@ class Emitter:
 
     @staticmethod
     def _appearance_weights(layout: Layout) -> FloatArray:
-        """M_A restricted to walkable cells (the walkable map if that is empty)."""
-        wts: FloatArray = layout.appearance * (layout.scene_maps[0] > 0)
-        if wts.sum() <= 0:
-            wts = layout.scene_maps[0].copy()
-        return wts
+        """M_A restricted to walkable cells (the walkable map if that is empty); cached per layout."""
+        cache = layout._centroids
+        if "wts" not in cache:
+            wts = layout.appearance * (layout.scene_maps[0] > 0)
+            cache["wts"] = wts if wts.sum() > 0 else layout.scene_maps[0].copy()
+        out: FloatArray = cache["wts"]
+        return out
 
     def _sample_ablation(self, layout: Layout, n: int, generator: torch.Generator | None) -> FloatArray:
         st = self.stats
@@ -692,7 +721,9 @@ class Emitter:
     def _island_fix(self, layout: Layout, starts: FloatArray, ends: FloatArray) -> FloatArray:
         """Move ends that lie in another walkable island than their start into the start's island."""
         nm = layout.navmesh
-        cs, ce = nm.component(starts), nm.component(ends)
+        n = starts.shape[0]
+        comp = nm.component(np.concatenate([starts, ends]))  # one call: the look-up is per point
+        cs, ce = comp[:n], comp[n:]
         bad = np.flatnonzero((cs != ce) & (cs >= 0))
         if bad.size == 0:
             return ends
@@ -718,8 +749,9 @@ class Emitter:
     ) -> list[AgentParams]:
         st = self.stats
         seen = [t for t in range(3) if st.type_probs[t] > 0] or [0]
-        types = np.clip(np.rint(raw[:, 0]), 0, 2).astype(np.int64)
-        types = np.array([t if t in seen else min(seen, key=lambda s, t=t: abs(s - t)) for t in types.tolist()])
+        # each of the 3 type ids -> the nearest one that occurred in training
+        nearest = np.array([min(seen, key=lambda s, t=t: abs(s - t)) for t in range(3)])  # type: ignore[misc]
+        types = nearest[np.clip(np.rint(raw[:, 0]), 0, 2).astype(np.int64)]
         paces = raw[:, 2].copy()
         for t in range(3):
             lo, hi = st.pace_range.get(str(t), _DEFAULT_PACE_RANGE[t])
@@ -729,10 +761,11 @@ class Emitter:
         frames = np.clip(np.floor(np.nan_to_num(raw[:, 1], nan=0.5) * w), 0, w - 1).astype(np.int64)
         uv_s = np.nan_to_num(raw[:, 3:5], nan=0.5)
         uv_e = np.nan_to_num(raw[:, 5:7], nan=0.5)
-        nm = layout.navmesh
-        starts = nm.nearest_walkable(self._uv_to_world(scene, uv_s))
-        ends = nm.nearest_walkable(self._uv_to_world(scene, uv_e))
-        ends = self._island_fix(layout, starts, ends)
+        n = raw.shape[0]
+        # starts and ends in one call each (both maps are per point)
+        se = layout.navmesh.nearest_walkable(self._uv_to_world(scene, np.concatenate([uv_s, uv_e])))
+        starts = se[:n]
+        ends = self._island_fix(layout, starts, se[n:])
         fps = self.config.fps
         out = []
         for i in range(raw.shape[0]):
