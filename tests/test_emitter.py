@@ -167,24 +167,31 @@ def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_population_target_persists_and_follows_p(trained) -> None:  # type: ignore[no-untyped-def]
-    """The target N_P is a slowly mixing Markov chain with stationary law P."""
+    """The target N_P is a Markov chain with stationary law P; rho sets how long it persists."""
     em, _, rec = trained
     lay = em.layout(rec.scene)
     k = lay.population_probs.size
     p = np.zeros(k)
     p[[2, 6, 12]] = [0.5, 0.3, 0.2]
     lp = lay.with_probs(p)
-    g = torch.Generator().manual_seed(0)
-    st = PopulationState()
-    targets = []
-    for i in range(8000):
-        em.sample_population(lp, 0, generator=g, state=st, warmup=(i == 0))
-        targets.append(st.target)
-    t = np.asarray(targets)
-    share = np.array([(t == v).mean() for v in (2, 6, 12)])
-    assert np.allclose(share, [0.5, 0.3, 0.2], atol=0.06)  # stationary law P
-    changes = float((t[1:] != t[:-1]).mean())
-    assert 0.02 < changes < 0.3  # kept across windows, but it mixes
+    cfg = em.config
+    changes = {}
+    try:
+        for rho in (0.9, 0.3):
+            em.config = cfg.model_copy(update={"population_correlation": rho})
+            g = torch.Generator().manual_seed(0)
+            st = PopulationState()
+            targets = []
+            for i in range(8000):
+                em.sample_population(lp, 0, generator=g, state=st, warmup=(i == 0))
+                targets.append(st.target)
+            t = np.asarray(targets)
+            share = np.array([(t == v).mean() for v in (2, 6, 12)])
+            assert np.allclose(share, [0.5, 0.3, 0.2], atol=0.06)  # stationary law P
+            changes[rho] = float((t[1:] != t[:-1]).mean())
+    finally:
+        em.config = cfg
+    assert 0.02 < changes[0.9] < 0.3 < changes[0.3] < 0.62  # 0.62: an independent draw from this P
     # without a state N_P is redrawn every window (the paper)
     n = [em.sample_population(lp, 0, generator=g) for _ in range(400)]
     assert float((np.diff(n) != 0).mean()) > 0.4
@@ -201,7 +208,12 @@ def test_population_target_persists_and_follows_p(trained) -> None:  # type: ign
 
 
 def test_population_does_not_ratchet_above_p(trained) -> None:  # type: ignore[no-untyped-def]
-    """Agents living 4 windows: a redraw every window ratchets the population up; the persistent target does not."""
+    """Agents living 4 windows: a redraw every window ratchets the population up; a persistent target does not.
+
+    (A target that changes faster than the agents leave does ratchet: with
+    rho = 0.3 this synthetic case realises 8.0 instead of 6. On the real test
+    scenes, where agents stay 1-2 windows, rho = 0.3 realises P's mean within
+    7 %; see ``PopulationState``.)"""
     em, _, rec = trained
     lay = em.layout(rec.scene)
     p = np.zeros(lay.population_probs.size)
@@ -222,7 +234,12 @@ def test_population_does_not_ratchet_above_p(trained) -> None:  # type: ignore[n
     lp = lay.with_probs(p)
     ratchet = realised(None)
     assert ratchet > 8.0  # mostly at the upper value
-    assert abs(realised(PopulationState()) - 6.0) < 0.5 * (ratchet - 6.0)
+    cfg = em.config
+    try:  # a target that persists about as long as the agents do follows P
+        em.config = cfg.model_copy(update={"population_correlation": 0.9})
+        assert abs(realised(PopulationState()) - 6.0) < 0.5 * (ratchet - 6.0)
+    finally:
+        em.config = cfg
 
 
 def test_generator_keeps_the_stream_state(trained) -> None:  # type: ignore[no-untyped-def]

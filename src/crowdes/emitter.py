@@ -8,8 +8,8 @@ emitter (section 3.2):
   appearance map M_A, a population density map M_P and the population
   distribution P over 0..K-1 agents (cached per scene);
 * population sampling: each window a target ``N_P`` distributed as P (a
-  slowly mixing chain per stream, :class:`PopulationState`, instead of the
-  paper's independent redraw, which ratchets the population above P) and
+  chain per stream with the window-to-window persistence of the training
+  recordings, :class:`PopulationState`) and
   ``max(N_P - N_current, 0)`` new agents (half in the warm-up window);
 * the conditional diffusion model (:class:`~crowdes.models.denoiser.AgentDenoiser`,
   sampled by :class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler` or
@@ -105,8 +105,11 @@ class EmitterConfig(BaseModel):
         population_correlation: Per-window correlation ``rho`` of the latent
             Gaussian behind the stream's target population ``N_P`` (its law
             is P for any value in [0, 1)); 0 = an independent draw every window
-            (the paper), which ratchets the realised population above P because
-            agents outlive a window (see :class:`PopulationState`).
+            (the paper; see :class:`PopulationState`). ``crowdes train
+            emitter`` fits it on the training recordings (the window-to-window
+            persistence of their population,
+            :func:`crowdes.training._emit_data.fit_population_correlation`):
+            0.26-0.34 on the ETH/UCY splits, hence the default 0.3.
         guidance_candidates: Appearance-map guidance of the diffusion model:
             draw this many candidate sets per window (one batch, the
             condition encoded once) and keep, for each agent slot, one
@@ -127,7 +130,7 @@ class EmitterConfig(BaseModel):
     num_inference_steps: int = Field(default=5, ge=1)
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
-    population_correlation: float = Field(default=0.9, ge=0.0, lt=1.0)
+    population_correlation: float = Field(default=0.3, ge=0.0, lt=1.0)
     guidance_candidates: int = Field(default=4, ge=1, le=32)
 
 
@@ -139,14 +142,20 @@ class PopulationState:
     ``max(N_P - N_current, 0)``. Agents live longer than a window, so a low
     draw cannot remove anyone while a high draw adds agents at once: the
     realised population ratchets towards the upper quantiles of P (measured on
-    the ETH split: P's mean 15.5, realised 19.5). Here the target is a slowly
-    mixing Markov chain whose stationary law is P: ``N_P = F_P^-1(Phi(z))``
+    the ETH split, without the departure correction below: P's mean 15.5,
+    realised 19.5). Here the target is a Markov chain whose stationary law is
+    P: ``N_P = F_P^-1(Phi(z))``
     (the P-quantile of a latent Gaussian) with ``z`` an AR(1) process,
     ``z' = rho z + sqrt(1 - rho^2) eps`` (``rho`` =
-    ``EmitterConfig.population_correlation`` per window). Each window's target
-    is distributed exactly as P, so the time-average follows P, but it moves
-    gradually, so the population can fall to a lower target by departures
-    instead of being held up by the agents of an earlier high draw. ``z`` has
+    ``EmitterConfig.population_correlation`` per window, fitted on the
+    training recordings). Each window's target is distributed exactly as P,
+    so the time-average follows P. Measured (test scenes of ZARA1 and HOTEL,
+    4 seeds x 15 min): realised mean population / P's mean = 1.00 and 1.07
+    with rho = 0, 1.01 and 1.06 with rho = 0.3 (the fitted value), but 0.82
+    and 0.68 with rho = 0.9 (a slow target leaves long stretches below it).
+    Where agents stay several windows a fast-changing target does ratchet
+    (agents living 4 windows, P half 2 / half 10: realised 8.0 with rho = 0.3,
+    6 with 0.9; tests/test_emitter.py). ``z`` has
     its own generator (seeded once per stream from the caller's), so two runs
     with the same seed and different P (a population multiplier, a schedule)
     follow the same quantile path.
