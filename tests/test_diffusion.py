@@ -318,3 +318,15 @@ def test_prepared_sampling_path_matches_forward_and_shares_the_condition() -> No
                 out = net.denoise(x, prep, tt)
                 assert torch.allclose(out, ref, atol=1e-5)
                 assert torch.all(out[~mask] == 0)
+
+
+def test_training_after_inference_mode_sampling() -> None:
+    """Cached constants made under inference_mode must not break a later backward pass (generate, then train)."""
+    net = AgentDenoiser(DenoiserConfig(d_model=16, n_layers=1))
+    maps = torch.zeros(1, net.config.cond_channels, 24, 24)  # a map size no other test uses: fresh cache entry
+    with torch.inference_mode():
+        net.encode_condition(maps)
+    eps = net(torch.zeros(1, 3, net.config.agent_dim), torch.tensor([3]), torch.ones(1, 3, dtype=torch.bool),
+              net.encode_condition(maps), torch.zeros(1, net.config.global_dim))
+    eps.sum().backward()
+    assert net.out.weight.grad is not None

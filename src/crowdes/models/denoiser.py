@@ -146,13 +146,15 @@ def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0)
 @functools.lru_cache(maxsize=8)
 def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Tensor:
     """(h*w, 4*n_freq) sin/cos features of the normalised cell centres (constant: cached)."""
-    ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
-    xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
-    gy, gx = torch.meshgrid(ys, xs, indexing="ij")
-    pts = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
-    f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
-    a = pts[..., None] * f
-    return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
+    # a normal tensor even if first asked for under inference_mode: training may reuse the cache
+    with torch.inference_mode(False), torch.no_grad():
+        ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
+        xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
+        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+        pts = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
+        f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
+        a = pts[..., None] * f
+        return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
 
 
 def _heads(x: torch.Tensor, n_heads: int) -> torch.Tensor:
