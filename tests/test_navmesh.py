@@ -303,6 +303,28 @@ def test_control_points_off_mesh_and_other_island() -> None:
     assert far[0, 0] > 19.5
 
 
+def test_control_points_return_length_is_path_length(room: NavMesh) -> None:
+    rng = np.random.default_rng(4)
+    S = room.random_points(200, seed=rng)
+    G = room.random_points(200, seed=rng)
+    C, L = room.control_points(S, G, 2.0, return_length=True)
+    np.testing.assert_array_equal(C, room.control_points(S, G, 2.0))
+    np.testing.assert_array_equal(L, room.path_length(S, G))
+    # off the mesh or across islands: inf, as path_length without snapping, while the points snap
+    m = np.zeros((20, 50), bool)
+    m[2:18, 2:20] = True
+    m[2:18, 30:48] = True
+    nav = NavMesh.from_mask(m, meters_per_pixel=1.0, simplify_tolerance=0.0)
+    pos = np.array([[5.0, 10.0], [-3.0, 10.0], [5.0, 10.0], [5.0, 10.0]])
+    goals = np.array([[15.0, 10.0], [15.0, 10.0], [40.0, 10.0], [15.0, -5.0]])
+    C, L = nav.control_points(pos, goals, 2.0, return_length=True)
+    np.testing.assert_array_equal(C, nav.control_points(pos, goals, 2.0))
+    np.testing.assert_array_equal(L, nav.path_length(pos, goals))
+    assert L[0] == pytest.approx(10.0, abs=1e-4) and np.isinf(L[1:]).all()
+    C0, L0 = nav.control_points(pos[:0], goals[:0], 2.0, return_length=True)
+    assert C0.shape == (0, 2) and L0.shape == (0,)
+
+
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize(
     ("mask", "match"),

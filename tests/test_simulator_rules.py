@@ -155,7 +155,8 @@ def test_unstick_samples_walking_states(sim: Simulator, scene: Scene, nav: NavMe
     s.add_agents(st, agents, nav)
     s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=1)
     idx = np.flatnonzero(st.status == 1)
-    s._plan(st, idx, nav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
+    cnav = nav.control_points(st.hist[idx, -1], st.goal[idx], st.pace[idx] * s.config.nav_horizon_s)
+    s._plan(st, idx, cnav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
     assert walk[st.prev_state[idx]].all()
 
 

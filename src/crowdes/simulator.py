@@ -104,7 +104,7 @@ def annotation_kind(recording: Any) -> str | None:
 class NavMeshLike(Protocol):
     def contains(self, points: Any) -> Any: ...
     def nearest_walkable(self, points: Any) -> Any: ...
-    def control_points(self, positions: Any, goals: Any, distance: Any) -> Any: ...
+    def control_points(self, positions: Any, goals: Any, distance: Any, *, return_length: bool = False) -> Any: ...
     def path_length(self, starts: Any, goals: Any) -> Any: ...
 
 
@@ -653,9 +653,14 @@ class Simulator:
         if (~inside).any():
             start[~inside] = np.asarray(navmesh.nearest_walkable(start[~inside]), np.float64)
         entry = np.maximum(np.rint(np.array([p.start_time for p in agents]) * fps).astype(np.int64), state.frame)
-        plen = np.asarray(navmesh.path_length(start, goal), np.float64)
-        plen_f = np.where(np.isfinite(plen), plen, np.linalg.norm(goal - start, axis=1))
         r = self.rules
+        cnav = None
+        if r.warm_start:  # one routing: the control points of the entry history and the path lengths
+            cnav, plen = navmesh.control_points(start, goal, pace * self.config.nav_horizon_s, return_length=True)
+        else:
+            plen = navmesh.path_length(start, goal)
+        plen = np.asarray(plen, np.float64)
+        plen_f = np.where(np.isfinite(plen), plen, np.linalg.norm(goal - start, axis=1))
         life_s = np.clip(r.lifetime_factor * plen_f / pace, r.min_lifetime_s, r.max_lifetime_s)
 
         def cat(a: np.ndarray[Any, Any], b: Any) -> np.ndarray[Any, Any]:
@@ -668,7 +673,7 @@ class Simulator:
         state.start = cat(state.start, start)
         state.entry = cat(state.entry, entry)
         state.status = cat(state.status, np.full(n, _PENDING))
-        hist, hist_mask = self._entry_history(start, goal, pace, navmesh)
+        hist, hist_mask = self._entry_history(start, pace, cnav)
         state.hist = cat(state.hist, hist)
         state.hist_mask = cat(state.hist_mask, hist_mask)
         state.plan = cat(state.plan, np.zeros((n, tf, 2)))
@@ -685,21 +690,21 @@ class Simulator:
         state.ext_vel = cat(state.ext_vel, np.zeros((n, 2)))
 
     def _entry_history(
-        self, start: np.ndarray[Any, Any], goal: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], nav: NavMeshLike
+        self, start: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], cnav: np.ndarray[Any, Any] | None
     ) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
         """(n, T_h, 2) history and (n, T_h) mask an agent has when it enters.
 
-        With ``warm_start`` the agent arrives walking: a straight history at its
-        pace towards its control point; else one (masked-in) frame at its start.
+        With ``warm_start`` (``cnav``: (n, 2) control points at the start) the agent
+        arrives walking: a straight history at its pace towards its control point;
+        else (``cnav`` None) one (masked-in) frame at its start.
         """
         c = self.config
         th = c.history
         hist = np.repeat(start[:, None, :], th, axis=1)
         mask = np.zeros((start.shape[0], th), bool)
         mask[:, -1] = True
-        if self.rules.warm_start and start.shape[0]:
-            cp = np.asarray(nav.control_points(start, goal, pace * c.nav_horizon_s), np.float64)
-            d = cp - start
+        if cnav is not None:
+            d = np.asarray(cnav, np.float64) - start
             u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
             back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
             hist = start[:, None, :] - back[None, :, None] * (pace / c.fps)[:, None, None] * u[:, None, :]
@@ -890,22 +895,33 @@ class Simulator:
         f = st.frame
         r = self.rules
         tf = st.future
-        need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
-        stuck = np.zeros(0, bool)
-        if need.size:
-            rem = np.asarray(nav.path_length(st.hist[need, -1], st.goal[need]), np.float64)
-            better = rem < st.best_remaining[need] - r.stall_distance
-            st.best_remaining[need] = np.where(better, rem, st.best_remaining[need])
-            st.last_progress[need] = np.where(better, f, st.last_progress[need])
-            waited = f - st.last_progress[need]
-            stalled = waited > r.stall_s * self.config.fps
-            st.status[need[stalled]] = _DONE
-            stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else stuck
-            need = need[~stalled]
+        w = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
         ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
-        need = np.concatenate([need, ahead])
+        need = np.concatenate([w, ahead])
+        if not need.size:
+            return
+        # one routing gives the control points and the remaining path lengths of the stall rule
+        cnav, rem = nav.control_points(
+            st.hist[need, -1], st.goal[need], st.pace[need] * self.config.nav_horizon_s, return_length=True
+        )
+        go = np.ones(need.size, bool)  # not removed by the stall rule
+        stuck = None
+        if w.size:
+            rem = np.asarray(rem[: w.size], np.float64)
+            better = rem < st.best_remaining[w] - r.stall_distance
+            st.best_remaining[w] = np.where(better, rem, st.best_remaining[w])
+            st.last_progress[w] = np.where(better, f, st.last_progress[w])
+            waited = f - st.last_progress[w]
+            stalled = waited > r.stall_s * self.config.fps
+            st.status[w[stalled]] = _DONE
+            go[: w.size] = ~stalled
+            if r.unstick_s > 0:
+                stuck = np.zeros(need.size, bool)
+                stuck[: w.size] = waited >= r.unstick_s * self.config.fps
+                stuck = stuck[go]
+        need = need[go]
         if need.size:
-            self._plan(st, need, nav, gen, stuck=np.pad(stuck, (0, need.size - stuck.size)) if stuck.size else None)
+            self._plan(st, need, np.asarray(cnav, np.float64)[go], gen, stuck=stuck)
             if r.phase_align:
                 # keep the first k points of a segment started off-phase (an agent entering),
                 # shifted to the end of the plan: it replans with everyone at the next multiple
@@ -1024,14 +1040,15 @@ class Simulator:
 
     @torch.inference_mode()
     def _plan(
-        self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None,
-        *, stuck: np.ndarray[Any, Any] | None = None,
+        self, st: SimulationState, idx: np.ndarray[Any, Any], cnav: np.ndarray[Any, Any],
+        gen: torch.Generator | None, *, stuck: np.ndarray[Any, Any] | None = None,
     ) -> None:
         """A new segment (``plan``, ``plan_out``, ``plan_pos = 0``, ``prev_state``) for agents ``idx``, one batch.
 
         Walking agents start it from their current position; pending agents
         (planned ahead) from their entry history, seeing their neighbours as they
-        will be at their entry frame. ``stuck`` (len(idx),): sample only walking states.
+        will be at their entry frame. ``cnav`` (len(idx), 2): their navigation
+        control points. ``stuck`` (len(idx),): sample only walking states.
         """
         c = self.config
         r = self.rules
@@ -1039,7 +1056,6 @@ class Simulator:
         pos = st.hist[idx, -1]
         goal = st.goal[idx]
         pace = st.pace[idx]
-        cnav = np.asarray(nav.control_points(pos, goal, pace * c.nav_horizon_s), np.float64)
         hm = st.hist_mask[idx]
         has_prev = hm[:, -2] if th >= 2 else np.zeros(idx.size, bool)
         motion = np.where(has_prev[:, None], pos - st.hist[idx, -2 if th >= 2 else -1], goal - pos)

@@ -7,7 +7,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 import shapely
@@ -404,8 +404,11 @@ class NavMesh:
         out = np.where(loc >= 0, self.triangle_components[np.maximum(loc, 0)], -1)
         return out.astype(np.int64)
 
-    def _snap(self, P: FloatArray, comp: IntArray | None = None) -> tuple[FloatArray, IntArray]:
-        """Project points outside the mesh (or outside island ``comp``) onto it."""
+    def _snap(self, P: FloatArray, comp: IntArray | None = None) -> tuple[FloatArray, IntArray, BoolArray]:
+        """Project points outside the mesh (or outside island ``comp``) onto it.
+
+        Returns the points, their triangles and which of them were projected.
+        """
         loc = self._locate(P)
         if comp is None:
             bad = loc < 0
@@ -422,7 +425,7 @@ class NavMesh:
             P = P.copy()
             P[bad] = Q
             loc[bad] = self._locate(Q)
-        return P, loc
+        return P, loc, bad
 
     def nearest_walkable(self, points: FloatArray) -> FloatArray:
         """(N, 2) the closest point of the mesh to each point.
@@ -432,7 +435,7 @@ class NavMesh:
         :meth:`contains` is True for every result.
         """
         P = _points(points, "points")
-        Q, _ = self._snap(P)
+        Q, _, _ = self._snap(P)
         return Q
 
     def _prepare_pairs(
@@ -445,8 +448,8 @@ class NavMesh:
         if len(S) != len(G):
             raise NavMeshError(f"starts and goals must have the same length, got {len(S)} and {len(G)}")
         if snap:
-            S, TS = self._snap(S)
-            G, TG = self._snap(G)
+            S, TS, _ = self._snap(S)
+            G, TG, _ = self._snap(G)
         else:
             TS = self._locate(S)
             TG = self._locate(G)
@@ -589,7 +592,26 @@ class NavMesh:
             path = np.vstack([path, path])
         return path
 
-    def control_points(self, positions: FloatArray, goals: FloatArray, distance: float | FloatArray) -> FloatArray:
+    @overload
+    def control_points(
+        self, positions: FloatArray, goals: FloatArray, distance: float | FloatArray,
+        *, return_length: Literal[False] = False,
+    ) -> FloatArray: ...
+
+    @overload
+    def control_points(
+        self, positions: FloatArray, goals: FloatArray, distance: float | FloatArray,
+        *, return_length: Literal[True],
+    ) -> tuple[FloatArray, FloatArray]: ...
+
+    @overload
+    def control_points(
+        self, positions: FloatArray, goals: FloatArray, distance: float | FloatArray, *, return_length: bool = False
+    ) -> FloatArray | tuple[FloatArray, FloatArray]: ...
+
+    def control_points(
+        self, positions: FloatArray, goals: FloatArray, distance: float | FloatArray, *, return_length: bool = False
+    ) -> FloatArray | tuple[FloatArray, FloatArray]:
         """(N, 2) the point at arc length ``distance`` along each shortest path.
 
         This is the paper's navigation control point ``c_nav``. If the path is
@@ -607,6 +629,12 @@ class NavMesh:
             positions: (N, 2) current positions.
             goals: (N, 2) goals, or one (2,) goal for all.
             distance: scalar or (N,) arc length, >= 0 (world units).
+            return_length: Also return ``path_length(positions, goals)`` (no
+                snapping: ``inf`` off the mesh or across islands), from the
+                same routing.
+
+        Returns:
+            (N, 2) control points, and with ``return_length`` (N,) path lengths.
 
         Raises:
             NavMeshError: NaN/inf coordinates or distances, negative distance,
@@ -626,19 +654,22 @@ class NavMesh:
         if not np.all(np.isfinite(d)) or np.any(d < 0):
             raise NavMeshError("distance must be finite and >= 0")
         if len(S) == 0:
-            return np.zeros((0, 2))
-        S, TS = self._snap(S)
-        G, TG = self._snap(G)
+            return (np.zeros((0, 2)), np.zeros(0)) if return_length else np.zeros((0, 2))
+        S, TS, off_s = self._snap(S)
+        G, TG, off_g = self._snap(G)
         cs = self.triangle_components[TS]
         other = self.triangle_components[TG] != cs
         if other.any():
-            Gs, TGs = self._snap(np.ascontiguousarray(G[other]), np.ascontiguousarray(cs[other]))
+            Gs, TGs, _ = self._snap(np.ascontiguousarray(G[other]), np.ascontiguousarray(cs[other]))
             G[other] = Gs
             TG[other] = TGs
-        A, B, _, S2, G2 = self._route(S, G, TS, TG)
+        A, B, L, S2, G2 = self._route(S, G, TS, TG)
         out: FloatArray = K.control_along(S2, G2, A, B, d, self._np, self._nxt)
         # A start or goal that was only nudged keeps the exact user point at the ends.
-        return out
+        if not return_length:
+            return out
+        # pairs routed unsnapped (both on the mesh, one island) have path_length's exact length
+        return out, np.where(off_s | off_g | other, np.inf, L)
 
     def random_points(
         self, n: int, seed: int | np.random.Generator | None = None, weights: FloatArray | None = None
