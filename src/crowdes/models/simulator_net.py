@@ -28,11 +28,13 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from crowdes.errors import CheckpointError
 from crowdes.models._sim_geometry import MAP_CHANNELS
+from crowdes.models.denoiser import _linear, _mlp
 
 __all__ = [
     "AGENT_DIM",
@@ -127,8 +129,13 @@ def agent_features(
     return out
 
 
-def _mlp(i: int, h: int, o: int) -> nn.Sequential:
+def _mlp_module(i: int, h: int, o: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(i, h), nn.GELU(), nn.Linear(h, o))
+
+
+def _conv(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``m(x)`` for an ``nn.Conv2d`` (no dilation or groups) without the module-call overhead."""
+    return F.conv2d(x, m.weight, m.bias, m.stride, m.padding)  # type: ignore[call-overload, no-any-return]
 
 
 class SimulatorNet(nn.Module):
@@ -161,8 +168,8 @@ class SimulatorNet(nn.Module):
             )
         self.register_buffer("anchors", a.clone())
         self.register_buffer("state_centres", s.clone())
-        self.hist_enc = _mlp(th * 5, hd, hd)
-        self.nbr_enc = _mlp(th * 5, hd, hd)
+        self.hist_enc = _mlp_module(th * 5, hd, hd)
+        self.nbr_enc = _mlp_module(th * 5, hd, hd)
         self.nbr_null = nn.Parameter(torch.zeros(1, 1, hd))
         self.nbr_attn = nn.MultiheadAttention(hd, 4, batch_first=True)
         g = c.map_grid
@@ -173,10 +180,10 @@ class SimulatorNet(nn.Module):
             nn.Flatten(),
             nn.Linear(32 * ((g + 3) // 4) ** 2, hd),
         )
-        self.agent_enc = _mlp(AGENT_DIM, hd, hd)
+        self.agent_enc = _mlp_module(AGENT_DIM, hd, hd)
         self.fuse = nn.Sequential(nn.Linear(4 * hd, hd), nn.GELU(), nn.Linear(hd, hd), nn.GELU())
         self.prev_embed = nn.Embedding(b + 1, c.state_embed)
-        self.trans = _mlp(hd + c.state_embed, hd, b)
+        self.trans = _mlp_module(hd + c.state_embed, hd, b)
         self.state_embed = nn.Embedding(b, c.state_embed)
         self.dec = nn.Sequential(
             nn.Linear(hd + c.state_embed, 2 * hd), nn.GELU(),
@@ -195,10 +202,12 @@ class SimulatorNet(nn.Module):
 
     def encode(self, x: SimBatch) -> torch.Tensor:
         """(N, hidden) context C_s."""
-        h = self.hist_enc(self._track_feats(x.hist, x.hist_mask))
+        # the layers are applied functionally (same ops as the modules' forward): at rollout
+        # batch sizes a module call costs about as much as the arithmetic of its layer
+        h = _mlp(self.hist_enc, self._track_feats(x.hist, x.hist_mask))
         n, k = x.nbr.shape[0], x.nbr.shape[1]
         if k > 0:
-            nb = self.nbr_enc(self._track_feats(x.nbr, x.nbr_mask))  # (N, K, H)
+            nb = _mlp(self.nbr_enc, self._track_feats(x.nbr, x.nbr_mask))  # (N, K, H)
             valid = x.nbr_mask.amax(dim=-1) > 0
         else:
             nb = x.hist.new_zeros(n, 0, h.shape[-1])
@@ -210,9 +219,11 @@ class SimulatorNet(nn.Module):
             soc = soc.squeeze(1)
         else:
             soc = self._attend(h, keys, pad)
-        m = self.map_enc(x.maps)
-        a = self.agent_enc(x.agent)
-        return self.fuse(torch.cat([h, soc, m, a], dim=-1))  # type: ignore[no-any-return]
+        me = self.map_enc
+        m = _linear(me[5], F.gelu(_conv(me[2], F.gelu(_conv(me[0], x.maps)))).flatten(1))
+        a = _mlp(self.agent_enc, x.agent)
+        fu = self.fuse
+        return F.gelu(_linear(fu[2], F.gelu(_linear(fu[0], torch.cat([h, soc, m, a], dim=-1)))))
 
     def _attend(self, q: torch.Tensor, keys: torch.Tensor, pad: torch.Tensor) -> torch.Tensor:
         """``nbr_attn`` for one query token, written out (same weights and maths as
@@ -235,14 +246,16 @@ class SimulatorNet(nn.Module):
 
     def transition_logits(self, ctx: torch.Tensor, prev_state: torch.Tensor) -> torch.Tensor:
         """(N, B) logits of the next state given the previous one (B = unknown)."""
-        return self.trans(torch.cat([ctx, self.prev_embed(prev_state)], dim=-1))  # type: ignore[no-any-return]
+        return _mlp(self.trans, torch.cat([ctx, F.embedding(prev_state, self.prev_embed.weight)], dim=-1))
 
     def decode(self, ctx: torch.Tensor, state: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
         """(N, T_f, 2) future positions in the agent frame (metres) for states (N,)."""
-        r = self.dec(torch.cat([ctx, self.state_embed(state)], dim=-1)).view(-1, self.config.future, 2)
+        d = self.dec
+        z = torch.cat([ctx, F.embedding(state, self.state_embed.weight)], dim=-1)
+        r = _linear(d[4], F.gelu(_linear(d[2], F.gelu(_linear(d[0], z))))).view(-1, self.config.future, 2)
         anchors: torch.Tensor = self.anchors  # type: ignore[assignment]
         anchor = anchors[state] * scale.view(-1, 1, 1)
-        return anchor + r * _POS_SCALE  # type: ignore[no-any-return]
+        return anchor + r * _POS_SCALE
 
     def forward(self, x: SimBatch, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Teacher-forced pass: (logits (N, B), future (N, T_f, 2)) for given states."""
