@@ -103,6 +103,9 @@ def test_smoothing_keeps_straight_walks_and_end_points() -> None:
     sm = _smooth_track(noisy, 1.0)
     assert np.abs(np.diff(sm, 2)).mean() < 0.5 * np.abs(np.diff(noisy, 2)).mean()
     assert _smooth_track(np.array([1.0, 2.0]), 1.0).shape == (2,)
+    # (n, 2) points: each coordinate as on its own, bit for bit
+    xy = np.stack([noisy, v[::-1]], axis=1)
+    np.testing.assert_array_equal(_smooth_track(xy, 1.0), np.stack([sm, _smooth_track(v[::-1], 1.0)], axis=1))
 
 
 def test_annotation_kind_and_smoothing_table(sim: Simulator, tmp_path) -> None:

@@ -315,26 +315,23 @@ class SimulationState:
         )
         if smoothing_s > 0 and sc.n_rows:
             sig = smoothing_s * rate
-            x, y = sc.x.copy(), sc.y.copy()
+            pts = np.stack([sc.x, sc.y], axis=1)
             for a, b in zip(*sc.agent_bounds, strict=True):
                 if b - a > 2:
-                    x[a:b] = _smooth_track(sc.x[a:b], sig)
-                    y[a:b] = _smooth_track(sc.y[a:b], sig)
+                    pts[a:b] = _smooth_track(pts[a:b], sig)
             if navmesh is not None:
-                pts = np.stack([x, y], axis=1)
                 off = ~np.asarray(navmesh.contains(pts), bool)
                 if off.any():
-                    q = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
-                    x[off], y[off] = q[:, 0], q[:, 1]
+                    pts[off] = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
             sc = CrowdScenario.from_arrays(
-                sc.agent_id, sc.frame, x, y, agent_type=sc.agent_type, fps=rate, scene=sc.scene,
+                sc.agent_id, sc.frame, pts[:, 0], pts[:, 1], agent_type=sc.agent_type, fps=rate, scene=sc.scene,
                 params=dict(sc.params),
             )
         return sc if fps is None else sc.resample(fps)
 
 
 def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]:
-    """Gaussian smoothing of one coordinate of one track, keeping its end points.
+    """Gaussian smoothing of one track (or its (n, 2) points) along time, keeping its end points.
 
     The track is padded by point reflection (``2 v[0] - v[k]``), so a straight,
     uniform walk is left unchanged up to its first and last point (edge
@@ -348,7 +345,7 @@ def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]
         return v.copy()
     head = 2.0 * v[0] - v[m:0:-1]
     tail = 2.0 * v[-1] - v[-2 : -m - 2 : -1]
-    out: np.ndarray[Any, Any] = gaussian_filter1d(np.concatenate([head, v, tail]), sigma, mode="nearest")
+    out: np.ndarray[Any, Any] = gaussian_filter1d(np.concatenate([head, v, tail]), sigma, axis=0, mode="nearest")
     return out[m : m + n]
 
 
