@@ -484,7 +484,11 @@ class NavMesh:
         R = len(self._nv)
         if R == 0:  # convex islands: every pair sees each other (numerically blocked: inf)
             return np.full(len(S), -1), np.full(len(S), -1), np.full(len(S), np.inf)
-        G_u, inv = np.unique(G, axis=0, return_inverse=True)
+        # distinct goals by their bytes (np.unique(axis=0) costs ~3x more at rollout sizes);
+        # their order does not matter: each goal's table is computed on its own
+        rows = np.ascontiguousarray(G).view(np.dtype((np.void, 2 * G.itemsize))).reshape(-1)
+        _, first, inv = np.unique(rows, return_index=True, return_inverse=True)
+        G_u = G[first]
         inv = inv.reshape(-1)
         TG_u = np.empty(len(G_u), np.int64)
         TG_u[inv] = TG
