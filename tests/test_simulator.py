@@ -114,6 +114,22 @@ def test_gather_neighbours_radius_and_self() -> None:
     assert idx.tolist() == [[1, 2, -1]]
 
 
+def test_gather_neighbours_matches_a_stable_sort() -> None:
+    rng = np.random.default_rng(0)
+    for trial in range(300):
+        n, m, k = int(rng.integers(0, 12)), int(rng.integers(0, 15)), int(rng.integers(0, 6))
+        cand = np.round(rng.random((m, 2)) * 6, 0 if trial % 2 else 3)  # on a grid: equal distances
+        ids = rng.permutation(50)[:m]
+        sel = rng.integers(0, max(m, 1), n)
+        ego, ego_ids = (cand[sel], ids[sel]) if m and trial % 3 else (rng.random((n, 2)) * 6, np.arange(50, 50 + n))
+        d = np.linalg.norm(ego[:, None] - cand[None], axis=-1)
+        d[(ego_ids[:, None] == ids[None]) | (d > 2.5)] = np.inf
+        order = np.argsort(d, axis=1, kind="stable")[:, :k]
+        want = np.full((n, k), -1)
+        want[:, : order.shape[1]] = np.where(np.take_along_axis(d, order, axis=1) < np.inf, order, -1)
+        np.testing.assert_array_equal(gather_neighbours(ego, ego_ids, cand, ids, k=k, radius=2.5), want)
+
+
 def test_track_pace_ignores_standing_steps() -> None:
     xy = np.array([[0, 0], [0, 0], [0.2, 0], [0.4, 0], [0.4, 0]], float)
     assert track_pace(xy, 5.0) == pytest.approx(1.0)

@@ -222,18 +222,43 @@ def gather_neighbours(
     Returns:
         (N, k) indices into the candidates, -1 where there are fewer neighbours.
     """
-    n = ego_pos.shape[0]
-    out = np.full((n, k), -1, dtype=np.int64)
-    if n == 0 or cand_pos.shape[0] == 0 or k == 0:
-        return out
-    d = np.linalg.norm(ego_pos[:, None, :] - cand_pos[None, :, :], axis=-1)
-    d[ego_ids[:, None] == cand_ids[None, :]] = np.inf
-    d[d > radius] = np.inf
-    kk = min(k, cand_pos.shape[0])
-    idx = np.argsort(d, axis=1, kind="stable")[:, :kk]
-    ok = np.take_along_axis(d, idx, axis=1) < np.inf
-    out[:, :kk] = np.where(ok, idx, -1)
+    out = np.full((ego_pos.shape[0], k), -1, dtype=np.int64)
+    _neighbours_kernel(
+        np.ascontiguousarray(ego_pos, np.float64), np.ascontiguousarray(ego_ids, np.int64),
+        np.ascontiguousarray(cand_pos, np.float64), np.ascontiguousarray(cand_ids, np.int64), float(radius), out,
+    )
     return out
+
+
+@nb.njit(cache=True)
+def _neighbours_kernel(ego_pos: Any, ego_ids: Any, cand_pos: Any, cand_ids: Any, radius: float, out: Any) -> None:
+    """Fill ``out`` (N, k), preset to -1, for :func:`gather_neighbours`.
+
+    Nearest first, ties in candidate order (a stable sort); same distance
+    arithmetic as ``np.linalg.norm`` of the difference (no fastmath).
+    """
+    k = out.shape[1]
+    if k == 0:
+        return
+    best = np.empty(k)
+    for i in range(ego_pos.shape[0]):
+        m = 0  # neighbours found so far, sorted by distance in best / out[i]
+        for j in range(cand_pos.shape[0]):
+            if cand_ids[j] == ego_ids[i]:
+                continue
+            dx = ego_pos[i, 0] - cand_pos[j, 0]
+            dy = ego_pos[i, 1] - cand_pos[j, 1]
+            d = np.sqrt(dx * dx + dy * dy)
+            if not d <= radius or (m == k and d >= best[k - 1]):
+                continue
+            p = min(m, k - 1)
+            while p > 0 and best[p - 1] > d:  # insert after the equal ones (stable)
+                best[p] = best[p - 1]
+                out[i, p] = out[i, p - 1]
+                p -= 1
+            best[p] = d
+            out[i, p] = j
+            m = min(m + 1, k)
 
 
 class SceneMaps:
