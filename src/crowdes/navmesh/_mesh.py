@@ -796,7 +796,7 @@ def _points(points: Any, name: str) -> FloatArray:
         P = P[None, :]
     if P.ndim != 2 or P.shape[1] != 2:
         raise NavMeshError(f"{name} must have shape (N, 2) or (2,), got {P.shape}")
-    if not np.all(np.isfinite(P)):
+    if not np.isfinite(P).all():  # the method: np.all's dispatch costs more than the check here
         i = int(np.flatnonzero(~np.isfinite(P).all(axis=1))[0])
         raise NavMeshError(f"{name}[{i}] = {P[i].tolist()} is not finite (NaN or inf)")
     return np.ascontiguousarray(P)
