@@ -874,9 +874,7 @@ class Simulator:
         if act.size:
             # minimum separation, then projection onto the walkable area; 3) arrival, lifetime
             p = _separate_kernel(st.hist[act, -1], st.hist[ext, -1], float(r.min_separation))
-            inside = np.asarray(nav.contains(p), bool)
-            if not inside.all():
-                p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
+            p = np.asarray(nav.nearest_walkable(p), np.float64)  # points on the mesh stay as they are
             n_rows, n_need = _rules_kernel(
                 f, act, p, st.hist, st.hist_mask, st.plan, st.plan_out, st.plan_pos, st.status, st.finishing,
                 st.armed, st.goal, agent_ints, st.pace, consts, bool(r.finish_at_goal), out_i, out_f, n_rows,
