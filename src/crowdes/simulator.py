@@ -556,7 +556,8 @@ class Simulator:
 
     @property
     def device(self) -> torch.device:
-        return next(self.net.parameters()).device
+        anchors: torch.Tensor = self.net.anchors  # type: ignore[assignment]
+        return anchors.device  # a buffer moves with the weights; next(parameters()) cost ~30 us a call
 
     @classmethod
     def from_pretrained(
@@ -1055,12 +1056,12 @@ class Simulator:
         has_prev = hm[:, -2] if th >= 2 else np.zeros(idx.size, bool)
         motion = np.where(has_prev[:, None], pos - st.hist[idx, -2 if th >= 2 else -1], goal - pos)
         fr = agent_frames(pos, cnav, motion)
-        hist = to_local(st.hist[idx], fr)
-        goal_local = to_local(goal[:, None, :], fr)[:, 0]
-        agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
         npos, nmask = self._neighbour_tracks(st, idx, pos)
-        loc = to_local(npos.reshape(idx.size, -1, 2), fr).reshape(npos.shape)
-        nbr = np.where(nmask[..., None], loc, 0.0)
+        # the agent's history, its goal and its neighbours' tracks to the agent frame in one call
+        loc = to_local(np.concatenate([st.hist[idx], goal[:, None, :], npos.reshape(idx.size, -1, 2)], axis=1), fr)
+        hist, goal_local = loc[:, :th], loc[:, th]
+        agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
+        nbr = np.where(nmask[..., None], loc[:, th + 1 :].reshape(npos.shape), 0.0)
         maps = st.maps.crops(fr, grid=c.map_grid, extent=c.map_extent)
         dev = self.device
         batch = SimBatch.from_numpy(
