@@ -412,15 +412,14 @@ class NavMesh:
         loc = self._locate(P)
         if comp is None:
             bad = loc < 0
-            want = np.full(len(P), -1, np.int64)
         else:
             cur = np.where(loc >= 0, self.triangle_components[np.maximum(loc, 0)], -1)
             bad = cur != comp
-            want = comp
         if bad.any():
+            want = np.full(int(bad.sum()), -1, np.int64) if comp is None else np.ascontiguousarray(comp[bad])
             Q, _ = K.nearest_on_boundary(
                 np.ascontiguousarray(P[bad]), self.vertices, self._bedges, self._btri,
-                self._bcomp, np.ascontiguousarray(want[bad]), self.triangles, 1e-6,
+                self._bcomp, want, self.triangles, 1e-6,
             )
             P = P.copy()
             P[bad] = Q
