@@ -923,7 +923,7 @@ class Simulator:
                 # shifted to the end of the plan: it replans with everyone at the next multiple
                 # of T_f, in one batch (~T_f / 2 times fewer network calls)
                 begins = np.where(st.status[need] == _PENDING, st.entry[need], f)
-                for keep in np.unique(nxt - begins[begins > nxt - tf]).tolist():
+                for keep in sorted(set((nxt - begins[begins > nxt - tf]).tolist())):
                     rows = need[nxt - begins == keep]
                     st.plan[rows, tf - keep :] = st.plan[rows, :keep].copy()
                     st.plan_out[rows, tf - keep :] = st.plan_out[rows, :keep].copy()
@@ -959,7 +959,7 @@ class Simulator:
             return npos, nmask
         at = np.where(st.status[idx] == _PENDING, st.entry[idx], st.frame)
         ahead = None
-        for e in np.unique(at).tolist():
+        for e in sorted(set(at.tolist())):  # np.unique costs ~5x more at these sizes
             rows = np.flatnonzero(at == e)
             if e == st.frame:
                 cand = np.flatnonzero(st.status == _ACTIVE)
