@@ -350,6 +350,18 @@ class SceneMaps:
         return cached
 
 
+def _code_channels() -> np.ndarray[Any, np.dtype[np.float32]]:
+    """(256, 8) channels 0-7 (walkable, 7 class one-hot) of each raster ``code`` (:meth:`SceneMaps._rasters`)."""
+    v = np.arange(256)
+    out = np.zeros((256, 8), np.float32)
+    out[:, 0] = v & 1
+    out[:, 1:] = (v[:, None] >> 1) == np.arange(1, 8)[None, :]
+    return out
+
+
+_CODE_CHANNELS = _code_channels()
+
+
 @nb.njit(cache=True)
 def _crop_kernel(
     origin: Any, rot: Any, cells: Any, flip: Any, inv_h: Any, code: Any, pop: Any, sem_known: bool,
@@ -377,13 +389,12 @@ def _crop_kernel(
             px[c] = outside
             if col >= 0 and col < width and row >= 0 and row < height:  # False for NaN
                 px[c] = np.int64(np.floor(row)) * width + np.int64(np.floor(col))
+        for ch in range(8):  # channel by channel: contiguous writes
+            for c in range(n_cells):
+                out[a, ch, c] = _CODE_CHANNELS[code[px[c]], ch]
         for c in range(n_cells):
             k = px[c]
-            v = code[k]
             inside = k < outside
-            out[a, 0, c] = v & 1
-            for ch in range(1, 8):
-                out[a, ch, c] = 1.0 if v >> 1 == ch else 0.0
             out[a, 8, c] = 1.0 if sem_known and inside else 0.0
             out[a, 9, c] = pop[k]
             out[a, 10, c] = 1.0 if pop_known and inside else 0.0
