@@ -103,6 +103,9 @@ def test_smoothing_keeps_straight_walks_and_end_points() -> None:
     sm = _smooth_track(noisy, 1.0)
     assert np.abs(np.diff(sm, 2)).mean() < 0.5 * np.abs(np.diff(noisy, 2)).mean()
     assert _smooth_track(np.array([1.0, 2.0]), 1.0).shape == (2,)
+    # (n, 2) points: each coordinate as on its own, bit for bit
+    xy = np.stack([noisy, v[::-1]], axis=1)
+    np.testing.assert_array_equal(_smooth_track(xy, 1.0), np.stack([sm, _smooth_track(v[::-1], 1.0)], axis=1))
 
 
 def test_annotation_kind_and_smoothing_table(sim: Simulator, tmp_path) -> None:
@@ -155,7 +158,8 @@ def test_unstick_samples_walking_states(sim: Simulator, scene: Scene, nav: NavMe
     s.add_agents(st, agents, nav)
     s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=1)
     idx = np.flatnonzero(st.status == 1)
-    s._plan(st, idx, nav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
+    cnav = nav.control_points(st.hist[idx, -1], st.goal[idx], st.pace[idx] * s.config.nav_horizon_s)
+    s._plan(st, idx, cnav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
     assert walk[st.prev_state[idx]].all()
 
 

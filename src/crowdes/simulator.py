@@ -104,7 +104,7 @@ def annotation_kind(recording: Any) -> str | None:
 class NavMeshLike(Protocol):
     def contains(self, points: Any) -> Any: ...
     def nearest_walkable(self, points: Any) -> Any: ...
-    def control_points(self, positions: Any, goals: Any, distance: Any) -> Any: ...
+    def control_points(self, positions: Any, goals: Any, distance: Any, *, return_length: bool = False) -> Any: ...
     def path_length(self, starts: Any, goals: Any) -> Any: ...
 
 
@@ -315,26 +315,23 @@ class SimulationState:
         )
         if smoothing_s > 0 and sc.n_rows:
             sig = smoothing_s * rate
-            x, y = sc.x.copy(), sc.y.copy()
+            pts = np.stack([sc.x, sc.y], axis=1)
             for a, b in zip(*sc.agent_bounds, strict=True):
                 if b - a > 2:
-                    x[a:b] = _smooth_track(sc.x[a:b], sig)
-                    y[a:b] = _smooth_track(sc.y[a:b], sig)
+                    pts[a:b] = _smooth_track(pts[a:b], sig)
             if navmesh is not None:
-                pts = np.stack([x, y], axis=1)
                 off = ~np.asarray(navmesh.contains(pts), bool)
                 if off.any():
-                    q = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
-                    x[off], y[off] = q[:, 0], q[:, 1]
+                    pts[off] = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
             sc = CrowdScenario.from_arrays(
-                sc.agent_id, sc.frame, x, y, agent_type=sc.agent_type, fps=rate, scene=sc.scene,
+                sc.agent_id, sc.frame, pts[:, 0], pts[:, 1], agent_type=sc.agent_type, fps=rate, scene=sc.scene,
                 params=dict(sc.params),
             )
         return sc if fps is None else sc.resample(fps)
 
 
 def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]:
-    """Gaussian smoothing of one coordinate of one track, keeping its end points.
+    """Gaussian smoothing of one track (or its (n, 2) points) along time, keeping its end points.
 
     The track is padded by point reflection (``2 v[0] - v[k]``), so a straight,
     uniform walk is left unchanged up to its first and last point (edge
@@ -348,7 +345,7 @@ def _smooth_track(v: np.ndarray[Any, Any], sigma: float) -> np.ndarray[Any, Any]
         return v.copy()
     head = 2.0 * v[0] - v[m:0:-1]
     tail = 2.0 * v[-1] - v[-2 : -m - 2 : -1]
-    out: np.ndarray[Any, Any] = gaussian_filter1d(np.concatenate([head, v, tail]), sigma, mode="nearest")
+    out: np.ndarray[Any, Any] = gaussian_filter1d(np.concatenate([head, v, tail]), sigma, axis=0, mode="nearest")
     return out[m : m + n]
 
 
@@ -559,7 +556,8 @@ class Simulator:
 
     @property
     def device(self) -> torch.device:
-        return next(self.net.parameters()).device
+        anchors: torch.Tensor = self.net.anchors  # type: ignore[assignment]
+        return anchors.device  # a buffer moves with the weights; next(parameters()) cost ~30 us a call
 
     @classmethod
     def from_pretrained(
@@ -653,9 +651,14 @@ class Simulator:
         if (~inside).any():
             start[~inside] = np.asarray(navmesh.nearest_walkable(start[~inside]), np.float64)
         entry = np.maximum(np.rint(np.array([p.start_time for p in agents]) * fps).astype(np.int64), state.frame)
-        plen = np.asarray(navmesh.path_length(start, goal), np.float64)
-        plen_f = np.where(np.isfinite(plen), plen, np.linalg.norm(goal - start, axis=1))
         r = self.rules
+        cnav = None
+        if r.warm_start:  # one routing: the control points of the entry history and the path lengths
+            cnav, plen = navmesh.control_points(start, goal, pace * self.config.nav_horizon_s, return_length=True)
+        else:
+            plen = navmesh.path_length(start, goal)
+        plen = np.asarray(plen, np.float64)
+        plen_f = np.where(np.isfinite(plen), plen, np.linalg.norm(goal - start, axis=1))
         life_s = np.clip(r.lifetime_factor * plen_f / pace, r.min_lifetime_s, r.max_lifetime_s)
 
         def cat(a: np.ndarray[Any, Any], b: Any) -> np.ndarray[Any, Any]:
@@ -668,7 +671,7 @@ class Simulator:
         state.start = cat(state.start, start)
         state.entry = cat(state.entry, entry)
         state.status = cat(state.status, np.full(n, _PENDING))
-        hist, hist_mask = self._entry_history(start, goal, pace, navmesh)
+        hist, hist_mask = self._entry_history(start, pace, cnav)
         state.hist = cat(state.hist, hist)
         state.hist_mask = cat(state.hist_mask, hist_mask)
         state.plan = cat(state.plan, np.zeros((n, tf, 2)))
@@ -685,21 +688,21 @@ class Simulator:
         state.ext_vel = cat(state.ext_vel, np.zeros((n, 2)))
 
     def _entry_history(
-        self, start: np.ndarray[Any, Any], goal: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], nav: NavMeshLike
+        self, start: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], cnav: np.ndarray[Any, Any] | None
     ) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
         """(n, T_h, 2) history and (n, T_h) mask an agent has when it enters.
 
-        With ``warm_start`` the agent arrives walking: a straight history at its
-        pace towards its control point; else one (masked-in) frame at its start.
+        With ``warm_start`` (``cnav``: (n, 2) control points at the start) the agent
+        arrives walking: a straight history at its pace towards its control point;
+        else (``cnav`` None) one (masked-in) frame at its start.
         """
         c = self.config
         th = c.history
         hist = np.repeat(start[:, None, :], th, axis=1)
         mask = np.zeros((start.shape[0], th), bool)
         mask[:, -1] = True
-        if self.rules.warm_start and start.shape[0]:
-            cp = np.asarray(nav.control_points(start, goal, pace * c.nav_horizon_s), np.float64)
-            d = cp - start
+        if cnav is not None:
+            d = np.asarray(cnav, np.float64) - start
             u = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
             back = np.arange(th - 1, -1, -1, dtype=np.float64)  # T_h-1 .. 0 steps before entering
             hist = start[:, None, :] - back[None, :, None] * (pace / c.fps)[:, None, None] * u[:, None, :]
@@ -872,9 +875,7 @@ class Simulator:
         if act.size:
             # minimum separation, then projection onto the walkable area; 3) arrival, lifetime
             p = _separate_kernel(st.hist[act, -1], st.hist[ext, -1], float(r.min_separation))
-            inside = np.asarray(nav.contains(p), bool)
-            if not inside.all():
-                p[~inside] = np.asarray(nav.nearest_walkable(p[~inside]), np.float64)
+            p = np.asarray(nav.nearest_walkable(p), np.float64)  # points on the mesh stay as they are
             n_rows, n_need = _rules_kernel(
                 f, act, p, st.hist, st.hist_mask, st.plan, st.plan_out, st.plan_pos, st.status, st.finishing,
                 st.armed, st.goal, agent_ints, st.pace, consts, bool(r.finish_at_goal), out_i, out_f, n_rows,
@@ -890,28 +891,39 @@ class Simulator:
         f = st.frame
         r = self.rules
         tf = st.future
-        need = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
-        stuck = np.zeros(0, bool)
-        if need.size:
-            rem = np.asarray(nav.path_length(st.hist[need, -1], st.goal[need]), np.float64)
-            better = rem < st.best_remaining[need] - r.stall_distance
-            st.best_remaining[need] = np.where(better, rem, st.best_remaining[need])
-            st.last_progress[need] = np.where(better, f, st.last_progress[need])
-            waited = f - st.last_progress[need]
-            stalled = waited > r.stall_s * self.config.fps
-            st.status[need[stalled]] = _DONE
-            stuck = (waited >= r.unstick_s * self.config.fps)[~stalled] if r.unstick_s > 0 else stuck
-            need = need[~stalled]
+        w = np.flatnonzero((st.status == _ACTIVE) & (st.plan_pos >= tf) & ~st.finishing & ~st.external)
         ahead = np.flatnonzero((st.status == _PENDING) & (st.plan_pos >= tf) & (st.entry < nxt))
-        need = np.concatenate([need, ahead])
+        need = np.concatenate([w, ahead])
+        if not need.size:
+            return
+        # one routing gives the control points and the remaining path lengths of the stall rule
+        cnav, rem = nav.control_points(
+            st.hist[need, -1], st.goal[need], st.pace[need] * self.config.nav_horizon_s, return_length=True
+        )
+        go = np.ones(need.size, bool)  # not removed by the stall rule
+        stuck = None
+        if w.size:
+            rem = np.asarray(rem[: w.size], np.float64)
+            better = rem < st.best_remaining[w] - r.stall_distance
+            st.best_remaining[w] = np.where(better, rem, st.best_remaining[w])
+            st.last_progress[w] = np.where(better, f, st.last_progress[w])
+            waited = f - st.last_progress[w]
+            stalled = waited > r.stall_s * self.config.fps
+            st.status[w[stalled]] = _DONE
+            go[: w.size] = ~stalled
+            if r.unstick_s > 0:
+                stuck = np.zeros(need.size, bool)
+                stuck[: w.size] = waited >= r.unstick_s * self.config.fps
+                stuck = stuck[go]
+        need = need[go]
         if need.size:
-            self._plan(st, need, nav, gen, stuck=np.pad(stuck, (0, need.size - stuck.size)) if stuck.size else None)
+            self._plan(st, need, np.asarray(cnav, np.float64)[go], gen, stuck=stuck)
             if r.phase_align:
                 # keep the first k points of a segment started off-phase (an agent entering),
                 # shifted to the end of the plan: it replans with everyone at the next multiple
                 # of T_f, in one batch (~T_f / 2 times fewer network calls)
                 begins = np.where(st.status[need] == _PENDING, st.entry[need], f)
-                for keep in np.unique(nxt - begins[begins > nxt - tf]).tolist():
+                for keep in sorted(set((nxt - begins[begins > nxt - tf]).tolist())):
                     rows = need[nxt - begins == keep]
                     st.plan[rows, tf - keep :] = st.plan[rows, :keep].copy()
                     st.plan_out[rows, tf - keep :] = st.plan_out[rows, :keep].copy()
@@ -947,7 +959,7 @@ class Simulator:
             return npos, nmask
         at = np.where(st.status[idx] == _PENDING, st.entry[idx], st.frame)
         ahead = None
-        for e in np.unique(at).tolist():
+        for e in sorted(set(at.tolist())):  # np.unique costs ~5x more at these sizes
             rows = np.flatnonzero(at == e)
             if e == st.frame:
                 cand = np.flatnonzero(st.status == _ACTIVE)
@@ -1024,14 +1036,15 @@ class Simulator:
 
     @torch.inference_mode()
     def _plan(
-        self, st: SimulationState, idx: np.ndarray[Any, Any], nav: NavMeshLike, gen: torch.Generator | None,
-        *, stuck: np.ndarray[Any, Any] | None = None,
+        self, st: SimulationState, idx: np.ndarray[Any, Any], cnav: np.ndarray[Any, Any],
+        gen: torch.Generator | None, *, stuck: np.ndarray[Any, Any] | None = None,
     ) -> None:
         """A new segment (``plan``, ``plan_out``, ``plan_pos = 0``, ``prev_state``) for agents ``idx``, one batch.
 
         Walking agents start it from their current position; pending agents
         (planned ahead) from their entry history, seeing their neighbours as they
-        will be at their entry frame. ``stuck`` (len(idx),): sample only walking states.
+        will be at their entry frame. ``cnav`` (len(idx), 2): their navigation
+        control points. ``stuck`` (len(idx),): sample only walking states.
         """
         c = self.config
         r = self.rules
@@ -1039,17 +1052,16 @@ class Simulator:
         pos = st.hist[idx, -1]
         goal = st.goal[idx]
         pace = st.pace[idx]
-        cnav = np.asarray(nav.control_points(pos, goal, pace * c.nav_horizon_s), np.float64)
         hm = st.hist_mask[idx]
         has_prev = hm[:, -2] if th >= 2 else np.zeros(idx.size, bool)
         motion = np.where(has_prev[:, None], pos - st.hist[idx, -2 if th >= 2 else -1], goal - pos)
         fr = agent_frames(pos, cnav, motion)
-        hist = to_local(st.hist[idx], fr)
-        goal_local = to_local(goal[:, None, :], fr)[:, 0]
-        agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
         npos, nmask = self._neighbour_tracks(st, idx, pos)
-        loc = to_local(npos.reshape(idx.size, -1, 2), fr).reshape(npos.shape)
-        nbr = np.where(nmask[..., None], loc, 0.0)
+        # the agent's history, its goal and its neighbours' tracks to the agent frame in one call
+        loc = to_local(np.concatenate([st.hist[idx], goal[:, None, :], npos.reshape(idx.size, -1, 2)], axis=1), fr)
+        hist, goal_local = loc[:, :th], loc[:, th]
+        agent = agent_features(st.types[idx], pace, fr.scale, goal_local)
+        nbr = np.where(nmask[..., None], loc[:, th + 1 :].reshape(npos.shape), 0.0)
         maps = st.maps.crops(fr, grid=c.map_grid, extent=c.map_extent)
         dev = self.device
         batch = SimBatch.from_numpy(
