@@ -215,7 +215,7 @@ def cell_areas(scene: Scene, resolution: int) -> FloatArray:
     a, b, c, d = w[:-1, :-1], w[:-1, 1:], w[1:, 1:], w[1:, :-1]
     x = np.stack([a[..., 0], b[..., 0], c[..., 0], d[..., 0]])
     y = np.stack([a[..., 1], b[..., 1], c[..., 1], d[..., 1]])
-    area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=0) - np.roll(x, -1, axis=0) * y, axis=0))
+    area: FloatArray = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=0) - np.roll(x, -1, axis=0) * y, axis=0))
     return area
 
 
@@ -700,7 +700,8 @@ class Emitter:
         p = torch.as_tensor(weights.reshape(-1), dtype=torch.float64)
         idx = torch.multinomial(p, n, replacement=True, generator=generator).numpy()
         jitter = torch.rand((n, 2), generator=generator, dtype=torch.float64).numpy()
-        return (np.stack([idx % r, idx // r], axis=1) + jitter) / r
+        uv: FloatArray = (np.stack([idx % r, idx // r], axis=1) + jitter) / r
+        return uv
 
     @staticmethod
     def _appearance_weights(layout: Layout) -> FloatArray:
