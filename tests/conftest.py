@@ -51,3 +51,32 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+BLOCK_MPP = 0.1
+"""Metres per pixel of the synthetic block scene."""
+
+
+def block_mask():  # type: ignore[no-untyped-def]
+    """(100, 200) walkable mask: a 20 m x 10 m floor with a 4 m x 2 m block in the middle."""
+    import numpy as np
+
+    m = np.ones((100, 200), bool)
+    m[40:60, 80:120] = False
+    return m
+
+
+@pytest.fixture(scope="session")
+def block_scene():  # type: ignore[no-untyped-def]
+    """The synthetic block scene (5 fps), shared by the simulator and ORCA tests."""
+    from crowdes.scene import Scene
+
+    return Scene.from_walkable(block_mask(), meters_per_pixel=BLOCK_MPP, fps=5.0, name="synthetic")
+
+
+@pytest.fixture(scope="session")
+def block_nav():  # type: ignore[no-untyped-def]
+    """Navmesh of :func:`block_scene`."""
+    from crowdes.navmesh import NavMesh
+
+    return NavMesh.from_mask(block_mask(), meters_per_pixel=BLOCK_MPP)

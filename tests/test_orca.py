@@ -12,31 +12,13 @@ from crowdes.scene import Scene
 
 pytestmark = pytest.mark.skipif(not orca_available(), reason="optional extra 'orca' (pyrvo) not installed")
 
-MPP = 0.1
 
-
-def _mask() -> np.ndarray:
-    m = np.ones((100, 200), bool)
-    m[40:60, 80:120] = False
-    return m
-
-
-@pytest.fixture(scope="module")
-def scene() -> Scene:
-    return Scene.from_walkable(_mask(), meters_per_pixel=MPP, fps=5.0)
-
-
-@pytest.fixture(scope="module")
-def nav() -> NavMesh:
-    return NavMesh.from_mask(_mask(), meters_per_pixel=MPP)
-
-
-def test_head_on_agents_avoid_each_other_and_arrive(scene: Scene, nav: NavMesh) -> None:
+def test_head_on_agents_avoid_each_other_and_arrive(block_scene: Scene, block_nav: NavMesh) -> None:
     agents = [
         AgentParams(pace=1.2, start_time=0.0, start=(2.0, 2.0), end=(18.0, 2.0), agent_id=0),
         AgentParams(pace=1.2, start_time=0.0, start=(18.0, 2.05), end=(2.0, 2.05), agent_id=1),
     ]
-    out = OrcaSimulator().simulate(agents, scene, nav, n_frames=200)
+    out = OrcaSimulator().simulate(agents, block_scene, block_nav, n_frames=200)
     a, b = (t for t in out.agents())
     common = np.intersect1d(a.frames, b.frames)
     pa = a.xy[np.isin(a.frames, common)]
@@ -47,10 +29,10 @@ def test_head_on_agents_avoid_each_other_and_arrive(scene: Scene, nav: NavMesh) 
         assert t.frames[-1] < 199
         speed = np.linalg.norm(np.diff(t.xy, axis=0), axis=1) * 5.0
         assert speed.max() <= p.pace + 1e-3  # max speed = pace
-    assert nav.contains(out.xy).all()
+    assert block_nav.contains(out.xy).all()
 
 
-def test_detour_around_the_block_and_lifecycle(scene: Scene, nav: NavMesh) -> None:
+def test_detour_around_the_block_and_lifecycle(block_scene: Scene, block_nav: NavMesh) -> None:
     agents = [
         AgentParams(pace=1.0, start_time=0.0, start=(6.0, 5.0), end=(14.0, 5.0), agent_id=0),  # behind block
         AgentParams(pace=1.0, start_time=3.0, start=(5.0, 8.0), end=(5.0, 8.0), agent_id=1),  # stands
@@ -58,18 +40,18 @@ def test_detour_around_the_block_and_lifecycle(scene: Scene, nav: NavMesh) -> No
                     end=(19.0, 9.0), agent_id=2),
     ]
     sim = OrcaSimulator(OrcaParams(stall_s=5.0, min_lifetime_s=8.0))
-    out = sim.simulate(agents, scene, nav, n_frames=300)
+    out = sim.simulate(agents, block_scene, block_nav, n_frames=300)
     tr = {t.agent_id: t for t in out.agents()}
     assert tr[0].xy[-1, 0] > 13.5  # went around the obstacle
-    assert nav.contains(out.xy).all()
+    assert block_nav.contains(out.xy).all()
     assert tr[1].frames[0] == 15 and tr[1].frames.size <= 8 * 5 + 6  # enters at 3 s; removed
     assert tr[2].frames[0] == 5
     # deterministic
-    out2 = OrcaSimulator(OrcaParams(stall_s=5.0, min_lifetime_s=8.0)).simulate(agents, scene, nav, n_frames=300)
+    out2 = OrcaSimulator(OrcaParams(stall_s=5.0, min_lifetime_s=8.0)).simulate(agents, block_scene, block_nav, n_frames=300)
     np.testing.assert_array_equal(out.x, out2.x)
 
 
-def test_surface_emitter_statistics_and_samples(nav: NavMesh) -> None:
+def test_surface_emitter_statistics_and_samples(block_nav: NavMesh) -> None:
     sc = CrowdScenario.from_arrays(
         [0, 0, 0, 1, 1, 1], [0, 1, 2, 1, 2, 3], [0, 1, 2, 0, 0.5, 1.0], [0, 0, 0, 1, 1, 1],
         agent_type=[0, 0, 0, 1, 1, 1], fps=5.0,
@@ -78,20 +60,20 @@ def test_surface_emitter_statistics_and_samples(nav: NavMesh) -> None:
     assert sorted(em.population.tolist()) == [1, 1, 2, 2]
     np.testing.assert_allclose(em.type_probs, [0.5, 0.5, 0.0])
     np.testing.assert_allclose(em.paces[0], [5.0])
-    ag = em.sample_window(nav, 50, start_frame=100, seed=0)
+    ag = em.sample_window(block_nav, 50, start_frame=100, seed=0)
     assert len(ag) == 50
     st = np.array([a.start_time for a in ag])
     assert (st >= 20.0).all() and (st < 30.0).all()
-    assert nav.contains(np.array([a.start for a in ag])).all()
+    assert block_nav.contains(np.array([a.start for a in ag])).all()
     assert {a.agent_type for a in ag} <= {AgentType.PEDESTRIAN, AgentType.RIDER}
-    assert ag[0] == em.sample_window(nav, 50, start_frame=100, seed=0)[0]
+    assert ag[0] == em.sample_window(block_nav, 50, start_frame=100, seed=0)[0]
 
 
-def test_se_orca_window_loop(scene: Scene, nav: NavMesh) -> None:
+def test_se_orca_window_loop(block_scene: Scene, block_nav: NavMesh) -> None:
     em = SurfaceEmitter(paces={0: np.array([1.0, 1.3])}, type_probs=[1, 0, 0], population=np.array([6]))
-    out = SEOrca(em).generate(scene, nav, n_frames=150, seed=0)
+    out = SEOrca(em).generate(block_scene, block_nav, n_frames=150, seed=0)
     assert out.frame.min() >= 0 and out.frame.max() <= 149
     counts = np.bincount(out.frame, minlength=150)
     assert 1 <= counts[-50:].mean() <= 6.5  # the target population is kept, not exceeded
-    again = SEOrca(em).generate(scene, nav, n_frames=150, seed=0)
+    again = SEOrca(em).generate(block_scene, block_nav, n_frames=150, seed=0)
     np.testing.assert_array_equal(out.x, again.x)

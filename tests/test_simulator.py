@@ -26,24 +26,6 @@ from crowdes.simulator import RolloutRules, Simulator, agent_params_from_tracks,
 from crowdes.training._sim_data import build_samples, fit_state_model
 from crowdes.training.simulator import SimulatorTrainConfig, train_simulator
 
-MPP = 0.1  # metres per pixel of the synthetic scene (20 m x 10 m, a 4 m x 2 m block in the middle)
-
-
-def _mask() -> np.ndarray:
-    m = np.ones((100, 200), bool)
-    m[40:60, 80:120] = False
-    return m
-
-
-@pytest.fixture(scope="module")
-def scene() -> Scene:
-    return Scene.from_walkable(_mask(), meters_per_pixel=MPP, fps=5.0, name="synthetic")
-
-
-@pytest.fixture(scope="module")
-def nav() -> NavMesh:
-    return NavMesh.from_mask(_mask(), meters_per_pixel=MPP)
-
 
 def _tracks(seed: int, n: int = 24, frames: int = 160) -> CrowdScenario:
     """Agents crossing left <-> right in two lanes (above / below the block), 5 fps."""
@@ -72,8 +54,8 @@ TINY = SimulatorNetConfig(history=4, future=5, n_states=4, hidden=16, state_embe
 
 
 @pytest.fixture(scope="module")
-def trained(scene: Scene, nav: NavMesh):
-    recs = [(_tracks(0), scene_maps(scene), nav), (_tracks(1), scene_maps(scene), nav)]
+def trained(block_scene: Scene, block_nav: NavMesh):
+    recs = [(_tracks(0), scene_maps(block_scene), block_nav), (_tracks(1), scene_maps(block_scene), block_nav)]
     tc = SimulatorTrainConfig(epochs=100, max_steps=40, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
     return train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None)
 
@@ -137,7 +119,7 @@ def test_track_pace_ignores_standing_steps() -> None:
 
 
 # ----------------------------------------------------------------- samples
-def test_samples_use_only_the_neighbours_past(scene: Scene, nav: NavMesh) -> None:
+def test_samples_use_only_the_neighbours_past(block_scene: Scene, block_nav: NavMesh) -> None:
     """Changing where a neighbour goes AFTER frame t must not change sample t (no leakage)."""
     cfg = SimulatorNetConfig(history=4, future=5, n_states=4, map_grid=8)
     t_cut = 30
@@ -151,8 +133,8 @@ def test_samples_use_only_the_neighbours_past(scene: Scene, nav: NavMesh) -> Non
     later = (sc.agent_id == 1) & (sc.frame > t_cut)
     y2[later] += np.linspace(0, 2, int(later.sum()))
     sc2 = CrowdScenario.from_arrays(sc.agent_id, sc.frame, sc.x, y2, fps=5.0)
-    s1 = build_samples([(sc, scene_maps(scene), nav)], cfg, time_reversal=False)
-    s2 = build_samples([(sc2, scene_maps(scene), nav)], cfg, time_reversal=False)
+    s1 = build_samples([(sc, scene_maps(block_scene), block_nav)], cfg, time_reversal=False)
+    s2 = build_samples([(sc2, scene_maps(block_scene), block_nav)], cfg, time_reversal=False)
     # agent 0's samples come first, one per frame t = 0, 1, ...: those with t <= t_cut are unchanged
     first_t = np.flatnonzero(s1.group == 0)[: t_cut + 1]
     np.testing.assert_array_equal(s1.nbr[first_t], s2.nbr[first_t])
@@ -163,9 +145,9 @@ def test_samples_use_only_the_neighbours_past(scene: Scene, nav: NavMesh) -> Non
     assert not np.array_equal(s1.nbr[later_t], s2.nbr[later_t])
 
 
-def test_samples_shapes_history_mask_and_prev_state(scene: Scene, nav: NavMesh) -> None:
+def test_samples_shapes_history_mask_and_prev_state(block_scene: Scene, block_nav: NavMesh) -> None:
     cfg = SimulatorNetConfig(history=4, future=5, n_states=4, map_grid=8)
-    ss = build_samples([(_tracks(2), scene_maps(scene), nav)], cfg, time_reversal=True)
+    ss = build_samples([(_tracks(2), scene_maps(block_scene), block_nav)], cfg, time_reversal=True)
     n = len(ss)
     assert ss.hist.shape == (n, 4, 2) and ss.future.shape == (n, 5, 2) and ss.nbr.shape == (n, 4, 4, 2)
     np.testing.assert_allclose(ss.hist[:, -1], 0.0, atol=1e-5)  # agent frame origin = current position
@@ -184,32 +166,32 @@ def test_samples_shapes_history_mask_and_prev_state(scene: Scene, nav: NavMesh) 
 
 
 # ----------------------------------------------------------------- training
-def test_training_reduces_loss_and_is_deterministic(trained, scene: Scene, nav: NavMesh) -> None:
+def test_training_reduces_loss_and_is_deterministic(trained, block_scene: Scene, block_nav: NavMesh) -> None:
     h = trained.history
     first = np.mean([r["loss"] for r in h[:5]])
     last = np.mean([r["loss"] for r in h[-5:]])
     assert last < 0.9 * first
     assert "val_l1" in h[-1] and "val_state_acc" in h[-1]
-    recs = [(_tracks(0), scene_maps(scene), nav), (_tracks(1), scene_maps(scene), nav)]
+    recs = [(_tracks(0), scene_maps(block_scene), block_nav), (_tracks(1), scene_maps(block_scene), block_nav)]
     tc = SimulatorTrainConfig(epochs=100, max_steps=40, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
     again = train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None)
     for (k, v), (_, w) in zip(trained.simulator.net.state_dict().items(), again.simulator.net.state_dict().items(), strict=True):
         assert torch.equal(v, w), k
 
 
-def test_save_load_identical_rollout(trained, scene: Scene, nav: NavMesh, tmp_path) -> None:
+def test_save_load_identical_rollout(trained, block_scene: Scene, block_nav: NavMesh, tmp_path) -> None:
     sim = trained.simulator
     agents = list(agent_params_from_tracks(_tracks(9, n=10, frames=100)).values())
-    out1 = sim.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(1))
+    out1 = sim.simulate(agents, block_scene, block_nav, n_frames=100, generator=torch.Generator().manual_seed(1))
     sim.save_pretrained(tmp_path / "ck")
     cfg = json.loads((tmp_path / "ck" / "config.json").read_text())
     assert cfg["kind"] == "crowdes.simulator" and cfg["config"]["version"] == 1
     sim2 = Simulator.from_pretrained(tmp_path / "ck")
     torch.testing.assert_close(sim2.net.anchors, sim.net.anchors, rtol=0, atol=0)
-    out2 = sim2.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(1))
+    out2 = sim2.simulate(agents, block_scene, block_nav, n_frames=100, generator=torch.Generator().manual_seed(1))
     np.testing.assert_array_equal(out1.x, out2.x)
     np.testing.assert_array_equal(out1.agent_id, out2.agent_id)
-    out3 = sim2.simulate(agents, scene, nav, n_frames=100, generator=torch.Generator().manual_seed(2))
+    out3 = sim2.simulate(agents, block_scene, block_nav, n_frames=100, generator=torch.Generator().manual_seed(2))
     assert out3.n_rows != out1.n_rows or not np.array_equal(out3.x, out1.x)  # the seed matters
 
 
@@ -233,7 +215,7 @@ def test_default_checkpoint_size_under_limit(tmp_path) -> None:
 
 
 # ----------------------------------------------------------------- rollout
-def test_rollout_rules(trained, scene: Scene, nav: NavMesh) -> None:
+def test_rollout_rules(trained, block_scene: Scene, block_nav: NavMesh) -> None:
     sim = Simulator(trained.simulator.net, rules=RolloutRules(stall_s=4.0, min_lifetime_s=10.0))
     agents = [
         # a normal crossing
@@ -247,8 +229,8 @@ def test_rollout_rules(trained, scene: Scene, nav: NavMesh) -> None:
         # goal in the other lane, behind the block: must still leave (arrival, stall or lifetime)
         AgentParams(pace=1.0, start_time=0.0, start=(9.0, 1.0), end=(10.0, 9.5), agent_id=4),
     ]
-    out = sim.simulate(agents, scene, nav, n_frames=400, generator=torch.Generator().manual_seed(0))
-    assert nav.contains(out.xy).all()
+    out = sim.simulate(agents, block_scene, block_nav, n_frames=400, generator=torch.Generator().manual_seed(0))
+    assert block_nav.contains(out.xy).all()
     frames = {t.agent_id: t.frames for t in out.agents()}
     assert frames[1][0] == 7  # 1.4 s x 5 fps: enters at its own frame
     assert frames[0][0] == 0
@@ -258,60 +240,60 @@ def test_rollout_rules(trained, scene: Scene, nav: NavMesh) -> None:
         np.testing.assert_array_equal(np.diff(fr), 1)
     assert frames[3].size <= 2  # goal = start: expected travel time 0, it leaves at once
     # resampling to another rate keeps the time span
-    r = sim.simulate(agents[:1], scene, nav, n_frames=50, generator=torch.Generator().manual_seed(0), fps=25.0)
+    r = sim.simulate(agents[:1], block_scene, block_nav, n_frames=50, generator=torch.Generator().manual_seed(0), fps=25.0)
     assert r.fps == 25.0
 
 
-def test_step_api_streams(trained, scene: Scene, nav: NavMesh) -> None:
+def test_step_api_streams(trained, block_scene: Scene, block_nav: NavMesh) -> None:
     sim = trained.simulator
-    st = sim.init_state(scene)
-    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0))], nav)
+    st = sim.init_state(block_scene)
+    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0))], block_nav)
     g = torch.Generator().manual_seed(0)
-    sim.step(st, nav, generator=g)
+    sim.step(st, block_nav, generator=g)
     assert st.frame == TINY.future and st.n_active == 1
-    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(19.0, 8.0), end=(1.0, 8.0))], nav)
-    sim.step(st, nav, generator=g)
+    sim.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(19.0, 8.0), end=(1.0, 8.0))], block_nav)
+    sim.step(st, block_nav, generator=g)
     sc = st.to_scenario()
     assert sc.n_agents == 2
     late = next(t for t in sc.agents() if t.agent_id == 1)
     assert late.frames[0] == TINY.future  # a past start time enters at the current frame
 
 
-def test_min_separation_and_smoothing(trained, scene: Scene, nav: NavMesh) -> None:
+def test_min_separation_and_smoothing(trained, block_scene: Scene, block_nav: NavMesh) -> None:
     agents = [  # two agents entering at the same spot, walking the same way
         AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0),
         AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.1), agent_id=1),
     ]
     g = torch.Generator().manual_seed(0)
     sim = Simulator(trained.simulator.net, rules=RolloutRules(min_separation=0.4, smoothing_s=0.0))
-    out = sim.simulate(agents, scene, nav, n_frames=60, generator=g)
+    out = sim.simulate(agents, block_scene, block_nav, n_frames=60, generator=g)
     a, b = out.agents()
     common = np.intersect1d(a.frames, b.frames)
     d = np.linalg.norm(a.xy[np.isin(a.frames, common)] - b.xy[np.isin(b.frames, common)], axis=1)
     assert d.min() > 0.3
     off = Simulator(trained.simulator.net, rules=RolloutRules(min_separation=0.0, smoothing_s=0.0))
-    out0 = off.simulate(agents, scene, nav, n_frames=60, generator=torch.Generator().manual_seed(0))
+    out0 = off.simulate(agents, block_scene, block_nav, n_frames=60, generator=torch.Generator().manual_seed(0))
     a0, b0 = out0.agents()
     assert np.linalg.norm(a0.xy[0] - b0.xy[0]) == 0.0  # without the rule they overlap
     # smoothing keeps rows and reduces the second differences
-    st = sim.init_state(scene)
-    sim.add_agents(st, agents[:1], nav)
-    sim.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=60)
+    st = sim.init_state(block_scene)
+    sim.add_agents(st, agents[:1], block_nav)
+    sim.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=60)
     raw, smooth = st.to_scenario(), st.to_scenario(smoothing_s=0.4)
     assert raw.n_rows == smooth.n_rows
     acc = lambda s: np.abs(np.diff(s.xy, 2, axis=0)).mean()  # noqa: E731
     assert acc(smooth) < acc(raw)
 
 
-def test_arrival_rules_without_network(trained, scene: Scene, nav: NavMesh) -> None:
+def test_arrival_rules_without_network(trained, block_scene: Scene, block_nav: NavMesh) -> None:
     """Step over the goal / walk past it / stand: the leave rules on hand-made segments."""
     sim = trained.simulator
-    st = sim.init_state(scene)
+    st = sim.init_state(block_scene)
     agents = [
         AgentParams(pace=7.5, start_time=0.0, start=(2.0, 2.0), end=(6.0, 2.0), agent_id=0),
         AgentParams(pace=5.0, start_time=0.0, start=(2.0, 8.0), end=(6.0, 9.0), agent_id=1),
     ]
-    sim.add_agents(st, agents, nav)
+    sim.add_agents(st, agents, block_nav)
     tf = sim.config.future
 
     class Scripted:
@@ -325,7 +307,7 @@ def test_arrival_rules_without_network(trained, scene: Scene, nav: NavMesh) -> N
                 s.plan_pos[i] = 0
 
     sim._plan = Scripted()  # type: ignore[method-assign]
-    sim.step(st, nav, n_frames=12)
+    sim.step(st, block_nav, n_frames=12)
     sc = st.to_scenario()
     tr = {t.agent_id: t for t in sc.agents()}
     # agent 0: 2.0 -> 3.5 -> 5.0 -> 6.5 steps over x = 6 (closest approach 0) and leaves there
@@ -339,7 +321,7 @@ def test_benchmark_cli_ground_truth(trained, data_dir, tmp_path) -> None:
     """``crowdes benchmark --emitter ground-truth`` end to end on HOTEL (ORCA, 1 trial) + error path.
 
     (The learned method runs the same code path with a checkpoint; a tiny model on a
-    whole real test scene is too slow for the unit tests.)
+    whole real test block_scene is too slow for the unit tests.)
     """
     from crowdes.baselines import orca_available
     from crowdes.cli import main

@@ -15,24 +15,6 @@ from crowdes.scene import Scene
 from crowdes.simulator import RolloutRules, Simulator, _smooth_track, annotation_kind, scene_maps
 from crowdes.training.simulator import SimulatorTrainConfig, fit_output_smoothing, train_simulator
 
-MPP = 0.1
-
-
-def _mask() -> np.ndarray:
-    m = np.ones((100, 200), bool)
-    m[40:60, 80:120] = False
-    return m
-
-
-@pytest.fixture(scope="module")
-def scene() -> Scene:
-    return Scene.from_walkable(_mask(), meters_per_pixel=MPP, fps=5.0, name="synthetic")
-
-
-@pytest.fixture(scope="module")
-def nav() -> NavMesh:
-    return NavMesh.from_mask(_mask(), meters_per_pixel=MPP)
-
 
 def _tracks(seed: int, n: int = 16, frames: int = 120, noise: float = 0.0) -> CrowdScenario:
     rng = np.random.default_rng(seed)
@@ -56,8 +38,8 @@ TINY = SimulatorNetConfig(history=4, future=5, n_states=4, hidden=16, state_embe
 
 
 @pytest.fixture(scope="module")
-def sim(scene: Scene, nav: NavMesh) -> Simulator:
-    recs = [(_tracks(0, n=10, frames=80), scene_maps(scene), nav)]
+def sim(block_scene: Scene, block_nav: NavMesh) -> Simulator:
+    recs = [(_tracks(0, n=10, frames=80), scene_maps(block_scene), block_nav)]
     tc = SimulatorTrainConfig(epochs=100, max_steps=10, batch_size=64, lr=3e-3, seed=3, val_fraction=0.2)
     return train_simulator(recs, net_config=TINY, train_config=tc, progress=False, log=lambda s: None).simulator
 
@@ -81,12 +63,12 @@ def _scripted(sim: Simulator, rules: RolloutRules, step: float) -> Simulator:
     return s
 
 
-def test_finish_at_goal_ends_on_the_goal(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+def test_finish_at_goal_ends_on_the_goal(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
     agent = [AgentParams(pace=1.5, start_time=0.0, start=(2.0, 2.0), end=(6.05, 2.0), agent_id=0)]
     on = _scripted(sim, RolloutRules(smoothing_s=0.0, warm_start=False), 0.3)
     off = _scripted(sim, RolloutRules(smoothing_s=0.0, warm_start=False, finish_at_goal=False), 0.3)
-    tr_on = next(iter(on.simulate(agent, scene, nav, n_frames=40).agents()))
-    tr_off = next(iter(off.simulate(agent, scene, nav, n_frames=40).agents()))
+    tr_on = next(iter(on.simulate(agent, block_scene, block_nav, n_frames=40).agents()))
+    tr_off = next(iter(off.simulate(agent, block_scene, block_nav, n_frames=40).agents()))
     # without the rule the track stops 0.5 m short (x = 5.6); with it, it walks on to the goal
     assert abs(tr_off.xy[-1, 0] - 5.6) < 1e-9
     np.testing.assert_allclose(tr_on.xy[-1], [6.05, 2.0], atol=1e-9)
@@ -129,12 +111,12 @@ def test_annotation_kind_and_smoothing_table(sim: Simulator, tmp_path) -> None:
 
 
 def test_fit_output_smoothing_prefers_less_smoothing_for_noisy_annotations(
-    sim: Simulator, scene: Scene, nav: NavMesh
+    sim: Simulator, block_scene: Scene, block_nav: NavMesh
 ) -> None:
     class Rec:
         def __init__(self, name: str, tracks: CrowdScenario, src: str) -> None:
             self.name, self.tracks, self.sources = name, tracks, (src,)
-            self.scene, self.native_fps = scene, 5.0
+            self.scene, self.native_fps = block_scene, 5.0
 
         def at_fps(self, fps: float) -> Rec:
             assert fps == 5.0
@@ -150,30 +132,30 @@ def test_fit_output_smoothing_prefers_less_smoothing_for_noisy_annotations(
     assert len(out["scores"]["obsmat"]) == len(grid)
 
 
-def test_unstick_samples_walking_states(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+def test_unstick_samples_walking_states(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
     s = Simulator(sim.net, rules=RolloutRules(temperature=5.0, stickiness=0.0))
     walk = s._walking_states().numpy()
-    st = s.init_state(scene)
+    st = s.init_state(block_scene)
     agents = [AgentParams(pace=1.0, start_time=0.0, start=(1.0 + 0.5 * i, 2.0), end=(19.0, 2.0)) for i in range(12)]
-    s.add_agents(st, agents, nav)
-    s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=1)
+    s.add_agents(st, agents, block_nav)
+    s.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=1)
     idx = np.flatnonzero(st.status == 1)
-    cnav = nav.control_points(st.hist[idx, -1], st.goal[idx], st.pace[idx] * s.config.nav_horizon_s)
+    cnav = block_nav.control_points(st.hist[idx, -1], st.goal[idx], st.pace[idx] * s.config.nav_horizon_s)
     s._plan(st, idx, cnav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
     assert walk[st.prev_state[idx]].all()
 
 
-def test_drain_rows_and_compact(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
-    st = sim.init_state(scene)
+def test_drain_rows_and_compact(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
+    st = sim.init_state(block_scene)
     agents = [
         AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(3.0, 2.0), agent_id=0),  # arrives soon
         AgentParams(pace=1.2, start_time=0.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=1),
     ]
-    sim.add_agents(st, agents, nav)
+    sim.add_agents(st, agents, block_nav)
     g = torch.Generator().manual_seed(0)
     rows = []
     for _ in range(8):
-        sim.step(st, nav, generator=g, n_frames=5)
+        sim.step(st, block_nav, generator=g, n_frames=5)
         rows += st.drain_rows()
         assert st.rows == []
         st.compact()
@@ -182,25 +164,25 @@ def test_drain_rows_and_compact(sim: Simulator, scene: Scene, nav: NavMesh) -> N
     ids = np.concatenate([r[0] for r in rows])
     assert 0 in ids and not (st.ids == 0).any()  # agent 0 left and was compacted away
     # the same seed without draining gives the same rows
-    st2 = sim.init_state(scene)
-    sim.add_agents(st2, agents, nav)
-    sim.step(st2, nav, generator=torch.Generator().manual_seed(0), n_frames=40)
+    st2 = sim.init_state(block_scene)
+    sim.add_agents(st2, agents, block_nav)
+    sim.step(st2, block_nav, generator=torch.Generator().manual_seed(0), n_frames=40)
     a = np.concatenate([r[3] for r in rows])
     b = np.concatenate([r[3] for r in st2.rows])
     np.testing.assert_array_equal(a, b)
 
 
-def test_set_external_agents(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+def test_set_external_agents(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
     s = Simulator(sim.net, rules=RolloutRules(min_separation=0.5, smoothing_s=0.0))
-    st = s.init_state(scene)
-    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0)], nav)
+    st = s.init_state(block_scene)
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0), agent_id=0)], block_nav)
     # ids < 0 stay allowed for explicit agents
-    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=-7)], nav)
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=-7)], block_nav)
     ids = s.set_external(st, [[5.0, 2.0], [30.0, 30.0]], [[-1.0, 0.0], [0.0, 0.0]])  # one far outside the image
     assert ids.tolist() == [-1, -2]
     g = torch.Generator().manual_seed(0)
     for _ in range(15):
-        s.step(st, nav, generator=g, n_frames=1)
+        s.step(st, block_nav, generator=g, n_frames=1)
     ext = st.external & (st.status == 1)
     assert ext.sum() == 2  # never retired, even outside the image
     e1 = np.flatnonzero(st.ids == -1)[0]
@@ -227,7 +209,7 @@ def test_set_external_agents(sim: Simulator, scene: Scene, nav: NavMesh) -> None
         s.set_external(st, [[1.0, 2.0]], [[1.0, 2.0], [0.0, 0.0]])
 
 
-def test_phase_align_replans_everyone_together(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+def test_phase_align_replans_everyone_together(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
     tf = sim.config.future
     agents = [AgentParams(pace=1.0, start_time=0.2 * k, start=(1.0, 1.0 + 0.9 * k), end=(19.0, 1.0 + 0.9 * k))
               for k in range(7)]  # entering at frames 0..6: every phase of T_f = 5
@@ -242,9 +224,9 @@ def test_phase_align_replans_everyone_together(sim: Simulator, scene: Scene, nav
             return _o(st, idx, nav_, gen, **kw)
 
         s._plan = spy  # type: ignore[method-assign]
-        st = s.init_state(scene)
-        s.add_agents(st, agents, nav)
-        s.step(st, nav, generator=torch.Generator().manual_seed(0), n_frames=40)
+        st = s.init_state(block_scene)
+        s.add_agents(st, agents, block_nav)
+        s.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=40)
         calls[align] = frames
         assert st.to_scenario().n_agents == 7
     # entering agents are planned ahead with everyone: network calls only at multiples of T_f
@@ -252,15 +234,15 @@ def test_phase_align_replans_everyone_together(sim: Simulator, scene: Scene, nav
     assert len(calls[True]) < len(calls[False])
 
 
-def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, scene: Scene, nav: NavMesh) -> None:
+def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
     """An agent planned ahead sees its neighbours where they will be at its entry frame."""
     s = Simulator(sim.net, rules=RolloutRules(phase_align=True, min_separation=0.0, smoothing_s=0.0))
     th = s.config.history
     g = torch.Generator().manual_seed(0)
-    st = s.init_state(scene)
-    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, y), end=(19.0, y)) for y in (2.0, 8.0)], nav)
-    s.step(st, nav, generator=g, n_frames=2)  # frames 0, 1
-    s.add_agents(st, [AgentParams(pace=1.2, start_time=0.8, start=(2.0, 5.0), end=(6.0, 5.0))], nav)  # enters at 4
+    st = s.init_state(block_scene)
+    s.add_agents(st, [AgentParams(pace=1.0, start_time=0.0, start=(1.0, y), end=(19.0, y)) for y in (2.0, 8.0)], block_nav)
+    s.step(st, block_nav, generator=g, n_frames=2)  # frames 0, 1
+    s.add_agents(st, [AgentParams(pace=1.2, start_time=0.8, start=(2.0, 5.0), end=(6.0, 5.0))], block_nav)  # enters at 4
     seen = []
     orig = s._tracks_ahead
 
@@ -269,7 +251,7 @@ def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, scene: Scene,
         return orig(st_, n)
 
     s._tracks_ahead = spy  # type: ignore[method-assign]
-    s.step(st, nav, generator=g, n_frames=3)  # frames 2, 3, 4; planned ahead at frame 2
+    s.step(st, block_nav, generator=g, n_frames=3)  # frames 2, 3, 4; planned ahead at frame 2
     assert [(f, n) for f, n, _ in seen] == [(2, 2)]
     slots, xy, _, alive = seen[0][2]
     for k, slot in enumerate(slots.tolist()):  # no pushes here: the tracks are exact
