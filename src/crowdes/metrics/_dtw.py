@@ -162,22 +162,39 @@ def _row1(  # pragma: no cover - jitted
         cur[j] = v
         left = v
     # beyond it: the diagonal from prev[hi] once, then only the horizontal chain
-    j = hi + 1
-    if j < m:
-        d = prev[hi] if prev[hi] < left else left
-        while j < m and d != _INF:
-            dx = x - bx[j]
-            dy = y - by[j]
-            v = d + (dx * dx + dy * dy)
-            if v > lim[j >> sh]:
-                break
+    if hi + 1 < m:
+        first, last = _chain(x, y, bx, by, cur, prev[hi] if prev[hi] < left else left, hi + 1, lim, sh)
+        if first >= 0:
             if new_lo < 0:
-                new_lo = j
-            new_hi = j
-            cur[j] = v
-            d = v
-            j += 1
+                new_lo = first
+            new_hi = last
     return new_lo, new_hi
+
+
+@nb.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _chain(  # pragma: no cover - jitted
+    x: float, y: float, bx: FloatArray, by: FloatArray, cur: FloatArray, d: float, j: int,
+    lim: FloatArray, sh: int,
+) -> tuple[int, int]:
+    """A row's horizontal chain from column ``j`` (entered with cost ``d``)
+    past the previous row's live range, where each cell is reached only from
+    its left neighbour. Returns the first and last column written ((-1, -1) if none)."""
+    m = bx.size
+    first = -1
+    last = -1
+    while j < m and d != _INF:
+        dx = x - bx[j]
+        dy = y - by[j]
+        v = d + (dx * dx + dy * dy)
+        if v > lim[j >> sh]:
+            break
+        if first < 0:
+            first = j
+        last = j
+        cur[j] = v
+        d = v
+        j += 1
+    return first, last
 
 
 @nb.njit(cache=True, nogil=True, boundscheck=False)
@@ -241,21 +258,12 @@ def _rows2(  # pragma: no cover - jitted
         up = v1
     # row 1 beyond hi: the diagonal from prev[hi] once, then the horizontal chain
     e1 = hi  # last column of row 1 written
-    j = hi + 1
-    if j < m:
-        d = prev[hi] if prev[hi] < left1 else left1
-        while j < m and d != _INF:
-            dx = x1 - bx[j]
-            dy = y1 - by[j]
-            v1 = d + (dx * dx + dy * dy)
-            if v1 > lim1[j >> sh]:
-                break
+    if hi + 1 < m:
+        first, last = _chain(x1, y1, bx, by, c1, prev[hi] if prev[hi] < left1 else left1, hi + 1, lim1, sh)
+        if first >= 0:
             if lo1 < 0:
-                lo1 = j
-            c1[j] = v1
-            d = v1
-            e1 = j
-            j += 1
+                lo1 = first
+            e1 = last
     if lo1 < 0:
         return -1, -1
     # row 2 from column hi on (row 1 is dead beyond e1)
