@@ -35,6 +35,10 @@ def _inputs(b: int = 2, n: int = 6, seed: int = 0) -> tuple[torch.Tensor, ...]:
     return cond, x, t, glob
 
 
+_PADDED = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+"""(2, 6) agent mask for :func:`_inputs`: window 0 has 3 real agents and 3 padded slots."""
+
+
 def test_schedule_properties() -> None:
     s = DDIMScheduler()
     ab = s.alphas_cumprod
@@ -171,7 +175,7 @@ def test_ddpm_ancestral_sampling_with_oracle_is_close() -> None:
 def test_denoiser_shapes_and_padding_zero() -> None:
     net = _net()
     cond, x, t, glob = _inputs()
-    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    mask = _PADDED.clone()
     with torch.no_grad():
         tok = net.encode_condition(cond)
         eps = net(x, t, mask, tok, glob)
@@ -245,7 +249,7 @@ def test_cached_condition_gives_the_same_noise_prediction() -> None:
     """The sampling loop's cached cross-attention keys/values change nothing but the speed."""
     net = _net()
     cond, x, t, glob = _inputs()
-    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    mask = _PADDED.clone()
     with torch.no_grad():
         tok = net.encode_condition(cond)
         a = net(x, t, mask, tok, glob)
@@ -272,7 +276,7 @@ def test_start_anchor_is_an_input_of_the_denoiser() -> None:
         torch.nn.init.normal_(net.out.weight, std=0.5)
     net.eval()
     cond, x, t, glob = _inputs()
-    mask = torch.tensor([[1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]], dtype=torch.bool)
+    mask = _PADDED.clone()
     anc = torch.randn(2, 6, 2, generator=torch.Generator().manual_seed(1))
     with torch.no_grad():
         tok = net.encode_condition(cond)
