@@ -381,3 +381,79 @@ def test_train_cli_is_registered() -> None:
     register_train(p.add_subparsers())
     args = p.parse_args(["emitter", "--split", "zara1", "--data-dir", "D", "--out", "O", "--seed", "4"])
     assert (args.split, args.data_dir, args.out, args.seed, args.device) == ("zara1", "D", "O", 4, "cpu")
+
+
+def test_population_model_is_the_template_with_one_training_map(trained) -> None:  # type: ignore[no-untyped-def]
+    """With fewer than 3 training maps no leave-one-map-out check is possible: P is the training
+    recordings' count template, on any scene."""
+    em, info, rec = trained
+    assert info["population_model"] == "template"
+    assert em.layout_net.config.population_scale == "training_template"
+    p = em.layout(rec.scene).population_probs
+    assert np.allclose(p, em.layout_net.pop_template.numpy(), atol=1e-6)
+    assert float(p @ np.arange(p.size)) == pytest.approx(info["population_template_mean"], rel=1e-4)
+
+
+def _with_groups(em: Emitter, probs: tuple[float, ...], spacing: float = 0.75) -> Emitter:
+    import copy
+
+    twin = copy.copy(em)  # shares the networks; only the config differs
+    twin.config = em.config.model_copy(update={"group_size_probs": probs, "group_spacing_m": spacing})
+    return twin
+
+
+@pytest.mark.parametrize("diffusion", [True, False])
+def test_groups_walk_side_by_side(trained, diffusion: bool) -> None:  # type: ignore[no-untyped-def]
+    """With ``group_size_probs = (0, 1)`` every agent has a partner: same type and pace, start and
+    end about ``group_spacing_m`` apart, appearing in the same window no earlier than its first member."""
+    em, _, rec = trained
+    pairs = _with_groups(em, (0.0, 1.0), spacing=0.6)
+    lay = pairs.layout(rec.scene)
+    g = torch.Generator().manual_seed(5)
+    for w in range(4):
+        out = pairs.emit(rec.scene, lay, np.zeros((0, 2)), w * 25, generator=g, n_agents=8, diffusion=diffusion)
+        assert len(out) == 8
+        _check_valid(pairs, rec, out, w * 25, 25)
+        for lead, mate in zip(out[0::2], out[1::2], strict=True):
+            assert mate.agent_type == lead.agent_type and mate.pace == lead.pace
+            assert w * 5.0 <= lead.start_time <= mate.start_time < (w + 1) * 5.0
+            # sideways by the spacing (up to the projection onto the walkable corridor)
+            assert np.hypot(*np.subtract(mate.start, lead.start)) < 0.6 + 0.3
+            assert np.hypot(*np.subtract(mate.end, lead.end)) < 0.6 + 0.3
+    # odd counts: the last group is cut to fit, nothing is lost
+    assert len(pairs.emit(rec.scene, lay, np.zeros((0, 2)), 0, generator=g, n_agents=5)) == 5
+
+
+def test_group_sizes_partition_the_count(trained) -> None:  # type: ignore[no-untyped-def]
+    em, _, _ = trained
+    assert em._group_sizes(7, torch.Generator().manual_seed(0)).tolist() == [1] * 7  # no groups: no draw
+    mixed = _with_groups(em, (0.5, 0.3, 0.2))
+    g = torch.Generator().manual_seed(1)
+    sizes = [mixed._group_sizes(n, g) for n in range(1, 40) for _ in range(5)]
+    assert all(int(s.sum()) == n for s, n in zip(sizes, [n for n in range(1, 40) for _ in range(5)], strict=True))
+    flat = np.concatenate([s[:-1] for s in sizes])  # the last group of each split may be cut
+    frac = np.bincount(flat, minlength=4)[1:] / flat.size
+    assert frac == pytest.approx([0.5, 0.3, 0.2], abs=0.06)
+    with pytest.raises(ValueError, match="group_size_probs"):
+        EmitterConfig(group_size_probs=(0.5, -0.1))
+
+
+def test_fit_groups_finds_pairs() -> None:
+    """As many pairs (0.7 m apart) as single walkers: the size law (1/2, 1/2) and the spacing."""
+    from crowdes.training._emit_data import fit_groups
+
+    ids, fr, xs, ys = [], [], [], []
+    aid = 0
+    for k in range(10):  # at t = 3k s: a pair (0.7 m apart) and a single agent far away
+        for dy, x0 in ((0.0, 0.0), (0.7, 0.0), (0.0, 40.0)):
+            for f in range(15):
+                ids.append(aid)
+                fr.append(15 * k + f)
+                xs.append(x0 + 1.2 * f / 5.0)
+                ys.append(10.0 * k + dy)
+            aid += 1
+    tr = CrowdScenario.from_arrays(ids, fr, xs, ys, fps=5.0)
+    probs, spacing, delay = fit_groups([tr])
+    assert probs == pytest.approx((0.5, 0.5))
+    assert spacing == pytest.approx(0.7) and delay == 0.0
+    assert fit_groups([]) == ((1.0,), 0.75, 0.15)

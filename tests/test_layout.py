@@ -199,3 +199,60 @@ def test_population_head_relative_to_the_training_median() -> None:
     twin = LayoutNet(net.config)
     twin.load_state_dict(net.state_dict())  # the offset is a saved buffer
     assert float(twin.pop_offset) == pytest.approx(math.log(7.0))
+
+
+def test_population_template_is_the_weighted_w1_median() -> None:
+    """The template minimises the map-weighted relative count EMD to the training histograms,
+    is a distribution, returns a lone recording unchanged, and does not move when a map gets
+    more recordings of the same crowd."""
+    from crowdes.training._emit_data import population_template
+
+    k = 40
+    rng = np.random.default_rng(0)
+
+    def hist(mean: float, n: int = 3000) -> np.ndarray:
+        return np.bincount(np.minimum(rng.poisson(mean, n), k - 1), minlength=k) / n
+
+    quiet, mid, packed = hist(3.0), hist(6.0), hist(30.0)
+    assert np.allclose(population_template(quiet[None], np.array([0])), quiet, atol=1e-12)
+
+    hs = np.stack([quiet, mid, packed])
+    t = population_template(hs, np.array([0, 1, 2]))
+    assert t.min() >= 0 and t.sum() == pytest.approx(1.0)
+
+    def cost(p: np.ndarray) -> float:
+        mu = hs @ np.arange(k)
+        return float(sum(np.abs(np.cumsum(p) - np.cumsum(h)).sum() / m for h, m in zip(hs, mu, strict=True)))
+
+    mixture = hs.mean(axis=0)
+    assert cost(t) < cost(mixture)
+    for p in hs:  # no training histogram does better either
+        assert cost(t) <= cost(p) + 1e-9
+    # a typical (quiet-to-mid) crowd, not the blend with the packed one
+    assert 2.5 < float(t @ np.arange(k)) < 6.5 < float(mixture @ np.arange(k))
+    # two recordings of the packed map weigh as much as one
+    t2 = population_template(np.stack([quiet, mid, packed, packed]), np.array([0, 1, 2, 2]))
+    assert np.allclose(t2, t)
+    with pytest.raises(ValueError, match="histograms"):
+        population_template(hs, np.array([0, 1]))
+
+
+def test_population_template_mode_ignores_the_map_and_round_trips() -> None:
+    net = LayoutNet(LayoutNetConfig(resolution=32, base_channels=8, max_population=16)).eval()
+    net.set_population_scale(math.log(4.0))
+    tmpl = np.zeros(16)
+    tmpl[[0, 3, 5]] = [0.2, 0.5, 0.3]
+    net.set_population_template(tmpl)
+    assert net.config.population_scale == "training_template"
+    for seed in (0, 1):
+        x = torch.rand(2, 9, 32, 32, generator=torch.Generator().manual_seed(seed))
+        with torch.no_grad():
+            _, lp = net(x, LayoutNet.scene_scalars(100.0 * (seed + 1), 400.0)[None].expand(2, -1))
+        assert torch.allclose(lp.exp(), torch.tensor(tmpl, dtype=torch.float32).expand(2, -1), atol=1e-6)
+    twin = LayoutNet(net.config)
+    twin.load_state_dict(net.state_dict())
+    assert torch.equal(twin.pop_template, net.pop_template)
+    with pytest.raises(ValueError, match="16 finite non-negative"):
+        net.set_population_template(np.ones(5))
+    with pytest.raises(ValueError, match="non-negative"):
+        net.set_population_template(-tmpl)

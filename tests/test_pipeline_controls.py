@@ -48,7 +48,7 @@ def test_population_multiplier_scales_the_learned_population(model: CrowdES) -> 
     learned = mean(_Engine(model, scene, Controls(), 0, False)._population_layout(0.0))
     for m in (0.3, 1.5):
         scaled = mean(_Engine(model, scene, Controls(population_multiplier=m), 0, False)._population_layout(0.0))
-        assert scaled == pytest.approx(m * learned, rel=0.02)
+        assert scaled == pytest.approx(m * learned, rel=1e-9)  # the mean is kept exactly
     lo = _count(_gen(model, seed=1, population_multiplier=0.3))
     hi = _count(_gen(model, seed=1, population_multiplier=1.5))
     assert hi > 3 * lo

@@ -47,7 +47,8 @@ def test_separated_tracks_are_unchanged() -> None:
 
 
 def test_long_side_by_side_overlap_does_not_add_up() -> None:
-    """Two agents walking side by side 0.1 m apart for 5 s are moved 0.05 m each, not more."""
+    """Two agents walking side by side 0.1 m apart for 5 s are moved 0.05 m each (plus the 0.1 %
+    landing margin), not more."""
     fps = 10.0
     t = np.arange(50) / fps
     s = CrowdScenario.from_arrays(np.r_[np.zeros(50, int), np.ones(50, int)], np.r_[np.arange(50), np.arange(50)],
@@ -55,7 +56,7 @@ def test_long_side_by_side_overlap_does_not_add_up() -> None:
     _x, y, left = separate_tracks(s.agent_id, s.frame, s.x, s.y, fps=fps)
     assert left == 0
     gap = y[50:] - y[:50]
-    assert gap.min() >= 0.2 and gap.max() <= 0.2 + 1e-6
+    assert gap.min() >= 0.2 and gap.max() <= 0.2 * (1 + 1e-3) + 1e-9  # the target margin, nothing more
 
 
 def test_coincident_agents_are_split() -> None:

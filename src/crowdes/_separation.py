@@ -102,7 +102,7 @@ def separate_tracks(
     starts = np.concatenate([[0], cut]).astype(np.int64)
     ends = np.concatenate([cut, [aid.size]]).astype(np.int64)
     half = max(round(spread_s * fps), 0)
-    target = min_distance * (1.0 + 1e-6)  # land just outside the strict threshold
+    target = min_distance * (1.0 + 1e-3)  # land outside the strict threshold (with room for rounding)
     pairs = _close_pairs(frame, x, y, min_distance)
     for _ in range(rounds):
         if pairs.size == 0:

@@ -40,10 +40,10 @@ from typing import Any, Literal
 import numpy as np
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from scipy import ndimage
 
-from crowdes._types import FloatArray
+from crowdes._types import FloatArray, IntArray
 from crowdes.errors import CheckpointError, SceneError, ValidationError
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
@@ -119,6 +119,20 @@ class EmitterConfig(BaseModel):
             and end is still the diffusion model's. 1 = off; 4 by default
             (on the held-out ETH/UCY scenes it lowered the start EMD on 4 of 5
             splits for about +25 % CPU per window).
+        group_size_probs: Probability of a group of 1, 2, 3, ... people
+            walking together (per group, not per agent). The agents a window
+            emits are split into groups of sizes drawn from this law; the
+            diffusion model generates one agent per group (its type, time,
+            pace, start and end) and the other members walk beside it: same
+            type and pace, start and end offset sideways by
+            ``group_spacing_m`` (alternating sides), appearance up to a few
+            ``group_time_s`` later. ``(1.0,)`` = no groups (checkpoints saved
+            before this field). ``crowdes train emitter`` fits it on the
+            training recordings (:func:`crowdes.training._emit_data.fit_groups`:
+            35-57 % of the ETH/UCY pedestrians walk in groups, mostly pairs).
+        group_spacing_m: Side-by-side distance between group members in metres.
+        group_time_s: Mean delay in seconds between the appearance of a group's
+            first member and each other one (half-normal).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -132,6 +146,16 @@ class EmitterConfig(BaseModel):
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.3, ge=0.0, lt=1.0)
     guidance_candidates: int = Field(default=4, ge=1, le=32)
+    group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
+    group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)
+    group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
+
+    @field_validator("group_size_probs")
+    @classmethod
+    def _check_group_sizes(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
+            raise ValueError(f"group_size_probs must be finite, non-negative and sum to > 0, got {v}")
+        return tuple(float(x) / sum(v) for x in v)
 
 
 @dataclass
@@ -605,12 +629,15 @@ class Emitter:
         if n == 0:
             return []
         cur_uv = self._world_to_uv(scene, cur)
+        sizes = self._group_sizes(n, generator)
         if diffusion:
-            raw = self._sample_diffusion(layout, cur_uv, n, generator,
+            raw = self._sample_diffusion(layout, cur_uv, sizes.size, generator,
                                          num_inference_steps or self.config.num_inference_steps,
                                          self.config.eta if eta is None else float(eta))
         else:
-            raw = self._sample_ablation(layout, n, generator)
+            raw = self._sample_ablation(layout, sizes.size, generator)
+        if sizes.size < n:
+            raw = self._expand_groups(scene, layout, raw, sizes, w, generator)
         out = self._postprocess(scene, layout, raw, int(window_start), w, generator)
         if state is not None and out:
             st = np.array([a.start for a in out])
@@ -623,6 +650,61 @@ class Emitter:
         return out
 
     # --------------------------------------------------------------- internals
+    def _group_sizes(self, n: int, generator: torch.Generator | None) -> IntArray:
+        """Split ``n`` agents into groups with sizes drawn from ``config.group_size_probs``
+        (the last one cut to fit). Without groups: ``n`` ones, no random draw."""
+        probs = self.config.group_size_probs
+        if len(probs) == 1 or max(probs[1:]) == 0.0:
+            return np.ones(n, dtype=np.int64)
+        draw = torch.multinomial(torch.tensor(probs, dtype=torch.float64), n, replacement=True,
+                                 generator=generator).numpy() + 1
+        ends = np.cumsum(draw)
+        k = int(np.searchsorted(ends, n))  # groups 0..k cover n agents
+        sizes = draw[: k + 1].copy()
+        sizes[-1] -= int(ends[k]) - n
+        return sizes.astype(np.int64)
+
+    def _expand_groups(
+        self, scene: Scene, layout: Layout, lead: FloatArray, sizes: IntArray, w: int,
+        generator: torch.Generator | None,
+    ) -> FloatArray:
+        """(G, 7) raw vectors of the groups' first members -> (sum(sizes), 7): the others walk
+        beside them (same type and pace; start and end shifted sideways in world metres by
+        multiples of ``group_spacing_m``, alternating sides, on the other side where that is
+        not walkable ground of the same island, else on the first member's point; a
+        half-normal appearance delay)."""
+        cfg = self.config
+        nav = layout.navmesh
+        rep = np.repeat(np.arange(sizes.size), sizes)
+        rank = np.concatenate([np.arange(k) for k in sizes.tolist()])
+        out = lead[rep].copy()
+        follow = np.flatnonzero(rank > 0)
+        delay = torch.randn(follow.size, generator=generator, dtype=torch.float64).abs().numpy()
+        out[follow, 1] = np.minimum(out[follow, 1] + delay * cfg.group_time_s * cfg.fps / w, 1.0 - 0.5 / w)
+        g = sizes.size
+        world = nav.nearest_walkable(self._uv_to_world(
+            scene, np.nan_to_num(np.concatenate([lead[:, 3:5], lead[:, 5:7]]), nan=0.5)))
+        ws, we = world[:g], world[g:]
+        d = we - ws
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        side = np.where(norm > 1e-6, np.column_stack([-d[:, 1], d[:, 0]]) / np.maximum(norm, 1e-6), [[0.0, 1.0]])
+        r = rank[follow]
+        shift = (np.where(r % 2 == 1, 1.0, -1.0) * ((r + 1) // 2) * cfg.group_spacing_m)[:, None] * side[rep[follow]]
+        home = nav.component(ws)[rep[follow]]
+        for col, base in ((3, ws), (5, we)):
+            p0 = base[rep[follow]]
+            best = p0.copy()
+            todo = np.ones(follow.size, dtype=bool)
+            for sign in (1.0, -1.0):  # this side, else the other
+                cand = p0 + sign * shift
+                snap = nav.nearest_walkable(cand)
+                ok = todo & (np.linalg.norm(snap - cand, axis=1) < 0.25 * cfg.group_spacing_m)
+                ok &= nav.component(snap) == home
+                best[ok] = snap[ok]
+                todo &= ~ok
+            out[follow, col:col + 2] = self._world_to_uv(scene, best)
+        return out
+
     @staticmethod
     def _n_staying(layout: Layout, cur: FloatArray, goals: Any, paces: Any, seconds: float) -> int:
         if goals is None or paces is None:

@@ -324,10 +324,16 @@ class _Engine:
         if target is None:
             assert m is not None
             k = np.arange(self.layout.population_probs.size)
-            scaled = np.rint(k * m).astype(np.int64)
             key = -1
             if key not in self._layouts:
-                p = np.bincount(scaled, weights=self.layout.population_probs)
+                # k agents -> k x m, split between its two neighbouring counts so the mean is exactly
+                # m x P's mean (rounding alone is off by up to 0.5 agent: 8 % for a crowd of 6)
+                x = k * m
+                lo = np.floor(x).astype(np.int64)
+                frac = x - lo
+                probs = self.layout.population_probs
+                p = np.bincount(lo, weights=probs * (1.0 - frac), minlength=int(lo.max()) + 2)
+                p += np.bincount(lo + 1, weights=probs * frac, minlength=p.size)
                 self._layouts[key] = self.layout.with_probs(p)
             return self._layouts[key]
         n = round(target * (1.0 if m is None else m))

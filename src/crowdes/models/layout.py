@@ -13,15 +13,18 @@ Outputs: logits of the appearance map M_A and the population density map M_P
 logits. P is parameterised as a discretised negative binomial whose mean is
 ``walkable area x predicted density`` and whose dispersion is predicted too
 (:func:`population_logits`): with a handful of training scenes a free K-way
-softmax only memorises them, whereas a density per square metre transfers to
-a new scene.
+softmax only memorises them. Its mean is relative to the walkable area, to
+the training recordings' median count, or P is a fixed training template
+(``LayoutNetConfig.population_scale``; the trainer picks by leave-one-map-out
+cross-validation).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
@@ -49,7 +52,13 @@ class LayoutNetConfig(BaseModel):
             ``pop_offset``). On ETH/UCY a per-m^2 density does not transfer
             (leave-one-out: the training median count alone is closer on the
             held-out scenes than density x area, border length x crossing time
-            or M_A mass), so the trainer fits the latter.
+            or M_A mass), so the trainer fits the latter; or
+            ``"training_template"``: P is a fixed distribution stored in the
+            buffer ``pop_template``, the training recordings' count histograms'
+            weighted W1 median (``training.population_template``), used where
+            the trainer's leave-one-map-out check finds it closer to held-out
+            maps than any head correction (ETH/UCY: the crowd size is not a
+            function of the map).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -59,7 +68,7 @@ class LayoutNetConfig(BaseModel):
     base_channels: int = Field(default=12, ge=4)
     n_levels: int = Field(default=3, ge=1, le=6)
     max_population: int = Field(default=128, ge=2)
-    population_scale: Literal["walkable_area", "training_median"] = "walkable_area"
+    population_scale: Literal["walkable_area", "training_median", "training_template"] = "walkable_area"
 
 
 def population_logits(log_mean: torch.Tensor, log_disp: torch.Tensor, k: int) -> torch.Tensor:
@@ -105,6 +114,7 @@ class LayoutNet(nn.Module):
     """
 
     pop_offset: torch.Tensor
+    pop_template: torch.Tensor
 
     def __init__(self, config: LayoutNetConfig | None = None) -> None:
         super().__init__()
@@ -123,8 +133,10 @@ class LayoutNet(nn.Module):
         with torch.no_grad():
             last.weight.mul_(0.1)
             last.bias.copy_(torch.tensor([-2.0, 1.0]))
-        if cfg.population_scale == "training_median":
+        if cfg.population_scale in ("training_median", "training_template"):
             self.register_buffer("pop_offset", torch.zeros(()))
+        if cfg.population_scale == "training_template":
+            self.register_buffer("pop_template", torch.full((cfg.max_population,), 1.0 / cfg.max_population))
 
     def set_population_scale(self, log_count: float) -> None:
         """Switch the population head to ``"training_median"`` with offset ``log_count``
@@ -136,6 +148,22 @@ class LayoutNet(nn.Module):
         with torch.no_grad():
             self.pop_offset.fill_(float(log_count))
 
+    def set_population_template(self, probs: Any) -> None:
+        """Switch P to ``"training_template"``: the fixed distribution ``probs``
+        (K,) over 0..K-1 agents, whatever the map (the head is then unused)."""
+        p = torch.as_tensor(np.asarray(probs, dtype=np.float64), dtype=torch.float32).flatten()
+        k = self.config.max_population
+        if p.numel() != k or not bool(torch.isfinite(p).all()) or bool((p < 0).any()) or float(p.sum()) <= 0:
+            raise ValueError(f"population template must be {k} finite non-negative numbers with a positive sum")
+        dev = next(self.parameters()).device
+        if "pop_offset" not in self._buffers:
+            self.register_buffer("pop_offset", torch.zeros((), device=dev))
+        if "pop_template" not in self._buffers:
+            self.register_buffer("pop_template", torch.zeros(k, device=dev))
+        self.config = self.config.model_copy(update={"population_scale": "training_template"})
+        with torch.no_grad():
+            self.pop_template.copy_((p / p.sum()).to(dev))
+
     def encode(self, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
         """U-Net encoder: per-level features and the pooled (B, 2 x C_bottleneck) summary."""
         feats = [self.stem(x)]
@@ -146,6 +174,9 @@ class LayoutNet(nn.Module):
 
     def population(self, pooled: torch.Tensor, scene_scalars: torch.Tensor) -> torch.Tensor:
         """(B, K) log-probabilities of P from pooled features and scene scalars."""
+        if self.config.population_scale == "training_template":
+            lp = torch.log(self.pop_template.to(pooled.dtype).clamp_min(1e-12))
+            return torch.log_softmax(lp, dim=-1)[None].expand(pooled.shape[0], -1)
         out = self.pop_head(torch.cat([pooled, scene_scalars.to(pooled.dtype)], dim=1))
         if self.config.population_scale == "training_median":
             log_mean = out[:, 0] + self.pop_offset.to(out.dtype)

@@ -20,12 +20,13 @@ Everything here works on one recording at the emitter's frame rate (5 fps):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
 
-from crowdes._types import FloatArray
+from crowdes._types import FloatArray, IntArray
 from crowdes.emitter import blur_normalise, cell_areas, scene_extent_m, scene_input_maps
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene, SemanticClass
@@ -37,8 +38,10 @@ __all__ = [
     "crop_recording",
     "dihedral_maps",
     "dihedral_points",
+    "fit_groups",
     "fit_population_correlation",
     "layout_labels",
+    "population_template",
     "prepare_recording",
     "relabel_semantics",
 ]
@@ -324,3 +327,119 @@ def fit_population_correlation(counts: list[np.ndarray], window_frames: int) -> 
         return 0.0, 0
     return float(np.clip(num / den, 0.0, 0.95)), pairs
 
+
+
+GROUP_LINK = (1.0, 1.2, 2.5)
+"""Two agents walk together if they appear within 1.0 s of each other, start
+within 1.2 m and end within 2.5 m (:func:`fit_groups`)."""
+
+MIN_GROUP_SPACING_M = 0.5
+"""Floor of the fitted side-by-side spacing: two bodies (about 0.45 m
+shoulder width) do not walk closer; a smaller median is duplicated tracks of
+one person (Edinburgh's tracker: 0.23 m), not a group."""
+
+
+def fit_groups(tracks: list[CrowdScenario], *, max_size: int = 6) -> tuple[tuple[float, ...], float, float]:
+    """Group statistics of recordings: who walks with whom.
+
+    Agents are linked when they appear, start and end together
+    (:data:`GROUP_LINK`); a group is a connected component of links (agents
+    present at a recording's first or last frame count too: only positions and
+    times are compared).
+
+    Args:
+        tracks: Recordings (any fps, world metres).
+        max_size: Largest group size kept (bigger ones count as this size).
+
+    Returns:
+        ``(group_size_probs, spacing_m, time_s)``: the law of the group size
+        (per group, sizes 1..max_size, trailing zeros dropped), the median
+        start distance between linked agents (at least
+        :data:`MIN_GROUP_SPACING_M`), and the scale of the
+        half-normal whose mean is their mean appearance delay.
+
+    >>> a = CrowdScenario.from_arrays([0, 0, 1, 1, 2, 2], [0, 9, 0, 9, 0, 9],
+    ...     [0.0, 9.0, 0.0, 9.0, 30.0, 39.0], [0.0, 0.0, 0.8, 0.8, 0.0, 0.0], fps=1.0)
+    >>> probs, spacing, delay = fit_groups([a])
+    >>> probs, round(spacing, 2), delay
+    ((0.5, 0.5), 0.8, 0.0)
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    dt_max, ds_max, de_max = GROUP_LINK
+    hist = np.zeros(max_size)
+    dist: list[FloatArray] = []
+    gaps: list[FloatArray] = []
+    for tr in tracks:
+        if tr.n_agents == 0:
+            continue
+        st, en = tr.agent_bounds
+        t = tr.frame[st] / tr.fps
+        s, e = tr.xy[st], tr.xy[en - 1]
+        order = np.argsort(t, kind="stable")
+        rows, cols = [], []
+        for k, a in enumerate(order.tolist()):  # candidates appear within dt_max after a
+            hi = int(np.searchsorted(t[order], t[a] + dt_max, side="left"))
+            b = order[k + 1: hi]
+            ok = (np.hypot(*(s[b] - s[a]).T) < ds_max) & (np.hypot(*(e[b] - e[a]).T) < de_max)
+            rows += [a] * int(ok.sum())
+            cols += b[ok].tolist()
+        n = t.size
+        if rows:
+            r, c = np.asarray(rows), np.asarray(cols)
+            dist.append(np.hypot(*(s[r] - s[c]).T))
+            gaps.append(np.abs(t[r] - t[c]))
+        g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        _, lab = connected_components(g, directed=False)
+        size = np.minimum(np.bincount(lab), max_size)
+        hist += np.bincount(size, minlength=max_size + 1)[1:]
+    if hist.sum() == 0:
+        return (1.0,), 0.75, 0.15
+    probs = hist / hist.sum()
+    last = int(np.flatnonzero(probs > 0)[-1])
+    spacing = max(float(np.median(np.concatenate(dist))), MIN_GROUP_SPACING_M) if dist else 0.75
+    delay = float(np.mean(np.concatenate(gaps))) / math.sqrt(2.0 / math.pi) if gaps else 0.15
+    return tuple(float(p) for p in probs[: last + 1]), spacing, delay
+
+
+def population_template(hists: FloatArray, groups: IntArray) -> FloatArray:
+    """The weighted W1 median of count histograms: P for a map of unknown crowd size.
+
+    Minimises ``sum_r w_r W1(P, h_r) / mu_r`` (the relative count EMD, the
+    benchmark's Pop. metric, summed over the recordings ``r`` with mean count
+    ``mu_r``) with ``w_r = 1 / (recordings of r's map)``, so every map weighs
+    the same. In 1-D ``W1(P, h) = sum_x |F_P(x) - F_h(x)|``, so the minimiser's
+    CDF is, at every count ``x``, the weighted median of the recordings' CDFs
+    (weights ``w_r / mu_r``); a pointwise median of non-decreasing functions is
+    non-decreasing, hence a CDF. Unlike the pooled histogram (the mixture,
+    what a cross-entropy fit approaches) it is the distribution of a *typical*
+    recording, not a blend of a quiet and a packed one.
+
+    Args:
+        hists: (R, K) count histograms (each sums to 1).
+        groups: (R,) map id of each recording.
+
+    Returns:
+        (K,) probabilities.
+
+    >>> h = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    >>> population_template(h, np.array([0, 1, 2])).tolist()  # relative weights 1, 1/2, 1/3
+    [0.0, 1.0, 0.0, 0.0]
+    """
+    h = np.asarray(hists, dtype=np.float64)
+    g = np.asarray(groups)
+    if h.ndim != 2 or h.shape[0] != g.shape[0] or h.shape[0] == 0:
+        raise ValueError(f"need (R, K) histograms and (R,) groups, got {h.shape} and {g.shape}")
+    h = h / h.sum(axis=1, keepdims=True)
+    mu = np.maximum(h @ np.arange(h.shape[1]), 0.1)
+    _, inv, n_in = np.unique(g, return_inverse=True, return_counts=True)
+    w = 1.0 / (n_in[inv] * mu)
+    cdf = np.cumsum(h, axis=1)
+    order = np.argsort(cdf, axis=0, kind="stable")  # (R, K): recordings sorted by F_r(x), per x
+    cw = np.cumsum(w[order], axis=0)
+    pick = np.argmax(cw >= 0.5 * cw[-1], axis=0)  # the lower weighted median
+    med = np.take_along_axis(cdf, np.take_along_axis(order, pick[None], axis=0), axis=0)[0]
+    med = np.maximum.accumulate(np.clip(med, 0.0, 1.0))
+    med[-1] = 1.0
+    return np.diff(med, prepend=0.0)

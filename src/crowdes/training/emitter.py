@@ -42,7 +42,9 @@ from crowdes.training._emit_data import (
     crop_recording,
     dihedral_maps,
     dihedral_points,
+    fit_groups,
     fit_population_correlation,
+    population_template,
     prepare_recording,
     relabel_semantics,
 )
@@ -211,9 +213,10 @@ def _population_bank(
 
 def _fit_head(
     net: LayoutNet, feats: torch.Tensor, scal: torch.Tensor, hist: torch.Tensor, shrink: float, *,
-    seed: int, steps: int,
+    seed: int, steps: int, offset: float | None = None,
 ) -> torch.nn.Sequential:
-    """A fresh population head fitted on frozen features (CE + shrink x correction^2)."""
+    """A fresh population head fitted on frozen features (CE + shrink x correction^2), its
+    log-mean relative to ``offset`` (default: the net's ``pop_offset``)."""
     with _seeded(seed):
         layers: list[torch.nn.Module] = [
             torch.nn.Linear(m.in_features, m.out_features) if isinstance(m, torch.nn.Linear) else type(m)()
@@ -227,7 +230,7 @@ def _fit_head(
             last.bias.zero_()
     opt = torch.optim.Adam(head.parameters(), lr=3e-3)
     x = torch.cat([feats, scal], dim=1)
-    off = net.pop_offset.cpu()
+    off = net.pop_offset.cpu() if offset is None else torch.tensor(offset)
     k = net.config.max_population
     for _ in range(steps):
         out = head(x)
@@ -246,47 +249,83 @@ def _fit_head(
     return head.eval()
 
 
+def _relative_w1(probs: torch.Tensor, hist: torch.Tensor) -> torch.Tensor:
+    """(B,) count EMD between rows of P and of the true histograms, divided by the
+    true mean count (the benchmark's Pop. metric in units of that mean)."""
+    k = torch.arange(hist.shape[1], dtype=hist.dtype)
+    w1 = (probs.cumsum(dim=1) - hist.cumsum(dim=1)).abs().sum(dim=1)
+    return w1 / (hist * k).sum(dim=1).clamp_min(0.1)
+
+
 def _fit_population_head(
     data: Sequence[RecordingData], net: LayoutNet, *, seed: int, device: torch.device, steps: int = 300,
 ) -> dict[str, Any]:
-    """Refit the layout net's population head relative to the training median count.
+    """Choose and fit P's model: a head relative to the training median count, or a template.
 
     The U-Net is frozen (the maps, hence the diffusion model's conditions, are
-    those of stage 1); only the head changes. Its log-mean is ``log(median
-    training count) + correction``, with a penalty ``shrink x correction^2``;
-    ``shrink`` is chosen by leave-one-map-out cross-validation on the training
-    recordings (recordings of the same map form one fold, as the held-out scene
-    of a benchmark split is a map the head has not seen).
+    those of stage 1); only P changes. Candidates: the population head with its
+    log-mean ``log(median training count) + correction`` and a penalty
+    ``shrink x correction^2`` for each shrink in :data:`_SHRINK_CANDIDATES`
+    (fitted by cross-entropy), and the map-independent template
+    (:func:`~crowdes.training._emit_data.population_template`, the weighted W1
+    median of the training histograms). The candidate is chosen by
+    leave-one-map-out cross-validation on the training recordings (recordings
+    of the same map form one fold, as the held-out scene of a benchmark split
+    is a map the model has not seen), scored by the count EMD divided by the
+    held-out mean count (the Pop. metric; cross-entropy is reported too). With
+    fewer than 3 maps no check is possible and the template (the training
+    recordings' own count distribution) is used.
 
     Returns:
-        Information for ``training_info`` (offset, CV scores, chosen shrink).
+        Information for ``training_info`` (offset, CV scores, chosen model).
     """
     counts = np.array([d.mean_count for d in data])
     net.set_population_scale(math.log(max(float(np.median(counts)), 0.1)))
     rng = np.random.default_rng(seed + 3)
     feats, scal, hist, rec = _population_bank(data, net, rng, device)
     maps = [np.round(d.scene_maps[0], 3).tobytes() for d in data]
-    group = np.array([maps.index(m) for m in maps])[rec]
+    map_of = np.array([maps.index(m) for m in maps])
+    rec_hist = np.stack([d.population_hist for d in data])
+    group = map_of[rec]
     folds = np.unique(group)
     cv: dict[str, float] = {}
+    cv_w1: dict[str, float] = {}
     if folds.size >= 3:
         for shrink in _SHRINK_CANDIDATES:
-            scores = []
+            scores, w1s = [], []
             for g in folds.tolist():
                 tr, te = group != g, group == g
-                head = _fit_head(net, feats[tr], scal[tr], hist[tr], shrink, seed=seed, steps=steps)
+                # the fold's own median: the held-out map's counts must not set the offset
+                off = math.log(max(float(np.median(counts[map_of != g])), 0.1))
+                head = _fit_head(net, feats[tr], scal[tr], hist[tr], shrink, seed=seed, steps=steps, offset=off)
                 with torch.no_grad():
                     out = head(torch.cat([feats[te], scal[te]], dim=1))
                     corr = out[:, 0] * (0.0 if math.isinf(shrink) else 1.0)
-                    logp = population_logits(net.pop_offset.cpu() + corr, out[:, 1], net.config.max_population)
+                    logp = population_logits(torch.tensor(off) + corr, out[:, 1], net.config.max_population)
                 scores.append(float(-(hist[te] * logp).sum(dim=1).mean()))
+                w1s.append(float(_relative_w1(logp.exp().double(), hist[te].double()).mean()))
             cv[str(shrink)] = float(np.mean(scores))
-        best = min(_SHRINK_CANDIDATES, key=lambda v: cv[str(v)])
+            cv_w1[str(shrink)] = float(np.mean(w1s))
+        w1s = []
+        for g in folds.tolist():
+            keep = map_of != g
+            tmpl = torch.from_numpy(population_template(rec_hist[keep], map_of[keep]))
+            w1s.append(float(_relative_w1(tmpl[None], torch.from_numpy(rec_hist[map_of == g])).mean()))
+        cv_w1["template"] = float(np.mean(w1s))
+        best = min(cv_w1, key=lambda v: cv_w1[v])
     else:
-        best = math.inf
-    net.pop_head = _fit_head(net, feats, scal, hist, best, seed=seed, steps=steps).to(device)
-    return {"population_offset_count": float(math.exp(float(net.pop_offset))), "population_cv": cv,
-            "population_shrink": str(best)}
+        best = "template"
+    info: dict[str, Any] = {"population_offset_count": float(math.exp(float(net.pop_offset))),
+                            "population_cv": cv, "population_cv_relative_w1": cv_w1, "population_model": best}
+    if best == "template":
+        tmpl_all = population_template(rec_hist, map_of)
+        net.set_population_template(tmpl_all)
+        info["population_template_mean"] = float(tmpl_all @ np.arange(tmpl_all.size))
+    else:
+        shrink = math.inf if best == "inf" else float(best)
+        net.pop_head = _fit_head(net, feats, scal, hist, shrink, seed=seed, steps=steps).to(device)
+        info["population_shrink"] = best
+    return info
 
 
 class _CondBank:
@@ -430,7 +469,8 @@ def train_emitter(
         layout_config / denoiser_config / scheduler_config / emitter_config: Architectures.
             Without an ``emitter_config``, its ``population_correlation`` is
             fitted on the recordings (:func:`fit_population_correlation`:
-            the persistence of their population from one window to the next).
+            the persistence of their population from one window to the next),
+            and so are its group fields (:func:`fit_groups`: who walks with whom).
         progress: Show tqdm progress bars.
 
     Returns:
@@ -449,6 +489,7 @@ def train_emitter(
     data = []
     is_crop: list[bool] = []
     counts: list[np.ndarray] = []
+    full_tracks = []
     crop_rng = np.random.default_rng(seed + 2)
     for rec in recordings:
         tracks = rec.tracks if rec.tracks.fps == ecfg.fps else rec.tracks.resample(ecfg.fps)
@@ -457,6 +498,7 @@ def train_emitter(
             n_frames = math.floor((rec.scene.length - 1) * ecfg.fps / rec.tracks.fps + 1e-9) + 1
             n_frames = max(n_frames, tracks.n_frames)
         counts.append(np.bincount(tracks.frame, minlength=n_frames or 0))
+        full_tracks.append(tracks)
         kw = dict(resolution=lcfg.resolution, max_population=lcfg.max_population,
                   window_frames=ecfg.window_frames, stride=st.window_stride, blur_cells=ecfg.map_blur_cells,
                   n_frames=n_frames)
@@ -470,8 +512,11 @@ def train_emitter(
             is_crop.append(True)
     t_prep = time.perf_counter() - t0
     rho, rho_pairs = fit_population_correlation(counts, ecfg.window_frames)
+    group_probs, group_spacing, group_time = fit_groups(full_tracks)
     if emitter_config is None:  # an explicit config is kept as given
-        ecfg = ecfg.model_copy(update={"population_correlation": rho})
+        ecfg = ecfg.model_copy(update={"population_correlation": rho, "group_size_probs": group_probs,
+                                       "group_spacing_m": min(group_spacing, 5.0),
+                                       "group_time_s": min(group_time, 10.0)})
     layout_net, l_losses = _train_layout(data, lcfg, st, seed=seed, device=dev, progress=progress)
     pop_info = _fit_population_head([d for d, c in zip(data, is_crop, strict=True) if not c], layout_net,
                                     seed=seed, device=dev)
@@ -497,6 +542,8 @@ def train_emitter(
         "diffusion_loss_first_last": [float(np.mean(d_losses[:50])), float(np.mean(d_losses[-50:]))],
         "torch_threads": torch.get_num_threads(),
         "population_correlation_fit": {"rho": round(rho, 4), "window_pairs": rho_pairs},
+        "group_fit": {"size_probs": [round(p, 4) for p in group_probs], "spacing_m": round(group_spacing, 3),
+                      "time_s": round(group_time, 3)},
         **pop_info,
     }
     em = Emitter(layout_net.cpu(), denoiser.cpu(), scheduler, stats, ecfg, training_info=info)
