@@ -167,3 +167,27 @@ def test_seeds_split_emitter_and_simulator(model: CrowdES) -> None:
     c = model.generate("campus", 10, Controls(population=6, seed=9), progress=False)
     d = model.generate("campus", 10, Controls(population=6, seed=9), progress=False)
     assert np.array_equal(c.x, d.x)  # Controls.seed is the default seed
+
+
+def _partnered(agents: list[AgentParams]) -> float:
+    """Fraction of agents with another that appears within 1 s, starts within 1.2 m, ends within 2.5 m."""
+    t = np.array([a.start_time for a in agents])
+    s = np.array([a.start for a in agents])
+    e = np.array([a.end for a in agents])
+    has = [
+        bool(np.any((np.abs(t - t[i]) < 1.0) & (np.hypot(*(s - s[i]).T) < 1.2) & (np.hypot(*(e - e[i]).T) < 2.5)
+                    & (np.arange(t.size) != i)))
+        for i in range(t.size)
+    ]
+    return float(np.mean(has))
+
+
+def test_group_size_probs_sets_who_walks_together(model: CrowdES) -> None:
+    alone = _emitted(_gen(model, duration=120, population=12, group_size_probs=(1.0,)))
+    pairs = _emitted(_gen(model, duration=120, population=12, group_size_probs=(0.0, 1.0)))
+    default = _emitted(_gen(model, duration=120, population=12))
+    assert _partnered(alone) < 0.1
+    assert _partnered(pairs) > 0.8
+    assert _partnered(alone) < _partnered(default) < _partnered(pairs)
+    with pytest.raises(ValueError, match="group_size_probs"):
+        Controls(group_size_probs=(1.0, -0.5))

@@ -561,6 +561,7 @@ class Emitter:
         current_goals: Any = None,
         current_paces: Any = None,
         population_state: PopulationState | None = None,
+        group_size_probs: Any = None,
     ) -> list[AgentParams]:
         """Emit the agents entering during one window.
 
@@ -591,6 +592,8 @@ class Emitter:
                 a caller that passes the same generator window after window gets
                 the persistent target without passing anything; with
                 ``generator=None`` and no state, ``N_P`` is redrawn every window.
+            group_size_probs: Law of the group sizes 1, 2, ... for this call
+                (default ``config.group_size_probs``; ``(1.0,)`` = no groups).
 
         Returns:
             Validated :class:`AgentParams`, world metres, ``start_time`` in seconds,
@@ -629,7 +632,7 @@ class Emitter:
         if n == 0:
             return []
         cur_uv = self._world_to_uv(scene, cur)
-        sizes = self._group_sizes(n, generator)
+        sizes = self._group_sizes(n, generator, group_size_probs)
         if diffusion:
             raw = self._sample_diffusion(layout, cur_uv, sizes.size, generator,
                                          num_inference_steps or self.config.num_inference_steps,
@@ -650,10 +653,14 @@ class Emitter:
         return out
 
     # --------------------------------------------------------------- internals
-    def _group_sizes(self, n: int, generator: torch.Generator | None) -> IntArray:
-        """Split ``n`` agents into groups with sizes drawn from ``config.group_size_probs``
-        (the last one cut to fit). Without groups: ``n`` ones, no random draw."""
-        probs = self.config.group_size_probs
+    def _group_sizes(self, n: int, generator: torch.Generator | None, probs: Any = None) -> IntArray:
+        """Split ``n`` agents into groups with sizes drawn from ``probs`` (default
+        ``config.group_size_probs``; the last group cut to fit). Without groups: ``n`` ones, no
+        random draw."""
+        if probs is None:
+            probs = self.config.group_size_probs
+        else:
+            probs = EmitterConfig(group_size_probs=tuple(probs)).group_size_probs  # validated
         if len(probs) == 1 or max(probs[1:]) == 0.0:
             return np.ones(n, dtype=np.int64)
         draw = torch.multinomial(torch.tensor(probs, dtype=torch.float64), n, replacement=True,

@@ -249,7 +249,8 @@ class Controls(BaseModel):
     confine starts / ends (an agent the model put outside is moved to a
     random walkable point inside, by area). Who: ``type_mix`` redraws each
     agent's type from the given shares, ``pace_scale`` multiplies the paces
-    and ``pace_by_type`` fixes the pace of the listed types. ``agents`` adds
+    and ``pace_by_type`` fixes the pace of the listed types;
+    ``group_size_probs`` sets how many walk together. ``agents`` adds
     explicit agents (validated against the scene's navmesh), ``on_emit`` edits
     every window's new agents in code. Seeds: ``seed`` is the default of the
     facade's ``seed`` argument; ``emitter_seed`` / ``simulator_seed`` fix one
@@ -296,6 +297,12 @@ class Controls(BaseModel):
     pace_by_type: dict[AgentType, float] | None = Field(
         default=None, description="Fixed pace in m/s per agent type (types not listed keep theirs)."
     )
+    group_size_probs: tuple[float, ...] | None = Field(
+        default=None, min_length=1, max_length=8,
+        description="Law (unitless shares, normalised) of the size of the groups that walk together, "
+        "for sizes 1, 2, 3, ... people; (1.0,) = everyone alone. Default: the model's, fitted on its "
+        "training recordings.",
+    )
     agents: tuple[AgentParams, ...] = Field(
         default=(), description="Explicit extra agents (world metres, start_time in seconds)."
     )
@@ -318,6 +325,15 @@ class Controls(BaseModel):
     @classmethod
     def _finite_opt(cls, v: float | None) -> float | None:
         return None if v is None else _finite(v)
+
+    @field_validator("group_size_probs")
+    @classmethod
+    def _check_groups(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+        if v is None:
+            return None
+        if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
+            raise ValueError(f"group_size_probs must be finite shares >= 0 with a positive sum, got {v}")
+        return tuple(float(x) / sum(v) for x in v)
 
     @field_validator("population_schedule")
     @classmethod

@@ -400,6 +400,7 @@ class _Engine:
         new = em.emit(
             self.scene, layout, cur, start, self.w,
             generator=self.g_em, warmup=warm, current_goals=st.goal[crowd], current_paces=st.pace[crowd],
+            group_size_probs=self.controls.group_size_probs,
         )
         cap = int(em.config.max_agents)
         if len(new) >= cap and self.controls.target_population(t_out) is not None:
@@ -412,7 +413,7 @@ class _Engine:
             while left > 0:
                 placed = np.concatenate([cur, np.array([a.start for a in new], np.float64)])
                 more = em.emit(self.scene, layout, placed, start, self.w, generator=self.g_em,
-                               n_agents=min(left, cap))
+                               n_agents=min(left, cap), group_size_probs=self.controls.group_size_probs)
                 if not more:
                     break
                 new.extend(more)
