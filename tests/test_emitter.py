@@ -416,6 +416,7 @@ def test_groups_walk_side_by_side(trained, diffusion: bool) -> None:  # type: ig
         _check_valid(pairs, rec, out, w * 25, 25)
         for lead, mate in zip(out[0::2], out[1::2], strict=True):
             assert mate.agent_type == lead.agent_type and mate.pace == lead.pace
+            assert lead.group_id is not None and mate.group_id == lead.group_id
             assert w * 5.0 <= lead.start_time <= mate.start_time < (w + 1) * 5.0
             # sideways by the spacing (up to the projection onto the walkable corridor)
             assert np.hypot(*np.subtract(mate.start, lead.start)) < 0.6 + 0.3

@@ -191,3 +191,30 @@ def test_group_size_probs_sets_who_walks_together(model: CrowdES) -> None:
     assert _partnered(alone) < _partnered(default) < _partnered(pairs)
     with pytest.raises(ValueError, match="group_size_probs"):
         Controls(group_size_probs=(1.0, -0.5))
+
+
+def _groups(agents: list[AgentParams]) -> dict[int, list[AgentParams]]:
+    by: dict[int, list[AgentParams]] = {}
+    for a in agents:
+        if a.group_id is not None:
+            by.setdefault(a.group_id, []).append(a)
+    return by
+
+
+def test_groups_are_labelled_and_survive_the_controls(model: CrowdES) -> None:
+    """Members share ``group_id`` = their first member's agent_id; ``type_mix`` gives a group one type
+    and pace; ``spawn_region`` moves a group together (members stay beside their first member)."""
+    sc = _gen(model, duration=120, population=12, group_size_probs=(0.0, 1.0))
+    groups = _groups(list(sc.params.values()))
+    # (a member can be missing from the output: the warm-up window's agents that left before frame 0)
+    whole = [m for m in groups.values() if len(m) >= 2]
+    assert len(groups) >= 10 and len(whole) >= 0.8 * len(groups)
+    assert all(m[0].agent_id == g for g, m in groups.items() if len(m) >= 2)
+    mixed = _gen(model, duration=120, population=12, group_size_probs=(0.0, 1.0),
+                 type_mix={"pedestrian": 0.5, "rider": 0.5})
+    for m in _groups(list(mixed.params.values())).values():
+        assert len({(a.agent_type, a.pace) for a in m}) == 1
+    door = scenes.regions("campus")["library_door"]
+    confined = _emitted(_gen(model, duration=120, population=12, group_size_probs=(0.0, 1.0), spawn_region=door))
+    gaps = [np.hypot(*np.subtract(a.start, m[0].start)) for m in _groups(confined).values() for a in m[1:]]
+    assert len(gaps) >= 5 and float(np.median(gaps)) < 1.5

@@ -597,7 +597,9 @@ class Emitter:
 
         Returns:
             Validated :class:`AgentParams`, world metres, ``start_time`` in seconds,
-            every appearance frame inside ``[window_start, window_start + window_frames)``.
+            every appearance frame inside ``[window_start, window_start + window_frames)``;
+            members of a group share a ``group_id`` (0, 1, ... within the call; the
+            group's first member comes first).
         """
         if controls is not None:
             raise ValidationError("Emitter.emit: controls are not supported yet; pass controls=None")
@@ -639,9 +641,15 @@ class Emitter:
                                          self.config.eta if eta is None else float(eta))
         else:
             raw = self._sample_ablation(layout, sizes.size, generator)
+        groups = None
         if sizes.size < n:
             raw = self._expand_groups(scene, layout, raw, sizes, w, generator)
+            gid = np.repeat(np.arange(sizes.size), sizes)
+            groups = np.where(sizes[gid] > 1, gid, -1)
         out = self._postprocess(scene, layout, raw, int(window_start), w, generator)
+        if groups is not None:  # window-local group index of each member of a group of 2+
+            out = [a if g < 0 else a.model_copy(update={"group_id": int(g)}) for a, g in zip(out, groups.tolist(),
+                                                                                          strict=True)]
         if state is not None and out:
             st = np.array([a.start for a in out])
             en = np.array([a.end for a in out])

@@ -74,6 +74,11 @@ class AgentParams(BaseModel):
     agent_id: int | None = Field(
         default=None, description="Optional id of the agent in the scenario (unitless)."
     )
+    group_id: int | None = Field(
+        default=None,
+        description="Agents with the same group id walk together (unitless; the emitter's groups: "
+        "in a generated scenario the agent_id of the group's first member). None = alone.",
+    )
 
     @field_validator("pace", "start_time")
     @classmethod

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from crowdes._separation import separate_tracks
-from crowdes._types import FloatArray
+from crowdes._types import BoolArray, FloatArray
 from crowdes.emitter import Emitter, Layout
 from crowdes.errors import (
     CheckpointError,
@@ -226,6 +226,7 @@ class _Engine:
         self.align = bool(model.align_segments)
         self.params: dict[int, AgentParams] = {}
         self.next_id = 0
+        self._group_seq = 0  # run-unique group ids before the agents get theirs
         self.window = 0  # emitter windows done (0 = warm-up next)
         self._pix_comp: np.ndarray[Any, Any] | None = None
         self._regions = {
@@ -289,11 +290,7 @@ class _Engine:
         w = self._regions[key]
         if w is None or pts.shape[0] == 0:
             return pts
-        sc = self.scene
-        px = np.floor(sc.world_to_pixels(pts)).astype(np.int64)
-        ok = (px[:, 0] >= 0) & (px[:, 1] >= 0) & (px[:, 0] < sc.width) & (px[:, 1] < sc.height)
-        inside = np.zeros(pts.shape[0], bool)
-        inside[ok] = w[px[ok, 1], px[ok, 0]] > 0
+        inside = self._inside(pts, key)
         out = pts.copy()
         if (~inside).any():
             out[~inside] = self.nav.random_points(int((~inside).sum()), seed=self.rng, weights=w)
@@ -350,10 +347,68 @@ class _Engine:
         mu, sd = _FALLBACK_PACE[t]
         return float(np.clip(self.rng.normal(mu, sd), 0.3 * mu, 2.0 * mu))
 
+    # ---------------------------------------------------------------- groups
+    def _unique_groups(self, agents: list[AgentParams]) -> list[AgentParams]:
+        """The emitter's per-call group indices -> ids unique within this run (``_group_seq``)."""
+        local = sorted({a.group_id for a in agents if a.group_id is not None})
+        if not local:
+            return agents
+        base = self._group_seq
+        self._group_seq += len(local)
+        remap = {g: base + k for k, g in enumerate(local)}
+        return [a if a.group_id is None else a.model_copy(update={"group_id": remap[a.group_id]}) for a in agents]
+
+    @staticmethod
+    def _groups_of(agents: list[AgentParams]) -> list[list[int]]:
+        """Indices of each group of 2+ (first member first), in order of appearance."""
+        by: dict[int, list[int]] = {}
+        for i, a in enumerate(agents):
+            if a.group_id is not None:
+                by.setdefault(a.group_id, []).append(i)
+        return [m for m in by.values() if len(m) > 1]
+
+    @staticmethod
+    def _leader_group_ids(agents: list[AgentParams]) -> list[AgentParams]:
+        """Group ids -> the agent_id of each group's first member; a group left with one member
+        (e.g. after ``on_emit``) is no group."""
+        out = [a if a.group_id is None else a.model_copy(update={"group_id": None}) for a in agents]
+        for m in _Engine._groups_of(agents):
+            lead = agents[m[0]].agent_id
+            for i in m:
+                out[i] = agents[i].model_copy(update={"group_id": lead})
+        return out
+
+    def _inside(self, pts: FloatArray, key: str) -> BoolArray:
+        """Which points lie inside the spawn/destination region ``key`` (all, without one)."""
+        w = self._regions[key]
+        if w is None:
+            return np.ones(pts.shape[0], bool)
+        sc = self.scene
+        px = np.floor(sc.world_to_pixels(pts)).astype(np.int64)
+        ok = (px[:, 0] >= 0) & (px[:, 1] >= 0) & (px[:, 0] < sc.width) & (px[:, 1] < sc.height)
+        inside = np.zeros(pts.shape[0], bool)
+        inside[ok] = w[px[ok, 1], px[ok, 0]] > 0
+        return inside
+
+    def _regroup(self, new: FloatArray, old: FloatArray, groups: list[list[int]], key: str) -> FloatArray:
+        """Members follow their first member's confined point, at their emitted offset from it, where
+        that is walkable ground inside the region on the same island; else on the first member's point."""
+        out = new.copy()
+        for m in groups:
+            lead, rest = m[0], np.asarray(m[1:])
+            cand = new[lead] + (old[rest] - old[lead])
+            snap = self.nav.nearest_walkable(cand)
+            ok = (np.linalg.norm(snap - cand, axis=1) < 0.2) & self._inside(snap, key)
+            ok &= self.nav.component(snap) == self.nav.component(new[lead][None])[0]
+            out[rest] = np.where(ok[:, None], snap, new[lead][None])
+        return out
+
+    # ---------------------------------------------------------------- controls
     def _apply_controls(self, agents: list[AgentParams]) -> list[AgentParams]:
         c = self.controls
         if not agents:
             return agents
+        groups = self._groups_of(agents)
         if c.type_mix is not None:
             types = self.rng.choice(3, size=len(agents), p=np.asarray(c.type_mix))
             agents = [
@@ -361,6 +416,10 @@ class _Engine:
                 a.model_copy(update={"agent_type": AgentType(int(t)), "pace": self._pace_for(int(t))})
                 for a, t in zip(agents, types.tolist(), strict=True)
             ]
+            for m in groups:  # a group keeps one type and pace: its first member's
+                lead = agents[m[0]]
+                for i in m[1:]:
+                    agents[i] = agents[i].model_copy(update={"agent_type": lead.agent_type, "pace": lead.pace})
         if c.pace_scale is not None or c.pace_by_type:
             fixed = c.pace_by_type or {}
             agents = [
@@ -369,8 +428,10 @@ class _Engine:
                 for a in agents
             ]
         if self._regions["spawn"] is not None or self._regions["destination"] is not None:
-            s = self._confine(np.array([a.start for a in agents], np.float64), "spawn")
-            e = self._confine(np.array([a.end for a in agents], np.float64), "destination")
+            s0 = np.array([a.start for a in agents], np.float64)
+            e0 = np.array([a.end for a in agents], np.float64)
+            s = self._regroup(self._confine(s0, "spawn"), s0, groups, "spawn")
+            e = self._regroup(self._confine(e0, "destination"), e0, groups, "destination")
             # keep each trip inside one walkable island: an end elsewhere is redrawn in the start's island
             cs, ce = self.nav.component(s), self.nav.component(e)
             for i in np.flatnonzero(cs != ce).tolist():
@@ -402,6 +463,7 @@ class _Engine:
             generator=self.g_em, warmup=warm, current_goals=st.goal[crowd], current_paces=st.pace[crowd],
             group_size_probs=self.controls.group_size_probs,
         )
+        new = self._unique_groups(new)
         cap = int(em.config.max_agents)
         if len(new) >= cap and self.controls.target_population(t_out) is not None:
             # a fixed/scheduled target above the emitter's per-call padding: emit the rest in
@@ -416,13 +478,14 @@ class _Engine:
                                n_agents=min(left, cap), group_size_probs=self.controls.group_size_probs)
                 if not more:
                     break
-                new.extend(more)
+                new.extend(self._unique_groups(more))
                 left -= len(more)
         new = self._apply_controls(new)
         lo, hi = start / self.fps, (start + self.w - 1) / self.fps
         # ids are the facade's (always fresh); the hook may move times: keep them inside this window
         agents = [a.model_copy(update={"start_time": min(max(a.start_time, lo), hi), "agent_id": self._fresh_id()})
                   for a in new]
+        agents = self._leader_group_ids(agents)
         self._add(agents)
         self.window += 1
 
