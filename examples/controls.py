@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> None:
         destination_region=regions["gates"],
         type_mix={"pedestrian": 0.85, "rider": 0.15},  # shares
         pace_scale=1.1,  # everyone is in a hurry
+        group_size_probs=(0.5, 0.4, 0.1),  # per group: half walk alone, 40 % in pairs, 10 % in threes
         agents=[AgentParams(pace=1.0, start_time=5.0, start=(1.0, 28.5), end=(62.0, 37.0), agent_id=10_000)],
         on_emit=no_vehicles_on_the_plaza,
         seed=7,
@@ -42,6 +43,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"first half: {counts[:half].mean():.1f} agents, last quarter: {counts[3 * len(counts) // 4:].mean():.1f}")
     types = np.bincount([int(p.agent_type) for p in crowd.params.values()], minlength=3)
     print(f"types (pedestrian, rider, vehicle): {types.tolist()}")
+    groups = [p.group_id for p in crowd.params.values() if p.group_id is not None]
+    print(f"{len(groups)} of {len(crowd.params)} agents walk in {len(set(groups))} groups")
     visitor = crowd.params[10_000]
     print(f"the explicit visitor: start {visitor.start} m at {visitor.start_time:g} s -> {visitor.end} m")
 

@@ -28,6 +28,8 @@ def test_controls(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
     assert "the explicit visitor: start (1.0, 28.5) m at 5 s" in out
     types = out.split("types (pedestrian, rider, vehicle): ")[1].splitlines()[0]
     assert types.endswith(", 0]")  # the hook removed vehicles
+    grouped = out.split(" agents walk in ")[0].splitlines()[-1].split(" of ")
+    assert int(grouped[0]) > 0  # the group law put some agents in groups
 
 
 def test_metrics_on_your_tracks(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
