@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
 def _list(args: argparse.Namespace) -> int:
     from crowdes import scenes
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in scenes.available():
         inf = scenes.info(name)
         s = scenes.load(name)

@@ -218,7 +218,8 @@ def relabel_semantics(scene_maps: FloatArray, rng: np.random.Generator) -> Float
     def split(classes: tuple[SemanticClass, ...], bias: FloatArray) -> FloatArray:
         fields = ndimage.gaussian_filter(rng.standard_normal((len(classes), r, r)), (0, r / 10, r / 10))
         fields = fields / (fields.std() + 1e-9) + bias[:, None, None]
-        return np.eye(len(classes))[np.argmax(fields, axis=0)].transpose(2, 0, 1)
+        onehot: FloatArray = np.eye(len(classes))[np.argmax(fields, axis=0)].transpose(2, 0, 1)
+        return onehot
 
     wk = split(_WALK_CLASSES, np.array([1.0, 0.0, -0.5, -1.0]))
     bk = split(_BLOCK_CLASSES, np.array([0.5, 0.0, -0.5]))

@@ -53,7 +53,8 @@ def _poisson(mean: float, k: int) -> FloatArray:
     n = np.arange(k)
     lp = n * math.log(max(mean, 1e-9)) - mean - np.array([math.lgamma(v + 1) for v in n])
     p = np.exp(lp - lp.max())
-    return p / p.sum()
+    out: FloatArray = p / p.sum()
+    return out
 
 
 def prior_layout(scene_maps: FloatArray, *, blur_cells: float, border_cells: int = 2) -> tuple[FloatArray, FloatArray]:

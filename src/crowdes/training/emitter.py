@@ -138,7 +138,7 @@ def _agent_stats(data: Sequence[RecordingData], k_types: int = 3) -> EmitterStat
     dens = sum(d.mean_count for d in data) / max(sum(d.walkable_m2 for d in data), 1e-9)
     return EmitterStats(
         mean=tuple(float(v) for v in mean), std=tuple(float(v) for v in std),
-        type_probs=tuple(float(v) for v in counts / counts.sum()),  # type: ignore[arg-type]
+        type_probs=tuple(float(v) for v in counts / counts.sum()),
         pace_quantiles=quant, pace_range=rng, density_per_m2=float(max(dens, 1e-9)),
     )
 
@@ -155,7 +155,9 @@ def _layout_batch(
         ys.append(dihedral_maps(np.stack([d.appearance, d.population_map]), k))
         hs.append(d.population_hist)
         ss.append(LayoutNet.scene_scalars(d.walkable_m2, d.image_m2).numpy())
-    f = lambda a: torch.from_numpy(np.stack(a).astype(np.float32))  # noqa: E731
+    def f(a: list[Any]) -> torch.Tensor:
+        return torch.from_numpy(np.stack(a).astype(np.float32))
+
     return f(xs), f(ys), f(hs), f(ss)
 
 
