@@ -24,20 +24,21 @@ class _Rec:
         self.name, self.scene, self.tracks = name, scene, tracks
 
 
-def _synthetic(seed: int, n_frames: int = 400) -> _Rec:
-    """A plus-shaped corridor with an island; agents walk between the four arm ends."""
+def _synthetic(seed: int, n_frames: int = 400, *, rate: float = 0.12, island: int = 0) -> _Rec:
+    """A plus-shaped corridor with an island; agents walk between the four arm ends
+    (``rate`` new agents per frame; ``island`` shifts the island: another map)."""
     rng = np.random.default_rng(seed)
     h, w, mpp = 60, 80, 0.2
     walk = np.zeros((h, w), dtype=bool)
     walk[25:35, :] = True
     walk[:, 35:45] = True
-    walk[2:8, 2:10] = True  # an unreachable island
+    walk[2:8, 2 + 12 * island:10 + 12 * island] = True  # an unreachable island
     scene = Scene.from_walkable(walk, meters_per_pixel=mpp, fps=5.0, length=n_frames, name=f"plus{seed}")
     arms = np.array([[0.5, 30.0], [79.5, 30.0], [40.0, 0.5], [40.0, 59.5]])
     ids, fr, xs, ys = [], [], [], []
     aid = 0
     for f in range(n_frames):
-        for _ in range(rng.poisson(0.12)):
+        for _ in range(rng.poisson(rate)):
             a = int(rng.integers(4))
             b = (a + 1 + int(rng.integers(3))) % 4
             pts = [arms[a] + rng.normal(0, 1.5, 2), np.array([40.0, 30.0]), arms[b] + rng.normal(0, 1.5, 2)]
@@ -458,3 +459,25 @@ def test_fit_groups_finds_pairs() -> None:
     assert probs == pytest.approx((0.5, 0.5))
     assert spacing == pytest.approx(0.7) and delay == 0.0
     assert fit_groups([]) == ((1.0,), 0.75, 0.15)
+
+
+def test_population_model_is_chosen_by_leave_one_map_out_cv() -> None:
+    """With 3+ training maps the trainer scores every head shrink and the template by the
+    held-out relative count EMD and keeps the best; P is then that model's."""
+    recs = [_synthetic(10 + k, n_frames=200, rate=r, island=k) for k, r in enumerate((0.05, 0.1, 0.3))]
+    em, info = train_emitter(
+        recs, seed=0, max_population=32,
+        settings=TrainSettings(layout_steps=10, layout_batch=4, diffusion_steps=5, diffusion_batch=8, n_crops=0),
+        layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
+        denoiser_config=DenoiserConfig(d_model=32, n_layers=1, start_anchor=True),
+        emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=2),
+        progress=False,
+    )
+    cv = info["population_cv_relative_w1"]
+    assert set(cv) == {"0.0", "1.0", "10.0", "inf", "template"} and all(np.isfinite(v) for v in cv.values())
+    best = min(cv, key=lambda k: cv[k])
+    assert info["population_model"] == best
+    scale = em.layout_net.config.population_scale
+    assert scale == ("training_template" if best == "template" else "training_median")
+    p = em.layout(recs[0].scene).population_probs
+    assert p.shape == (32,) and np.isclose(p.sum(), 1.0)
