@@ -69,6 +69,7 @@ __all__ = [
     "global_condition",
     "positions_map",
     "scene_input_maps",
+    "snap_beside",
 ]
 
 CHECKPOINT_VERSION = 1
@@ -711,10 +712,8 @@ class Emitter:
             best = p0.copy()
             todo = np.ones(follow.size, dtype=bool)
             for sign in (1.0, -1.0):  # this side, else the other
-                cand = p0 + sign * shift
-                snap = nav.nearest_walkable(cand)
-                ok = todo & (np.linalg.norm(snap - cand, axis=1) < 0.25 * cfg.group_spacing_m)
-                ok &= nav.component(snap) == home
+                snap, ok = snap_beside(nav, p0 + sign * shift, home, 0.25 * cfg.group_spacing_m)
+                ok &= todo
                 best[ok] = snap[ok]
                 todo &= ~ok
             out[follow, col:col + 2] = self._world_to_uv(scene, best)
@@ -883,6 +882,24 @@ class Emitter:
                 end=(float(ends[i, 0]), float(ends[i, 1])),
             ))
         return out
+
+
+def snap_beside(nav: NavMesh, points: FloatArray, home: Any, tol: float) -> tuple[FloatArray, Any]:
+    """Snap (N, 2) world points (m) onto the walkable area and say which are usable beside someone.
+
+    Args:
+        nav: The scene's navmesh.
+        points: (N, 2) candidate points (world metres).
+        home: (N,) walkable island each point must lie on (``nav.component`` ids).
+        tol: Largest snap distance (m): a point moved further was across a wall or off the map.
+
+    Returns:
+        ``(snapped, ok)``: (N, 2) snapped points and the (N,) mask of those moved by less
+        than ``tol`` onto island ``home``.
+    """
+    snap = np.asarray(nav.nearest_walkable(points), dtype=np.float64)
+    ok = (np.linalg.norm(snap - points, axis=1) < tol) & (nav.component(snap) == home)
+    return snap, ok
 
 
 def blur_normalise(counts: FloatArray, sigma: float) -> FloatArray:

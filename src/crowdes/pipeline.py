@@ -38,7 +38,7 @@ import torch
 
 from crowdes._separation import separate_tracks
 from crowdes._types import BoolArray, FloatArray
-from crowdes.emitter import Emitter, Layout
+from crowdes.emitter import Emitter, Layout, snap_beside
 from crowdes.errors import (
     CheckpointError,
     CrowdESError,
@@ -396,10 +396,9 @@ class _Engine:
         out = new.copy()
         for m in groups:
             lead, rest = m[0], np.asarray(m[1:])
-            cand = new[lead] + (old[rest] - old[lead])
-            snap = self.nav.nearest_walkable(cand)
-            ok = (np.linalg.norm(snap - cand, axis=1) < 0.2) & self._inside(snap, key)
-            ok &= self.nav.component(snap) == self.nav.component(new[lead][None])[0]
+            home = self.nav.component(new[lead][None])[0]
+            snap, ok = snap_beside(self.nav, new[lead] + (old[rest] - old[lead]), home, 0.2)
+            ok &= self._inside(snap, key)
             out[rest] = np.where(ok[:, None], snap, new[lead][None])
         return out
 
