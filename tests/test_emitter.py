@@ -57,16 +57,24 @@ def _synthetic(seed: int, n_frames: int = 400, *, rate: float = 0.12, island: in
     return _Rec(f"plus{seed}", scene, CrowdScenario.from_arrays(ids, fr, xs, ys, fps=5.0))
 
 
+def _train_small(recs: list[_Rec], settings: TrainSettings, *, n_layers: int,
+                 inference_steps: int) -> tuple[Emitter, dict]:  # type: ignore[type-arg]
+    """``train_emitter`` with the small test architecture (32 x 32 maps, K = 32, 25-frame windows)."""
+    return train_emitter(
+        recs, seed=0, max_population=32, settings=settings,
+        layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
+        denoiser_config=DenoiserConfig(d_model=32, n_layers=n_layers, start_anchor=True),
+        emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=inference_steps),
+        progress=False,
+    )
+
+
 @pytest.fixture(scope="module")
 def trained() -> tuple[Emitter, dict, _Rec]:  # type: ignore[type-arg]
     recs = [_synthetic(0), _synthetic(1)]
-    em, info = train_emitter(
-        recs, seed=0, max_population=32,
-        settings=TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16, n_crops=2),
-        layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
-        denoiser_config=DenoiserConfig(d_model=32, n_layers=2, start_anchor=True),
-        emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=5),
-        progress=False,
+    em, info = _train_small(
+        recs, TrainSettings(layout_steps=40, layout_batch=4, diffusion_steps=120, diffusion_batch=16, n_crops=2),
+        n_layers=2, inference_steps=5,
     )
     return em, info, _synthetic(2, n_frames=100)
 
@@ -465,13 +473,9 @@ def test_population_model_is_chosen_by_leave_one_map_out_cv() -> None:
     """With 3+ training maps the trainer scores every head shrink and the template by the
     held-out relative count EMD and keeps the best; P is then that model's."""
     recs = [_synthetic(10 + k, n_frames=200, rate=r, island=k) for k, r in enumerate((0.05, 0.1, 0.3))]
-    em, info = train_emitter(
-        recs, seed=0, max_population=32,
-        settings=TrainSettings(layout_steps=10, layout_batch=4, diffusion_steps=5, diffusion_batch=8, n_crops=0),
-        layout_config=LayoutNetConfig(resolution=32, base_channels=8, max_population=32),
-        denoiser_config=DenoiserConfig(d_model=32, n_layers=1, start_anchor=True),
-        emitter_config=EmitterConfig(window_frames=25, max_agents=16, num_inference_steps=2),
-        progress=False,
+    em, info = _train_small(
+        recs, TrainSettings(layout_steps=10, layout_batch=4, diffusion_steps=5, diffusion_batch=8, n_crops=0),
+        n_layers=1, inference_steps=2,
     )
     cv = info["population_cv_relative_w1"]
     assert set(cv) == {"0.0", "1.0", "10.0", "inf", "template"} and all(np.isfinite(v) for v in cv.values())
