@@ -129,3 +129,30 @@ def test_cli_generate_byte_identical(tmp_path: Path, capsys: pytest.CaptureFixtu
     capsys.readouterr()
     assert main(["generate", "--out", str(a), "--scene", "nowhere.png"]) == 2
     assert "nowhere.png" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ('{"population": -3}', "field 'population', value '-3'"),
+    ('{"populaton": 3}', "field 'populaton', value '3': Extra inputs are not permitted"),
+    ('{"population": 3,\n bad', "line 2: invalid JSON"),
+    ('[1, 2]', "expected a JSON object of Controls fields"),
+])
+def test_cli_generate_bad_controls_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        text: str, expected: str) -> None:
+    bad = tmp_path / "controls.json"
+    bad.write_text(text)
+    out = tmp_path / "a.csv"
+    assert main(["generate", "--duration", "10", "--controls", str(bad), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(bad) in err and expected in err
+    assert not out.exists()  # nothing half-written
+
+
+def test_scene_json_missing_key_names_the_field(tmp_path: Path) -> None:
+    from crowdes.errors import DataFormatError
+
+    p = tmp_path / "scene.json"
+    p.write_text('{"height": 10, "width": 10, "fps": 5}')
+    with pytest.raises(DataFormatError, match="field 'homography_pixel_xy_to_world': missing required key") as e:
+        Scene.from_json(p)
+    assert e.value.column == "homography_pixel_xy_to_world" and e.value.path == str(p)

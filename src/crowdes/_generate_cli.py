@@ -111,7 +111,7 @@ def _generate(args: argparse.Namespace) -> int:
         if callable(errs):
             e = errs()[0]
             loc = ".".join(str(x) for x in e.get("loc", ()))
-            raise DataFormatError(e.get("msg", str(exc)), path=args.controls, column=loc or None,
+            raise DataFormatError(e.get("msg", str(exc)), path=args.controls, field=loc or None,
                                   value=e.get("input") if not isinstance(e.get("input"), dict) else None) from None
         raise ValidationError(str(exc)) from None
     scene = _load_scene(args)

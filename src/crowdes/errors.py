@@ -37,7 +37,8 @@ class DataFormatError(CrowdESError, ValueError):
     Attributes:
         path: File that was being read (``None`` for in-memory input).
         line: 1-based line number in the file (``None`` if not line-specific).
-        column: Column / field name (``None`` if not column-specific).
+        column: Column name of a table, or key path of a JSON field (``None`` if
+            not column-specific).
         value: The offending raw value, as text (``None`` if not applicable).
         reason: Why it is wrong.
     """
@@ -50,10 +51,13 @@ class DataFormatError(CrowdESError, ValueError):
         line: int | None = None,
         column: str | None = None,
         value: object = None,
+        field: str | None = None,
     ) -> None:
+        """``field`` names a JSON key path instead of a table column (stored as ``column``,
+        printed as ``field 'a.b'``)."""
         self.path = None if path is None else str(path)
         self.line = line
-        self.column = column
+        self.column = column if field is None else field
         self.value = None if value is None else str(value)
         self.reason = reason
         where = []
@@ -61,7 +65,9 @@ class DataFormatError(CrowdESError, ValueError):
             where.append(self.path)
         if line is not None:
             where.append(f"line {line}")
-        if column is not None:
+        if field is not None:
+            where.append(f"field {field!r}")
+        elif column is not None:
             where.append(f"column {column!r}")
         if self.value is not None:
             where.append(f"value {self.value!r}")

@@ -448,7 +448,7 @@ class Scene:
             raise DataFormatError("expected a JSON object", path=p)
         for key in ("height", "width", "fps", "homography_pixel_xy_to_world"):
             if key not in data:
-                raise DataFormatError("missing required key", path=p, column=key)
+                raise DataFormatError("missing required key", path=p, field=key)
         try:
             return cls(
                 height=data["height"],
