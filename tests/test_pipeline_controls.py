@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+import pydantic
 import pytest
 
 from crowdes import AgentParams, AgentType, Controls, CrowdES, CrowdScenario, Region, scenes
@@ -167,6 +168,16 @@ def test_seeds_split_emitter_and_simulator(model: CrowdES) -> None:
     c = model.generate("campus", 10, Controls(population=6, seed=9), progress=False)
     d = model.generate("campus", 10, Controls(population=6, seed=9), progress=False)
     assert np.array_equal(c.x, d.x)  # Controls.seed is the default seed
+
+
+@pytest.mark.parametrize("seed", ["a", -1, 1.5, True])
+def test_bad_seed_is_a_clear_error(model: CrowdES, seed: object) -> None:
+    with pytest.raises(ValidationError, match="seed must be an integer >= 0"):
+        model.generate("campus", 5, seed=seed, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="seed must be an integer >= 0"):
+        model.stream("campus", seed=seed)  # type: ignore[arg-type]
+    with pytest.raises(pydantic.ValidationError, match="greater than or equal to 0"):
+        Controls(emitter_seed=-1)
 
 
 def _partnered(agents: list[AgentParams]) -> float:

@@ -316,9 +316,9 @@ class Controls(BaseModel):
         description="Hook called with each window's new agents (after the other controls); "
         "returns the agents to add.",
     )
-    seed: int | None = Field(default=None, description="Default seed of generation (unitless).")
-    emitter_seed: int | None = Field(default=None, description="Seed of the emitter's randomness only.")
-    simulator_seed: int | None = Field(default=None, description="Seed of the simulator's randomness only.")
+    seed: int | None = Field(default=None, ge=0, description="Default seed of generation (unitless); >= 0.")
+    emitter_seed: int | None = Field(default=None, ge=0, description="Seed of the emitter's randomness only; >= 0.")
+    simulator_seed: int | None = Field(default=None, ge=0, description="Seed of the simulator's randomness only; >= 0.")
     meters_per_pixel: float | None = Field(
         default=None, gt=0.0, description="Scale (m/px) of an image/mask input without calibration."
     )

@@ -211,6 +211,8 @@ class _Engine:
         self.nav = model.navmesh(scene)
         self.layout = em.layout(scene, navmesh=self.nav)
         self._layouts: dict[int, Layout] = {}
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValidationError(f"seed must be an integer >= 0 or None, got {seed!r}")
         base = controls.seed if seed is None else seed
         if base is None:
             base = int(np.random.SeedSequence().entropy) % (2**63)  # type: ignore[arg-type]
