@@ -156,3 +156,13 @@ def test_scene_json_missing_key_names_the_field(tmp_path: Path) -> None:
     with pytest.raises(DataFormatError, match="field 'homography_pixel_xy_to_world': missing required key") as e:
         Scene.from_json(p)
     assert e.value.column == "homography_pixel_xy_to_world" and e.value.path == str(p)
+
+
+def test_cli_warning_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ctl = tmp_path / "late.json"
+    ctl.write_text('{"agents": [{"pace": 1.2, "start_time": 50, "start": [4.0, 28.5], "end": [62.0, 37.0]}]}')
+    assert main(["generate", "--duration", "10", "--controls", str(ctl), "--out", str(tmp_path / "a.csv"),
+                 "--quiet", "--population", "2"]) == 0
+    err = capsys.readouterr().err
+    assert err == ("crowdes: warning: Controls.agents[0]: start_time at or after the end of the 10 s scenario; "
+                   "it does not appear\n")

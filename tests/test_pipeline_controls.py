@@ -139,6 +139,10 @@ def test_explicit_agents_walk_their_trip(model: CrowdES) -> None:
         assert alone.x[-1] > 20
     with pytest.raises(ValidationError, match=r"Controls.agents\[0\] \(agent_id 7\): end"):
         _gen(model, agents=[trip.model_copy(update={"end": (10.0, 5.0), "agent_id": 7})])  # inside the library
+    late = trip.model_copy(update={"start_time": DUR + 5.0, "agent_id": 8})
+    with pytest.warns(UserWarning, match=r"Controls.agents\[1\]: start_time at or after the end of the 30 s"):
+        sc = _gen(model, population=0, agents=[trip, late])
+    assert sc.agent_ids.tolist() == [1000]  # the late one is announced, not silently lost
 
 
 def test_on_emit_hook_edits_agents(model: CrowdES) -> None:

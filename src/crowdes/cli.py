@@ -3,7 +3,7 @@
 Each feature registers its sub-commands from its own module (listed in
 ``_SUBCOMMAND_MODULES``) through a ``register(subparsers)`` function, so the CLI
 stays a thin layer on top of the library. Errors are one line on stderr with
-exit code 2.
+exit code 2; warnings are one line too (``crowdes: warning: ...``).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -45,6 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: object = None, line: str | None = None) -> None:
+    print(f"crowdes: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``crowdes`` console script; returns the exit code."""
     parser = build_parser()
@@ -53,7 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        rc = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning  # restored on exit
+            rc = args.func(args)
     except CrowdESError as exc:
         print(f"crowdes: error: {exc}", file=sys.stderr)
         return 2

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 import weakref
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -720,6 +721,13 @@ class CrowdES:
         scene = self._scene(image, c, meters_per_pixel, homography)
         eng = _Engine(self, scene, c, seed, keep_params=True)
         n_out = math.ceil(duration * fps - 1e-9)  # output frames 0 .. n_out-1
+        late = [i for i, a in enumerate(c.agents or ()) if a.start_time >= n_out / fps]
+        if late:  # not an error (the same Controls may drive a longer run), but never silent
+            warnings.warn(
+                f"Controls.agents{late[:5]}{'...' if len(late) > 5 else ''}: start_time at or after the "
+                f"end of the {n_out / fps:g} s scenario; {'it does' if len(late) == 1 else 'they do'} not appear",
+                stacklevel=3,
+            )
         n_sim = math.ceil((n_out - 1) / fps * self.fps - 1e-9) + 2 if fps != self.fps else n_out
         n_windows = 1 + math.ceil(n_sim / eng.w)
         rows: list[tuple[np.ndarray[Any, Any], ...]] = []
