@@ -80,6 +80,10 @@ def test_moving_external_agents_and_clearing(model: CrowdES) -> None:
     next(s)
     with pytest.raises(ValidationError, match="velocities"):
         s.set_external([[1.0, 1.0]], velocities=[[1.0, 1.0], [0.0, 0.0]])
+    with pytest.raises(ValidationError, match=r"must be an \(M, 2\) array in m, got shape \(3, 3\)"):
+        s.set_external(np.zeros((3, 3)))
+    with pytest.raises(ValidationError, match="numeric"):
+        s.set_external([["a", "b"]])
 
 
 def test_add_and_remove_agents(model: CrowdES) -> None:
@@ -91,10 +95,13 @@ def test_add_and_remove_agents(model: CrowdES) -> None:
     tr = w.tracks.slice_frames(0, 10**9)
     first = tr.xy[tr.agent_id == aid][0]
     assert np.linalg.norm(first - np.array([1.0, 28.5])) < 0.5
-    s.remove_agents([aid])
+    assert s.remove_agents([aid, 10**6]) == [aid]  # the unknown id is reported by its absence
     w = next(s)
     assert aid in w.departures and aid not in w.tracks.agent_ids.tolist()
-    with pytest.raises(ValidationError, match="not on the walkable area"):
+    assert s.remove_agents([aid]) == []  # already gone
+    with pytest.raises(ValidationError, match="integers >= 0"):
+        s.remove_agents(["x"])  # type: ignore[list-item]
+    with pytest.raises(ValidationError, match=r"add_agents\[0\]: start .* not on the walkable area"):
         s.add_agents([AgentParams(pace=1.0, start_time=0, start=(10.0, 5.0), end=(63.0, 37.0))])
     with pytest.raises(ValidationError, match="chunk_frames"):
         model.stream("campus", chunk_frames=7)

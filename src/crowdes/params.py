@@ -447,12 +447,13 @@ class Controls(BaseModel):
             return float(np.interp(t, ts, ns))
         return None
 
-    def validate_agents(self, navmesh: Any) -> None:
+    def validate_agents(self, navmesh: Any, *, label: str = "Controls.agents") -> None:
         """Check that every explicit agent can make its trip on ``navmesh``.
 
         Args:
             navmesh: The scene's :class:`crowdes.navmesh.NavMesh` (anything with
                 ``contains`` and ``component`` on (N, 2) world points).
+            label: How errors name the list (``label[i]``).
 
         Raises:
             ValidationError: naming the first agent whose start or end is not
@@ -466,7 +467,7 @@ class Controls(BaseModel):
         e = np.array([a.end for a in self.agents], dtype=np.float64)
         cs, ce = np.asarray(navmesh.component(s)), np.asarray(navmesh.component(e))
         for i, a in enumerate(self.agents):
-            name = f"Controls.agents[{i}]" + (f" (agent_id {a.agent_id})" if a.agent_id is not None else "")
+            name = f"{label}[{i}]" + (f" (agent_id {a.agent_id})" if a.agent_id is not None else "")
             if cs[i] < 0:
                 raise ValidationError(f"{name}: start {a.start} (m) is not on the walkable area")
             if ce[i] < 0:

@@ -918,7 +918,9 @@ class CrowdStream(Iterator[CrowdWindow]):
         eng = self._eng
         if not agents:
             return []
-        Controls(agents=tuple(agents)).validate_agents(eng.nav)
+        if isinstance(agents, AgentParams) or not all(isinstance(a, AgentParams) for a in agents):
+            raise ValidationError("add_agents takes a list of AgentParams")
+        Controls(agents=tuple(agents)).validate_agents(eng.nav, label="add_agents")
         now = self.frame / eng.fps
         used = set(eng.state.ids.tolist())
         out = []
@@ -930,13 +932,26 @@ class CrowdStream(Iterator[CrowdWindow]):
         eng._add(out)
         return [int(a.agent_id) for a in out if a.agent_id is not None]
 
-    def remove_agents(self, agent_ids: Sequence[int]) -> None:
-        """Remove crowd agents now (they appear in the next chunk's ``departures``)."""
+    def remove_agents(self, agent_ids: Sequence[int]) -> list[int]:
+        """Remove crowd agents now (they appear in the next chunk's ``departures``).
+
+        Returns:
+            The ids removed; ids not in the stream (already departed, or never
+            there) are left out, so a caller can tell.
+
+        Raises:
+            ValidationError: ``agent_ids`` is not a sequence of integers >= 0.
+        """
         st = self._eng.state
-        ids = np.asarray(list(agent_ids), dtype=np.int64)
+        raw = [agent_ids] if isinstance(agent_ids, (int, np.integer)) else list(agent_ids)
+        if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 0 for i in raw):
+            raise ValidationError(f"remove_agents takes agent ids (integers >= 0), got {raw[:5]!r}")
+        ids = np.asarray(raw, dtype=np.int64)
         sel = np.isin(st.ids, ids) & (st.ids >= 0) & (st.status != _DONE)
-        self._removed.extend(st.ids[sel].tolist())
+        gone: list[int] = st.ids[sel].tolist()
+        self._removed.extend(gone)
         st.status[sel] = _DONE
+        return gone
 
 
 def _controls(c: Controls | dict[str, Any] | None) -> Controls:

@@ -734,9 +734,16 @@ class Simulator:
         Returns:
             (M,) the external agents' ids.
         """
-        p = np.asarray(positions, dtype=np.float64)
+        try:
+            p = np.asarray(positions, dtype=np.float64)
+            v = None if velocities is None else np.asarray(velocities, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValidationError("external positions and velocities must be numeric (M, 2) arrays "
+                                  "in m, m/s") from None
+        if p.size and (p.ndim > 2 or p.shape[-1] != 2):
+            raise ValidationError(f"external positions must be an (M, 2) array in m, got shape {p.shape}")
         p = p.reshape(-1, 2) if p.size else np.zeros((0, 2))
-        v = np.zeros_like(p) if velocities is None else np.asarray(velocities, dtype=np.float64)
+        v = np.zeros_like(p) if v is None else v
         if v.size == 0 and p.shape[0] == 0:
             v = np.zeros((0, 2))
         if v.shape != p.shape or not (np.isfinite(p).all() and np.isfinite(v).all()):
