@@ -166,3 +166,14 @@ def test_cli_warning_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
     err = capsys.readouterr().err
     assert err == ("crowdes: warning: Controls.agents[0]: start_time at or after the end of the 10 s scenario; "
                    "it does not appear\n")
+
+
+def test_cli_bad_output_path_fails_before_the_work(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gone = tmp_path / "no_such_folder" / "a.csv"
+    assert main(["generate", "--duration", "10", "--out", str(gone), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == f"crowdes: error: --out {gone}: the folder {gone.parent} does not exist"
+    assert main(["generate", "--duration", "10", "--out", str(tmp_path), "--quiet"]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert main(["scenes", "export", "campus", "--png", str(tmp_path / "x" / "y.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("crowdes: error: ") and "y.png" in err and err.count("\n") == 1  # an OSError, one line

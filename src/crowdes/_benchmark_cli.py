@@ -195,6 +195,9 @@ def register(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from crowdes._cli_io import check_output_paths
+
+    check_output_paths(json=args.json)
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     bad = [m for m in methods if m not in ("crowdes", "se_orca")]
     if bad or not methods:

@@ -88,8 +88,10 @@ def _load_scene(args: argparse.Namespace) -> Any:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    from crowdes._cli_io import check_output_paths
     from crowdes.params import Controls
 
+    check_output_paths(out=args.out, scene_out=args.scene_out)
     fields: dict[str, Any] = {}
     if args.controls:
         p = Path(args.controls)
@@ -143,6 +145,9 @@ def _render(args: argparse.Namespace) -> int:
 
     if not args.out and not args.heatmap:
         raise ValidationError("give --out crowd.gif|crowd.mp4 and/or --heatmap out.png")
+    from crowdes._cli_io import check_output_paths
+
+    check_output_paths(out=args.out, heatmap=args.heatmap)
     scene = _load_scene(args)
     tracks = CrowdScenario.from_csv(args.tracks, fps=args.fps, coords=args.coords)
     if args.out:

@@ -65,6 +65,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CrowdESError as exc:
         print(f"crowdes: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file that cannot be read or written, named by the OS
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"crowdes: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("crowdes: interrupted", file=sys.stderr)
         return 130

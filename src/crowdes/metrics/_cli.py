@@ -38,11 +38,13 @@ def register(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from crowdes._cli_io import check_output_paths
     from crowdes.errors import ValidationError
     from crowdes.metrics import evaluate
     from crowdes.scenario import CrowdScenario
     from crowdes.scene import Scene
 
+    check_output_paths(json=args.json)
     scene = Scene.from_json(args.scene)
     if args.generated_fps is not None and not args.generated_fps > 0:
         raise ValidationError(f"--generated-fps must be positive, got {args.generated_fps}")
