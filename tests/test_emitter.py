@@ -175,8 +175,9 @@ def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
     assert em.sample_population(l5, 3, generator=g, state=st) == 4
 
 
-def test_population_target_persists_and_follows_p(trained) -> None:  # type: ignore[no-untyped-def]
-    """The target N_P is a Markov chain with stationary law P; rho sets how long it persists."""
+@pytest.mark.parametrize("block", [1, 20])
+def test_population_target_persists_and_follows_p(trained, block: int) -> None:  # type: ignore[no-untyped-def]
+    """The target N_P has law P; rho sets how long it persists (plain AR(1) chain or stratified blocks)."""
     em, _, rec = trained
     lay = em.layout(rec.scene)
     k = lay.population_probs.size
@@ -187,7 +188,7 @@ def test_population_target_persists_and_follows_p(trained) -> None:  # type: ign
     changes = {}
     try:
         for rho in (0.9, 0.3):
-            em.config = cfg.model_copy(update={"population_correlation": rho})
+            em.config = cfg.model_copy(update={"population_correlation": rho, "population_block": block})
             g = torch.Generator().manual_seed(0)
             st = PopulationState()
             targets = []
@@ -214,6 +215,42 @@ def test_population_target_persists_and_follows_p(trained) -> None:  # type: ign
         paths.append([(em.sample_population(lpp, 0, generator=g, state=st, warmup=(i == 0)), st.target)[1]
                       for i in range(50)])
     assert [3 * v for v in paths[0]] == paths[1]
+
+
+def test_population_blocks_are_stratified_and_keep_the_fitted_persistence(trained) -> None:  # type: ignore[no-untyped-def]
+    """Every block of B windows draws each 1/B of P's mass once (a short run follows P); the order
+    keeps the fitted lag-1 correlation; B = 1 is the plain chain, whose runs drift."""
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    p = np.zeros(lay.population_probs.size)
+    p[[2, 6, 12]] = [0.5, 0.3, 0.2]
+    lp = lay.with_probs(p)
+    cfg = em.config
+    try:
+        em.config = cfg.model_copy(update={"population_correlation": 0.3, "population_block": 20})
+        g, st = torch.Generator().manual_seed(3), PopulationState()
+        t, u = [], []
+        for i in range(6000):
+            em.sample_population(lp, 0, generator=g, state=st, warmup=(i == 0))
+            t.append(st.target)
+        t_arr = np.asarray(t).reshape(-1, 20)
+        for v, n in ((2, 10), (6, 6), (12, 4)):  # exactly 20 x P per block
+            assert (np.sum(t_arr == v, axis=1) == n).all()
+        em2 = Emitter.__new__(Emitter)  # the quantile path alone, finer than three values
+        for block, lag_lo, lag_hi in ((20, 0.26, 0.34), (1, 0.26, 0.34)):
+            em2.config = cfg.model_copy(update={"population_correlation": 0.3, "population_block": block})
+            g, st = torch.Generator().manual_seed(4), PopulationState()
+            u = np.array([em2._next_quantile(st, g, new_stream=(i == 0)) for i in range(20000)])
+            assert lag_lo < np.corrcoef(u[:-1], u[1:])[0, 1] < lag_hi
+            runs = u[:19980].reshape(-1, 60).mean(axis=1)  # 10-minute runs
+            if block == 20:
+                sd_block = runs.std()
+            else:
+                assert runs.std() > 2.5 * sd_block  # the plain chain's runs drift from P
+    finally:
+        em.config = cfg
+    with pytest.raises(ValueError, match="population_block"):
+        EmitterConfig(population_block=2)
 
 
 def test_population_does_not_ratchet_above_p(trained) -> None:  # type: ignore[no-untyped-def]

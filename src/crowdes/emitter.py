@@ -30,6 +30,7 @@ metres. Times: ``window_start`` / ``window_frames`` are frames at the emitter's
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import weakref
@@ -86,6 +87,60 @@ _MAX_LEAVE = 0.5  # cap of the within-window departure correction (at most 2x th
 _LEAVE_RATE = 0.2  # update rate of the running leave fraction
 
 
+def block_length(population_block: int, rho: float) -> int:
+    """Windows per stratified block: ``population_block``, longer for a persistent target.
+
+    A block must be long against the target's correlation time
+    ``(1 + rho) / (1 - rho)`` windows, else ranking inside it cuts the persistence
+    (each block must visit all of P): at least 10 correlation times (rho = 0.3:
+    19 windows, so the default 20 applies; GCS's fitted 0.948: 375 windows, about an
+    hour, where a shorter run keeps the plain chain's persistence).
+
+    >>> block_length(20, 0.3), block_length(20, 0.95)
+    (20, 390)
+    """
+    if population_block == 1:
+        return 1
+    return max(population_block, math.ceil(10.0 * (1.0 + rho) / max(1.0 - rho, 1e-3)))
+
+
+@functools.lru_cache(maxsize=64)
+def _block_latent_rho(rho: float, block: int) -> float:
+    """The latent AR(1) correlation whose within-block ranks have lag-1 correlation ``rho``.
+
+    Ranking B latent steps against each other removes the block's common level, so
+    their ranks persist less than the latent does (rho = 0.3, B = 20: lag-1 0.21).
+    Solved by bisection on a fixed Monte-Carlo sample (common random numbers,
+    its own seed: deterministic; about 0.1 s once per (rho, B)); the lag-1 pairs
+    of one period are the B - 1 inside a block and the one across its boundary.
+    """
+    if rho <= 0.0:
+        return 0.0
+    rng = np.random.default_rng(20261214)
+    n = max(64, 80_000 // block)  # blocks sampled: the same number of pairs for any B
+    eps = rng.standard_normal((n, 2 * block))
+    jitter = rng.random((n, 2 * block))
+
+    def lag1(r: float) -> float:
+        z = np.empty_like(eps)
+        z[:, 0] = eps[:, 0]
+        c = math.sqrt(1.0 - r * r)
+        for i in range(1, 2 * block):
+            z[:, i] = r * z[:, i - 1] + c * eps[:, i]
+        u = np.concatenate([np.argsort(np.argsort(z[:, k * block:(k + 1) * block], axis=1), axis=1)
+                            for k in (0, 1)], axis=1)
+        u = (u + jitter) / block - 0.5
+        return float(np.mean(u[:, :block] * u[:, 1:block + 1]) * 12.0)
+
+    lo, hi = rho, 0.995
+    if lag1(hi) <= rho:
+        return hi
+    for _ in range(20):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if lag1(mid) < rho else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 class EmitterConfig(BaseModel):
     """Emission settings (stored in ``config.json``).
 
@@ -111,6 +166,15 @@ class EmitterConfig(BaseModel):
             persistence of their population,
             :func:`crowdes.training._emit_data.fit_population_correlation`):
             0.26-0.34 on the ETH/UCY splits, hence the default 0.3.
+        population_block: Windows per stratified block of the target's
+            quantile path (see :class:`PopulationState`; longer where the
+            fitted ``population_correlation`` needs it, :func:`block_length`):
+            within each block the quantiles of ``N_P`` cover P's strata once
+            each, in the order of the AR(1) latent, so that even a short run's
+            crowd sizes follow P. 1 = the plain AR(1) quantile (0.4.0 and
+            before; a 12-minute run's mean crowd then varied by 0.6-1.1 agents
+            from seed to seed on the ETH/UCY test scenes, 0.2-0.4 with 20).
+            Must be 1 or >= 3.
         guidance_candidates: Appearance-map guidance of the diffusion model:
             draw this many candidate sets per window (one batch, the
             condition encoded once) and keep, for each agent slot, one
@@ -146,10 +210,18 @@ class EmitterConfig(BaseModel):
     eta: float = Field(default=0.0, ge=0.0, le=1.0)
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.3, ge=0.0, lt=1.0)
+    population_block: int = Field(default=20, ge=1, le=1000)
     guidance_candidates: int = Field(default=4, ge=1, le=32)
     group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
     group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)
     group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
+
+    @field_validator("population_block")
+    @classmethod
+    def _check_block(cls, v: int) -> int:
+        if v == 2:
+            raise ValueError("population_block must be 1 (no blocks) or at least 3 windows, got 2")
+        return v
 
     @field_validator("group_size_probs")
     @classmethod
@@ -185,6 +257,30 @@ class PopulationState:
     with the same seed and different P (a population multiplier, a schedule)
     follow the same quantile path.
 
+    Stratified blocks (B = ``EmitterConfig.population_block`` windows, 20 by
+    default, longer for a slow chain: :func:`block_length`): the plain chain
+    leaves a finite run's crowd sizes far from P by chance (a 12-minute run is
+    72 windows; with rho = 0.3 the mean quantile of a run varies by about 0.15
+    sd, and one seed in 20 on the HOTEL test scene ran at 7.8 agents for P's
+    5.0). So the latent path is drawn B windows at a time and replaced by its
+    ranks: the window with the k-th smallest ``z`` of the block gets the
+    quantile ``u = (k + U) / B`` (``U`` uniform), ``N_P = F_P^-1(u)``. Each
+    block's targets then sample P stratified (one draw from each 1/B of its
+    mass, so the time-average over a block is P exactly), and their order
+    follows the latent path. Ranking removes the block's common level, which
+    lowers the persistence (latent rho = 0.3, B = 20: lag-1 of the quantiles
+    0.21), so the latent runs with the correlation whose ranks have lag-1 =
+    the fitted rho (:func:`_block_latent_rho`: 0.43 for 0.3; measured lag-1
+    0.31, lag-2 0.06 vs the plain chain's 0.29 / 0.09). B = 20 (200 s) rather
+    than 10, which needs a latent 0.63 and leaves lag-2 at 0.02. Measured
+    against P itself (no ground truth involved: exact EMD between a run's
+    per-second counts and P, 20 seeds per ETH/UCY test scene, full pipeline;
+    ``benchmarks/bench_population.py``): B = 1 -> 20 lowers it
+    from 0.79 / 0.82 / 0.68 / 1.14 / 1.10 to 0.51 / 0.47 / 0.62 / 0.57 /
+    0.57 agents (HOTEL, ETH, UNIV, ZARA1, ZARA2), and the seed-to-seed sd of
+    a run's mean crowd from 0.68 / 0.58 / 0.56 / 1.07 / 0.82 to 0.27 / 0.17 /
+    0.39 / 0.35 / 0.29 agents.
+
     New agents appear spread over the window and a short trip can end before
     the window does; the rule targets the population at the window's end, so
     the number asked from the model is ``(N_P - N_staying) / (1 - f)``
@@ -197,12 +293,14 @@ class PopulationState:
         target: The last target ``N_P``.
         leave_fraction: Running share ``f`` of new agents leaving within their window.
         rng: The stream's own generator for ``z`` and the rounding.
+        quantiles: The quantiles ``u`` still to use in the current block.
     """
 
     z: float | None = None
     target: int | None = None
     leave_fraction: float = 0.0
     rng: torch.Generator | None = field(default=None, repr=False)
+    quantiles: list[float] = field(default_factory=list, repr=False)
 
 
 class EmitterStats(BaseModel):
@@ -524,16 +622,7 @@ class Emitter:
             n_p = int(torch.multinomial(probs, 1, generator=generator).item())
             n = max(n_p - int(n_current), 0)
         else:
-            if warmup or state.z is None or state.rng is None:  # a new stream
-                seed = int(torch.randint(0, 2**62, (1,), generator=generator).item())
-                state.rng = torch.Generator().manual_seed(seed)
-                state.z = float(torch.randn((), generator=state.rng, dtype=torch.float64))
-                state.leave_fraction = 0.0
-            else:
-                rho = float(self.config.population_correlation)
-                eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
-                state.z = rho * state.z + math.sqrt(max(1.0 - rho * rho, 0.0)) * eps
-            u = 0.5 * math.erfc(-state.z / math.sqrt(2.0))  # Phi(z)
+            u = self._next_quantile(state, generator, new_stream=warmup or state.z is None or state.rng is None)
             cdf = np.cumsum(layout.population_probs)
             state.target = int(min(np.searchsorted(cdf, u * cdf[-1], side="left"), cdf.size - 1))
             n = max(state.target - int(n_current), 0)
@@ -543,6 +632,40 @@ class Emitter:
         if warmup:
             n = (n + 1) // 2
         return min(n, self.config.max_agents)
+
+    def _next_quantile(self, state: PopulationState, generator: torch.Generator | None, *,
+                       new_stream: bool) -> float:
+        """The next window's quantile ``u`` of P on the stream's path (see :class:`PopulationState`)."""
+        rho = float(self.config.population_correlation)
+        if new_stream:
+            seed = int(torch.randint(0, 2**62, (1,), generator=generator).item())
+            state.rng = torch.Generator().manual_seed(seed)
+            state.z = None
+            state.leave_fraction = 0.0
+            state.quantiles = []
+        assert state.rng is not None
+
+        def step() -> float:  # the AR(1) latent's next value (a fresh stream: its stationary draw)
+            eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
+            z = eps if state.z is None else rho * state.z + math.sqrt(max(1.0 - rho * rho, 0.0)) * eps
+            state.z = z
+            return z
+
+        if int(self.config.population_block) == 1:
+            return 0.5 * math.erfc(-step() / math.sqrt(2.0))  # Phi(z)
+        b = block_length(int(self.config.population_block), rho)
+        if not state.quantiles:  # a new block: the ranks of B latent steps, one per stratum of P
+            r = _block_latent_rho(rho, b)
+            zs = []
+            for _ in range(b):
+                eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
+                z = eps if state.z is None else r * state.z + math.sqrt(1.0 - r * r) * eps
+                state.z = z
+                zs.append(z)
+            rank = np.argsort(np.argsort(np.array(zs), kind="stable"), kind="stable")
+            jitter = torch.rand(b, generator=state.rng, dtype=torch.float64).numpy()
+            state.quantiles = ((rank + jitter) / b).tolist()
+        return float(state.quantiles.pop(0))
 
     def emit(
         self,
