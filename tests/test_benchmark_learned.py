@@ -47,3 +47,13 @@ def test_bad_annotation_and_missing_checkpoint(ckpt_root: Path, data_dir: Path, 
         learned_benchmark("zara1", data_dir=data_dir, checkpoints=ckpt_root, trials=1, annotation="kalman")
     with pytest.raises(ValidationError, match="no emitter checkpoint"):
         learned_benchmark("zara1", data_dir=data_dir, checkpoints=tmp_path, trials=1, train_missing=False)
+
+
+def test_cli_bad_threads_and_json_path_fail_at_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from crowdes.cli import main
+
+    assert main(["benchmark", "--split", "eth", "--threads", "-1", "--data-dir", str(tmp_path)]) == 2
+    assert "--threads must be >= 0, got -1" in capsys.readouterr().err
+    bad = tmp_path / "missing" / "out.json"
+    assert main(["benchmark", "--split", "eth", "--json", str(bad), "--data-dir", str(tmp_path)]) == 2
+    assert f"--json {bad}: the folder" in capsys.readouterr().err

@@ -182,6 +182,9 @@ def register(sub: Any) -> None:
     p.add_argument("--simulator", default=None, help="simulator checkpoint directory (overrides --checkpoints)")
     p.add_argument("--methods", default="crowdes,se_orca", help="comma list of crowdes, se_orca")
     p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=0,
+                   help="torch CPU threads (default 0 = torch's default, what the documented tables used; "
+                   "give 1 when several jobs share the cores)")
     p.add_argument("--json", default=None, help="write {method: {metric: value}} here")
     p.add_argument("--temperature", type=float, default=None, help="override the state-sampling temperature")
     p.add_argument("--smoothing", type=float, default=None, help="override the output smoothing (s)")
@@ -198,6 +201,12 @@ def _run(args: argparse.Namespace) -> int:
     from crowdes._cli_io import check_output_paths
 
     check_output_paths(json=args.json)
+    if args.threads < 0:
+        raise ValidationError(f"--threads must be >= 0, got {args.threads}")
+    if args.threads > 0:
+        import torch
+
+        torch.set_num_threads(int(args.threads))
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     bad = [m for m in methods if m not in ("crowdes", "se_orca")]
     if bad or not methods:

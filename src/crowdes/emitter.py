@@ -171,10 +171,10 @@ class EmitterConfig(BaseModel):
             fitted ``population_correlation`` needs it, :func:`block_length`):
             within each block the quantiles of ``N_P`` cover P's strata once
             each, in the order of the AR(1) latent, so that even a short run's
-            crowd sizes follow P. 1 = the plain AR(1) quantile (0.4.0 and
-            before; a 12-minute run's mean crowd then varied by 0.6-1.1 agents
-            from seed to seed on the ETH/UCY test scenes, 0.2-0.4 with 20).
-            Must be 1 or >= 3.
+            crowd sizes follow P. 1 = the plain AR(1) quantile chain (what
+            checkpoints used before this field; a 12-minute run's mean crowd
+            then varied by 0.6-1.1 agents from seed to seed on the ETH/UCY test
+            scenes, 0.2-0.4 with 20). Must be 1 or >= 3.
         guidance_candidates: Appearance-map guidance of the diffusion model:
             draw this many candidate sets per window (one batch, the
             condition encoded once) and keep, for each agent slot, one
