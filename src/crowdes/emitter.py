@@ -66,6 +66,7 @@ __all__ = [
     "EmitterStats",
     "Layout",
     "PopulationState",
+    "block_length",
     "cell_areas",
     "global_condition",
     "positions_map",
