@@ -55,7 +55,7 @@ from crowdes.models.scheduler import (
     SchedulerConfig,
 )
 from crowdes.navmesh import NavMesh
-from crowdes.params import AgentParams, AgentType
+from crowdes.params import AgentParams, AgentType, normalised_shares
 from crowdes.scene import Scene, SemanticClass
 
 __all__ = [
@@ -227,9 +227,7 @@ class EmitterConfig(BaseModel):
     @field_validator("group_size_probs")
     @classmethod
     def _check_group_sizes(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
-            raise ValueError(f"group_size_probs must be finite, non-negative and sum to > 0, got {v}")
-        return tuple(float(x) / sum(v) for x in v)
+        return normalised_shares(v, "group_size_probs")
 
 
 @dataclass
@@ -646,24 +644,19 @@ class Emitter:
             state.quantiles = []
         assert state.rng is not None
 
-        def step() -> float:  # the AR(1) latent's next value (a fresh stream: its stationary draw)
+        def step(r: float) -> float:  # the AR(1) latent's next value (a fresh stream: its stationary draw)
             eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
-            z = eps if state.z is None else rho * state.z + math.sqrt(max(1.0 - rho * rho, 0.0)) * eps
+            z = eps if state.z is None else r * state.z + math.sqrt(max(1.0 - r * r, 0.0)) * eps
             state.z = z
             return z
 
         if int(self.config.population_block) == 1:
-            return 0.5 * math.erfc(-step() / math.sqrt(2.0))  # Phi(z)
+            return 0.5 * math.erfc(-step(rho) / math.sqrt(2.0))  # Phi(z)
         b = block_length(int(self.config.population_block), rho)
         if not state.quantiles:  # a new block: the ranks of B latent steps, one per stratum of P
             r = _block_latent_rho(rho, b)
-            zs = []
-            for _ in range(b):
-                eps = float(torch.randn((), generator=state.rng, dtype=torch.float64))
-                z = eps if state.z is None else r * state.z + math.sqrt(1.0 - r * r) * eps
-                state.z = z
-                zs.append(z)
-            rank = np.argsort(np.argsort(np.array(zs), kind="stable"), kind="stable")
+            zs = np.array([step(r) for _ in range(b)])
+            rank = np.argsort(np.argsort(zs, kind="stable"), kind="stable")
             jitter = torch.rand(b, generator=state.rng, dtype=torch.float64).numpy()
             state.quantiles = ((rank + jitter) / b).tolist()
         return float(state.quantiles.pop(0))

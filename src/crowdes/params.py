@@ -23,7 +23,7 @@ from pydantic import (
     model_validator,
 )
 
-__all__ = ["AgentParams", "AgentType", "Controls", "Point2", "Region"]
+__all__ = ["AgentParams", "AgentType", "Controls", "Point2", "Region", "normalised_shares"]
 
 
 class AgentType(IntEnum):
@@ -243,6 +243,17 @@ def _region(v: Any) -> Any:
         raise ValueError(f"not a region (polygon, list of polygons, mask or mask PNG): {exc}") from None
 
 
+def normalised_shares(v: tuple[float, ...], name: str) -> tuple[float, ...]:
+    """``v`` divided by its sum (a validator's check: finite, >= 0, positive sum).
+
+    >>> normalised_shares((1, 3), "shares")
+    (0.25, 0.75)
+    """
+    if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
+        raise ValueError(f"{name} must be finite shares >= 0 with a positive sum, got {v}")
+    return tuple(float(x) / sum(v) for x in v)
+
+
 class Controls(BaseModel):
     """User controls of a generated crowd; every field optional (``None`` = the model decides).
 
@@ -334,11 +345,7 @@ class Controls(BaseModel):
     @field_validator("group_size_probs")
     @classmethod
     def _check_groups(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
-        if v is None:
-            return None
-        if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
-            raise ValueError(f"group_size_probs must be finite shares >= 0 with a positive sum, got {v}")
-        return tuple(float(x) / sum(v) for x in v)
+        return None if v is None else normalised_shares(v, "group_size_probs")
 
     @field_validator("population_schedule")
     @classmethod
