@@ -56,9 +56,16 @@ def test_golden_parity(case, key: str) -> None:  # type: ignore[no-untyped-def]
 
 def test_world_input_gives_the_same_report(case) -> None:  # type: ignore[no-untyped-def]
     gen, ref, scene, _, report = case
-    again = evaluate(gen.to_world(scene), ref.to_world(scene), scene=scene)
+    gw, rw = gen.to_world(scene), ref.to_world(scene)
+    again = evaluate(gw, rw, scene=scene).to_dict()
+    # Quadrats bin by floor division, so a point exactly on a cell border (integer pixel
+    # coordinates often are) may move by one cell after the float round trip to metres and
+    # back: the scene-level values are those of the round-tripped pixels, the rest the same.
+    trip = evaluate(gw.to_pixels(scene), rw.to_pixels(scene), scene=scene).to_dict()
     for k, v in report.to_dict().items():
-        assert again.to_dict()[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+        want = trip[k] if k in ("frequency", "coverage") else v
+        assert again[k] == pytest.approx(want, rel=1e-9, abs=1e-12), k
+        assert again[k] == pytest.approx(v, rel=5e-3, abs=1e-12), k
 
 
 def test_report_is_frozen_and_prints(case) -> None:  # type: ignore[no-untyped-def]

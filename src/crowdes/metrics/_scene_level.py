@@ -62,12 +62,11 @@ def quadrat_series(
         bounds: ``(xmin, xmax, ymin, ymax)`` of the quadrat grid (the image is
             ``(0, width, 0, height)``).
         grid: Q, quadrats per side.
-        outside: How points outside the grid are binned for Freq./Cov.
-            ``"published"`` (the published evaluation, reproduced by the golden
-            files): the column index is clipped to the border quadrats, points
-            whose row index falls outside the grid are not counted in
-            Freq./Cov. (they still count in Dens. and Pop.). ``"clip"``: both
-            indices clipped, so every point falls into a border quadrat.
+        outside: Kept for compatibility; ``"published"`` (the default) and
+            ``"clip"`` are the same rule, the published evaluation's: both
+            quadrat indices are ``floor_divide(coordinate, cell size)`` clipped
+            to ``0..Q-1``, so a point outside the grid counts in its nearest
+            border quadrat and no point is dropped.
 
     Returns:
         The four per-second series.
@@ -86,25 +85,21 @@ def quadrat_series(
     keep = (frame >= 0) & (frame < length) & (frame % step == 0)
     t = (frame[keep] // step).astype(np.int64)
     xs, ys, ty = x[keep], y[keep], agent_type[keep].astype(np.int64)
-    xmin, xmax, ymin, ymax = bounds
-    qx = np.floor((xs - xmin) / ((xmax - xmin) / grid))
-    qy = np.floor((ys - ymin) / ((ymax - ymin) / grid))
-    qx = np.clip(qx, 0, grid - 1)
-    if outside == "clip":
-        qy = np.clip(qy, 0, grid - 1)
-        inside = np.ones(qy.shape, dtype=bool)
-    elif outside == "published":
-        inside = (qy >= 0) & (qy <= grid - 1)
-    else:
+    if outside not in ("published", "clip"):
         raise MetricError(f"outside must be 'published' or 'clip', got {outside!r}")
+    xmin, xmax, ymin, ymax = bounds
+    # Floor *division* by the cell size, as the published code does: it is not
+    # floor(x / cell) when x is an exact multiple of a cell size that has no exact
+    # binary form (288 // 57.6 == 4.0 but floor(288 / 57.6) == 5.0).
+    qx = np.clip(np.floor_divide(xs - xmin, (xmax - xmin) / grid), 0, grid - 1).astype(np.int64)
+    qy = np.clip(np.floor_divide(ys - ymin, (ymax - ymin) / grid), 0, grid - 1).astype(np.int64)
     counts = np.bincount(t, minlength=n_t).astype(np.int64)
-    cell = (qy[inside].astype(np.int64) * grid + qx[inside].astype(np.int64))
-    ti = t[inside]
+    cell = qy * grid + qx
     n_cells = grid * grid
-    occupied = np.unique(ti * n_cells + cell)
+    occupied = np.unique(t * n_cells + cell)
     cov = np.bincount(occupied // n_cells, minlength=n_t)
     n_types = int(ty.max()) + 1 if ty.size else 1
-    typed = np.unique((ti * n_cells + cell) * n_types + ty[inside])
+    typed = np.unique((t * n_cells + cell) * n_types + ty)
     freq = np.bincount(typed // (n_cells * n_types), minlength=n_t)
     q2 = float(n_cells)
     return QuadratSeries(
