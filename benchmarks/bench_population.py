@@ -61,9 +61,7 @@ def _runs(model: Any, recs: Any, block: int, seeds: int) -> dict[str, float]:
             cdf = np.cumsum(probs)
             p_sample = np.searchsorted(cdf, (np.arange(4000) + 0.5) / 4000 * cdf[-1]).astype(np.float64)
             for seed in range(seeds):
-                eng, out, n_out = model._rollout(sc, ref.n_frames / fps, None, seed=seed, fps=fps, progress=False,
-                                                 meters_per_pixel=None, homography=None)
-                gen = model._assemble(eng, out, n_out=n_out, fps=float(fps))
+                gen = model.rollout(sc, ref.n_frames / fps, None, seed=seed, fps=fps).to_scenario()
                 px = sc.world_to_pixels(np.column_stack([gen.x, gen.y]))
                 c = quadrat_series(gen.frame, px[:, 0], px[:, 1], gen.agent_type, length=ref.n_frames,
                                    step=round(fps), bounds=(0.0, float(sc.width), 0.0, float(sc.height))).counts

@@ -141,13 +141,13 @@ def learned_benchmark(
         scene = rec.scene
         nav = model.navmesh(scene)
         probs = model.emitter.layout(scene, navmesh=nav).population_probs
-        sig_plain = model._smoothing(None)
+        sig_plain = model.simulator.smoothing_for(None)
         sig_kind = sig_plain
         if annotation != "none":
             from crowdes.simulator import annotation_kind
 
             kind = annotation_kind(rec)
-            sig_kind = model._smoothing(kind)
+            sig_kind = model.simulator.smoothing_for(kind)
             say(f"{rec.name}: annotation {kind}: smoothing {sig_kind:g} s (default {sig_plain:g} s)")
         smoothing[rec.name] = sig_kind
         say(f"{rec.name}: {ref.n_agents} agents, {duration:.0f} s, compared at {eval_fps:g} fps")
@@ -155,17 +155,16 @@ def learned_benchmark(
             s = seed + k
             if "crowdes" in methods:
                 t0 = time.perf_counter()
-                eng, rows, n_out = model._rollout(scene, duration, None, seed=s, fps=eval_fps, progress=False,
-                                                  meters_per_pixel=None, homography=None)
+                run = model.rollout(scene, duration, None, seed=s, fps=eval_fps, progress=False)
                 sig = sig_kind if annotation == "auto" else sig_plain
-                gen = model._assemble(eng, rows, n_out=n_out, fps=float(eval_fps), smoothing_s=sig)
+                gen = run.to_scenario(smoothing_s=sig)
                 r = evaluate(gen, ref, scene=scene).to_dict()
                 reps["crowdes"].append(r)
                 say(f"  crowdes trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
                 if annotation == "both":
                     t0 = time.perf_counter()
                     if sig_kind != sig_plain:
-                        gen = model._assemble(eng, rows, n_out=n_out, fps=float(eval_fps), smoothing_s=sig_kind)
+                        gen = run.to_scenario(smoothing_s=sig_kind)
                         r = evaluate(gen, ref, scene=scene).to_dict()
                     reps["crowdes_annotation"].append(r)
                     say(f"  crowdes_annotation trial {k}: {_fmt(r)} ({time.perf_counter() - t0:.0f} s)")
@@ -188,7 +187,7 @@ def learned_benchmark(
     out["std"] = std
     out["protocol"] = {"split": split, "trials": trials, "seed": seed,
                        "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0),
-                       "annotation": annotation, "smoothing_s": {"default": model._smoothing(None), **smoothing}}
+                       "annotation": annotation, "smoothing_s": {"default": model.simulator.smoothing_for(None), **smoothing}}
     return out
 
 

@@ -53,7 +53,7 @@ from crowdes.scenario import CrowdScenario
 from crowdes.scene import SEMANTIC_PALETTE, Scene
 from crowdes.simulator import ACTIVE, DONE, PENDING, SimulationState, Simulator
 
-__all__ = ["PIPELINE_VERSION", "CrowdES", "CrowdStream", "CrowdWindow", "resolve_scene"]
+__all__ = ["PIPELINE_VERSION", "CrowdES", "CrowdStream", "CrowdWindow", "Rollout", "resolve_scene"]
 
 PIPELINE_VERSION = 1
 _FORMAT = "crowdes-pipeline"
@@ -696,17 +696,32 @@ class CrowdES:
         """
         if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance) and min_distance >= 0):
             raise ValidationError(f"min_distance must be a non-negative number of metres, got {min_distance!r}")
-        smoothing = self._smoothing(annotation)
+        smoothing = self.simulator.smoothing_for(annotation)
+        run = self.rollout(image, duration, controls, seed=seed, fps=fps, progress=progress,
+                           meters_per_pixel=meters_per_pixel, homography=homography)
+        return run.to_scenario(smoothing_s=smoothing, min_distance=min_distance)
+
+    def rollout(
+        self,
+        image: Any,
+        duration: float,
+        controls: Controls | dict[str, Any] | None = None,
+        *,
+        seed: int | None = None,
+        fps: float = 5,
+        progress: bool = False,
+        meters_per_pixel: float | None = None,
+        homography: Any = None,
+    ) -> Rollout:
+        """The raw rollout of :meth:`generate`, before its post-processing.
+
+        Arguments as :meth:`generate`. The returned :class:`Rollout` turns into
+        tracks with an explicit output smoothing (:meth:`Rollout.to_scenario`),
+        as often as wanted: the benchmark smooths one rollout two ways.
+        """
         eng, rows, n_out = self._rollout(image, duration, controls, seed=seed, fps=fps, progress=progress,
                                          meters_per_pixel=meters_per_pixel, homography=homography)
-        return self._assemble(eng, rows, n_out=n_out, fps=float(fps), smoothing_s=smoothing,
-                              min_distance=min_distance)
-
-    def _smoothing(self, annotation: str | None) -> float:
-        """Output smoothing sigma (s): the rules' default, or the checkpoint's fit for an annotation kind."""
-        if annotation is None:
-            return float(self.simulator.rules.smoothing_s)
-        return float(self.simulator.smoothing_for(annotation))
+        return Rollout(self, eng, rows, n_out=n_out, fps=float(fps))
 
     def _rollout(
         self, image: Any, duration: float, controls: Controls | dict[str, Any] | None, *, seed: int | None,
@@ -804,6 +819,26 @@ class CrowdES:
         c = _controls(controls)
         scene = self._scene(image, c, meters_per_pixel, homography)
         return CrowdStream(_Engine(self, scene, c, seed, keep_params=False), chunk_frames)
+
+
+class Rollout:
+    """One finished generation run, not post-processed yet (:meth:`CrowdES.rollout`).
+
+    Attributes:
+        n_frames: Output frames ``0 .. n_frames - 1``.
+        fps: Output frame rate (frames per second).
+    """
+
+    def __init__(self, model: CrowdES, engine: _Engine, rows: list[tuple[np.ndarray[Any, Any], ...]], *,
+                 n_out: int, fps: float) -> None:
+        self._model, self._eng, self._rows = model, engine, rows
+        self.n_frames, self.fps = int(n_out), float(fps)
+
+    def to_scenario(self, *, smoothing_s: float | None = None, min_distance: float = 0.2) -> CrowdScenario:
+        """The output tracks: smoothed (``smoothing_s``, sigma in s; None = the simulator rules'
+        default), resampled to ``fps``, cut to ``n_frames``, separated by ``min_distance`` (m)."""
+        return self._model._assemble(self._eng, self._rows, n_out=self.n_frames, fps=self.fps,
+                                     smoothing_s=smoothing_s, min_distance=min_distance)
 
 
 class CrowdStream(Iterator[CrowdWindow]):
