@@ -971,6 +971,101 @@ def _run_queries(
     return n_dp + sum(f.result() for f in futures)
 
 
+_Side = tuple[FloatArray, FloatArray, IntArray, FloatArray, IntArray]
+
+
+def _packed_sets(
+    a: list[FloatArray] | tuple[FloatArray, IntArray],
+    b: list[FloatArray] | tuple[FloatArray, IntArray],
+) -> tuple[FloatArray, IntArray, FloatArray, IntArray]:
+    """Both track sets as ``(points (sum L, 2), offsets (N + 1,))``, checked non-empty.
+
+    Raises:
+        MetricError: a set has no track, or one of its tracks has no point.
+    """
+    pa, oa = a if isinstance(a, tuple) else _pack(a)
+    pb, ob = b if isinstance(b, tuple) else _pack(b)
+    na, nb_ = oa.size - 1, ob.size - 1
+    if na == 0 or nb_ == 0:
+        raise MetricError(f"DTW between empty track sets ({na} and {nb_} tracks)")
+    for name, o in (("a", oa), ("b", ob)):
+        if np.any(np.diff(o) < 1):
+            raise MetricError(f"DTW: a track of set {name} has no points")
+    return pa, oa, pb, ob
+
+
+def _fill_coarse_bounds(
+    lb: FloatArray, sa: _Side, wa: FloatArray, sb: _Side, wb: FloatArray,
+    pool: ThreadPoolExecutor | None, threads: int,
+) -> None:
+    """Fill ``lb`` (N_A, N_B) with the all-pairs coarse lower bounds, rows split over the pool.
+
+    ``sa`` / ``sb`` are a set's ``(x, y, offsets, chunk boxes, chunk offsets)``
+    and ``wa`` / ``wb`` its per-track bounding boxes, from :func:`_boxes`.
+    """
+    na = lb.shape[0]
+    rows = np.linspace(0, na, min(na, 4 * threads) + 1).astype(np.int64)
+    coarse = (*sa, wa, *sb, wb, lb)
+    if pool is None:
+        _coarse_bounds(0, na, *coarse)
+    else:
+        list(pool.map(lambda k: _coarse_bounds(int(rows[k]), int(rows[k + 1]), *coarse), range(rows.size - 1)))
+
+
+def _search_pass(
+    qs: _Side, ts: _Side, lbm: FloatArray, ex: FloatArray, kn: FloatArray,
+    pool: ThreadPoolExecutor | None, threads: int, prune: bool, block: int,
+    progress: Callable[[int], object] | None, done: int,
+) -> tuple[int, int]:
+    """Each query track of ``qs`` finds its nearest track of ``ts``.
+
+    ``lbm`` / ``ex`` / ``kn`` are the (N_q, N_t) bounds, exact squared values
+    (NaN = not computed) and known-bound tables, updated in place; ``done``
+    is the count of tracks finished before this pass (for ``progress``).
+
+    Returns:
+        ``(DPs run, tracks finished including earlier passes)``.
+    """
+    n_eval = 0
+    lens = np.diff(qs[2])
+    # a long query can dominate a pass: with many threads, give it all of them
+    # (candidate batches); with few, the dynamic task queue balances better
+    wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
+    if threads < _WIDE_THREADS:
+        wide[:] = False
+    narrow = np.flatnonzero(~wide)
+    step = block if progress is not None else max(narrow.size, 1)
+    for q0 in range(0, narrow.size, step):
+        chunk = narrow[q0:q0 + step]
+        n_eval += _run_queries(chunk, pool, threads, prune, qs, ts, lbm, ex, kn)
+        done += chunk.size
+        if progress is not None:
+            progress(done)
+    for q in np.flatnonzero(wide):
+        n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
+        done += 1
+        if progress is not None:
+            progress(done)
+    return n_eval, done
+
+
+def _nearest(exact: FloatArray, n_eval: int) -> MinDTW:
+    """Row and column minima of the (N_A, N_B) squared DTW table (NaN = pruned) as a :class:`MinDTW`."""
+    na, nb_ = exact.shape
+    filled = np.where(np.isnan(exact), np.inf, exact)
+    row_arg = np.argmin(filled, axis=1)
+    row_min = filled[np.arange(na), row_arg]
+    col_arg = np.argmin(filled, axis=0)
+    col_min = filled[col_arg, np.arange(nb_)]
+    return MinDTW(
+        a_to_b=np.sqrt(row_min),
+        a_to_b_arg=row_arg,
+        b_to_a=np.sqrt(col_min),
+        b_to_a_arg=col_arg,
+        n_evaluated=n_eval,
+    )
+
+
 def min_pairwise_dtw(
     a: list[FloatArray] | tuple[FloatArray, IntArray],
     b: list[FloatArray] | tuple[FloatArray, IntArray],
@@ -999,73 +1094,32 @@ def min_pairwise_dtw(
     >>> r.a_to_b.tolist(), r.a_to_b_arg.tolist()
     ([0.0, 0.0], [1, 0])
     """
-    pa, oa = a if isinstance(a, tuple) else _pack(a)
-    pb, ob = b if isinstance(b, tuple) else _pack(b)
+    pa, oa, pb, ob = _packed_sets(a, b)
     na, nb_ = oa.size - 1, ob.size - 1
-    if na == 0 or nb_ == 0:
-        raise MetricError(f"DTW between empty track sets ({na} and {nb_} tracks)")
-    for name, o in (("a", oa), ("b", ob)):
-        if np.any(np.diff(o) < 1):
-            raise MetricError(f"DTW: a track of set {name} has no points")
     ax, ay = np.ascontiguousarray(pa[:, 0]), np.ascontiguousarray(pa[:, 1])
     bx, by = np.ascontiguousarray(pb[:, 0]), np.ascontiguousarray(pb[:, 1])
     cha, coa, wa = _boxes(ax, ay, oa)
     chb, cob, wb = _boxes(bx, by, ob)
+    sa: _Side = (ax, ay, oa, cha, coa)
+    sb: _Side = (bx, by, ob, chb, cob)
     threads = nb.get_num_threads()
     pool = ThreadPoolExecutor(max_workers=threads - 1) if threads > 1 else None
     try:
         lb = np.empty((na, nb_))
-        rows = np.linspace(0, na, min(na, 4 * threads) + 1).astype(np.int64)
-        coarse = (ax, ay, oa, cha, coa, wa, bx, by, ob, chb, cob, wb, lb)
-        if pool is None:
-            _coarse_bounds(0, na, *coarse)
-        else:
-            list(pool.map(lambda k: _coarse_bounds(int(rows[k]), int(rows[k + 1]), *coarse), range(rows.size - 1)))
+        _fill_coarse_bounds(lb, sa, wa, sb, wb, pool, threads)
         exact = np.full((na, nb_), np.nan)
         known = np.zeros((na, nb_))
         n_eval = 0
         done = 0
         # pass 1: each track of A finds its nearest track of B; pass 2: the other way,
         # reusing every exact value and every bound learnt in pass 1 (transposed views)
-        passes = (
-            ((ax, ay, oa, cha, coa), (bx, by, ob, chb, cob), lb, exact, known),
-            ((bx, by, ob, chb, cob), (ax, ay, oa, cha, coa), lb.T, exact.T, known.T),
-        )
-        for qs, ts, lbm, ex, kn in passes:
-            lens = np.diff(qs[2])
-            # a long query can dominate a pass: with many threads, give it all of them
-            # (candidate batches); with few, the dynamic task queue balances better
-            wide = lens * float(np.mean(np.diff(ts[2]))) > _WIDE_CELLS
-            if threads < _WIDE_THREADS:
-                wide[:] = False
-            narrow = np.flatnonzero(~wide)
-            step = block if progress is not None else max(narrow.size, 1)
-            for q0 in range(0, narrow.size, step):
-                chunk = narrow[q0:q0 + step]
-                n_eval += _run_queries(chunk, pool, threads, prune, qs, ts, lbm, ex, kn)
-                done += chunk.size
-                if progress is not None:
-                    progress(done)
-            for q in np.flatnonzero(wide):
-                n_eval += int(_nn_wide(int(q), prune, 2 * threads, *qs, *ts, lbm, ex, kn))
-                done += 1
-                if progress is not None:
-                    progress(done)
+        for qs, ts, lbm, ex, kn in ((sa, sb, lb, exact, known), (sb, sa, lb.T, exact.T, known.T)):
+            n, done = _search_pass(qs, ts, lbm, ex, kn, pool, threads, prune, block, progress, done)
+            n_eval += n
     finally:
         if pool is not None:
             pool.shutdown()
-    filled = np.where(np.isnan(exact), np.inf, exact)
-    row_arg = np.argmin(filled, axis=1)
-    row_min = filled[np.arange(na), row_arg]
-    col_arg = np.argmin(filled, axis=0)
-    col_min = filled[col_arg, np.arange(nb_)]
-    return MinDTW(
-        a_to_b=np.sqrt(row_min),
-        a_to_b_arg=row_arg,
-        b_to_a=np.sqrt(col_min),
-        b_to_a_arg=col_arg,
-        n_evaluated=n_eval,
-    )
+    return _nearest(exact, n_eval)
 
 
 def dtw(a: FloatArray, b: FloatArray) -> float:
