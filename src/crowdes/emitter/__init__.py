@@ -1,0 +1,60 @@
+"""The crowd emitter: who enters the scene, when, where from, where to, how fast.
+
+:class:`Emitter` predicts a scene's spatial layout (:class:`Layout`), decides how
+many agents each window brings (the population rule, :class:`PopulationState`)
+and samples their :class:`~crowdes.params.AgentParams` with the conditional
+diffusion model, stepped by a scheduler (:class:`Sampler`; injectable).
+:class:`CurrentCrowd` is the crowd in the scene when a window starts.
+
+Modules: ``_config`` (records, constants), ``_features`` (scene input maps and
+other network inputs), ``_layout`` (:class:`Layout`), ``_population`` (the
+target chain and its blocks), ``_groups`` (groups walking together),
+``_crowd`` (:class:`CurrentCrowd`), ``_sampling`` (sampler interface, draws,
+raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
+"""
+
+from __future__ import annotations
+
+from crowdes.emitter._config import (
+    AGENT_FIELDS,
+    CHECKPOINT_VERSION,
+    EmitterConfig,
+    EmitterStats,
+    SamplingOptions,
+)
+from crowdes.emitter._crowd import CurrentCrowd
+from crowdes.emitter._emitter import Emitter
+from crowdes.emitter._features import (
+    blur_normalise,
+    cell_areas,
+    global_condition,
+    positions_map,
+    scene_extent_m,
+    scene_input_maps,
+)
+from crowdes.emitter._groups import snap_beside
+from crowdes.emitter._layout import Layout
+from crowdes.emitter._population import PopulationState, block_length, next_quantile
+from crowdes.emitter._sampling import Sampler
+
+__all__ = [
+    "AGENT_FIELDS",
+    "CHECKPOINT_VERSION",
+    "CurrentCrowd",
+    "Emitter",
+    "EmitterConfig",
+    "EmitterStats",
+    "Layout",
+    "PopulationState",
+    "Sampler",
+    "SamplingOptions",
+    "block_length",
+    "blur_normalise",
+    "cell_areas",
+    "global_condition",
+    "next_quantile",
+    "positions_map",
+    "scene_extent_m",
+    "scene_input_maps",
+    "snap_beside",
+]

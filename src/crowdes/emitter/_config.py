@@ -1,0 +1,145 @@
+"""The emitter's records: settings (:class:`EmitterConfig`), training statistics
+(:class:`EmitterStats`), the per-call sampler knobs (:class:`SamplingOptions`) and constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from crowdes.params import normalised_shares
+
+__all__ = ["AGENT_FIELDS", "CHECKPOINT_VERSION", "EmitterConfig", "EmitterStats", "SamplingOptions"]
+
+CHECKPOINT_VERSION = 1
+"""Version of the emitter checkpoint format (``config.json`` + ``emitter.pt``)."""
+
+AGENT_FIELDS = ("agent_type", "time", "pace", "start_u", "start_v", "end_u", "end_v")
+"""The 7 numbers per agent the diffusion model generates (before z-scoring):
+type id, appearance time in the window (0..1), pace (m/s), start and end in
+image-normalised coordinates (0..1)."""
+
+DEFAULT_PACE_RANGE = {0: (0.05, 3.5), 1: (0.5, 10.0), 2: (0.5, 20.0)}
+"""Pace clip range (m/s) per type id where the training statistics have none."""
+MAX_LEAVE = 0.5
+"""Cap of the within-window departure correction (at most 2x the agents)."""
+LEAVE_RATE = 0.2
+"""Update rate of the running leave fraction of :class:`~crowdes.emitter.PopulationState`."""
+
+
+class EmitterConfig(BaseModel):
+    """Emission settings (stored in ``config.json``).
+
+    The fitted values and the measurements behind the defaults are in docs/emitter.md.
+
+    Attributes:
+        fps: Frame rate of the emitter's windows (frames per second).
+        window_frames: Default T_w, frames per window.
+        max_agents: Padding size: most agents emitted in one window.
+        sampler: The reverse-diffusion solver: ``"dpmpp_2m"``
+            (:class:`~crowdes.models.scheduler.DPMSolverMultistepScheduler`,
+            DPM-Solver++(2M) from SNR 0.02, deterministic) or ``"ddim"``
+            (:class:`~crowdes.models.scheduler.DDIMScheduler`, from t = M-1).
+            A checkpoint whose config lacks the field loads as ``"ddim"``.
+        num_inference_steps: Default sampler steps (network evaluations per window).
+        eta: Default DDIM stochasticity (0 = deterministic; ``"ddim"`` only).
+        map_blur_cells: Gaussian sigma (cells) of the M_A / M_P labels.
+        population_correlation: Per-window correlation ``rho`` (in [0, 1)) of
+            the latent Gaussian behind the stream's target population ``N_P``
+            (its law is P for any value); 0 = an independent draw every window
+            (the paper). ``crowdes train emitter`` fits it on the training
+            recordings (the window-to-window persistence of their population).
+        population_block: Windows per stratified block of the target's quantile
+            path (longer where ``population_correlation`` needs it, see
+            :func:`~crowdes.emitter.block_length`): within each block the
+            quantiles of ``N_P`` cover P's strata once each, in the order of the
+            AR(1) latent. 1 = the plain AR(1) quantile chain. Must be 1 or >= 3.
+        guidance_candidates: Candidate sets per window for the appearance-map
+            guidance (one batch, the condition encoded once): for each agent
+            slot one candidate is kept with probability proportional to
+            M_A(start) x M_A(end). Every start and end is still the diffusion
+            model's. 1 = off.
+        group_size_probs: Probability of a group of 1, 2, 3, ... people walking
+            together (per group, not per agent). The diffusion model generates
+            one agent per group; the other members walk beside it (same type and
+            pace, start and end offset sideways by ``group_spacing_m``,
+            alternating sides, appearance a few ``group_time_s`` later).
+            ``(1.0,)`` = no groups. ``crowdes train emitter`` fits it on the
+            training recordings.
+        group_spacing_m: Side-by-side distance between group members in metres.
+        group_time_s: Mean delay in seconds between the appearance of a group's
+            first member and each other one (half-normal).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    fps: float = Field(default=5.0, gt=0.0)
+    window_frames: int = Field(default=50, ge=1)
+    max_agents: int = Field(default=64, ge=1)
+    sampler: Literal["ddim", "dpmpp_2m"] = "dpmpp_2m"
+    num_inference_steps: int = Field(default=5, ge=1)
+    eta: float = Field(default=0.0, ge=0.0, le=1.0)
+    map_blur_cells: float = Field(default=1.0, ge=0.0)
+    population_correlation: float = Field(default=0.3, ge=0.0, lt=1.0)
+    population_block: int = Field(default=20, ge=1, le=1000)
+    guidance_candidates: int = Field(default=4, ge=1, le=32)
+    group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
+    group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)
+    group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
+
+    @field_validator("population_block")
+    @classmethod
+    def _check_block(cls, v: int) -> int:
+        if v == 2:
+            raise ValueError("population_block must be 1 (no blocks) or at least 3 windows, got 2")
+        return v
+
+    @field_validator("group_size_probs")
+    @classmethod
+    def _check_group_sizes(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        return normalised_shares(v, "group_size_probs")
+
+
+class EmitterStats(BaseModel):
+    """Training statistics the emitter needs at run time (stored in ``config.json``).
+
+    Attributes:
+        mean: (7,) mean of the agent vector (:data:`AGENT_FIELDS`).
+        std: (7,) standard deviation (floored, so constant fields stay finite).
+        type_probs: (3,) share of each :class:`~crowdes.params.AgentType` among training agents.
+        pace_quantiles: Per type id (as text): 101 pace quantiles (m/s), empty if unseen.
+        pace_range: Per type id: (low, high) pace clip range in m/s.
+        density_per_m2: Mean agents per walkable square metre in training (prior).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    type_probs: tuple[float, float, float]
+    pace_quantiles: dict[str, tuple[float, ...]]
+    pace_range: dict[str, tuple[float, float]]
+    density_per_m2: float = Field(gt=0.0)
+
+
+@dataclass(frozen=True)
+class SamplingOptions:
+    """How one :meth:`~crowdes.emitter.Emitter.emit` call samples the new agents.
+
+    The values are checked where they are used (the scheduler checks the step
+    count and ``eta``), with the errors of the scheduler.
+
+    Attributes:
+        diffusion: True = the diffusion model; False = the ablation (starts and
+            ends drawn from M_A, types and paces from the training statistics,
+            uniform appearance times).
+        num_inference_steps: Sampler steps (network evaluations); None (or 0) =
+            ``EmitterConfig.num_inference_steps``.
+        eta: DDIM stochasticity in [0, 1] (``"ddim"`` sampler only); None =
+            ``EmitterConfig.eta``.
+    """
+
+    diffusion: bool = True
+    num_inference_steps: int | None = None
+    eta: float | None = None
