@@ -9,10 +9,20 @@ import numpy as np
 import pytest
 import torch
 
-from crowdes.emitter import Emitter, EmitterConfig, PopulationState
+from crowdes.emitter import (
+    CurrentCrowd,
+    Emitter,
+    EmitterConfig,
+    PopulationState,
+    Sampler,
+    SamplingOptions,
+    next_quantile,
+)
 from crowdes.errors import CheckpointError, ValidationError
 from crowdes.models.denoiser import DenoiserConfig
 from crowdes.models.layout import LayoutNetConfig
+from crowdes.models.scheduler import DDIMScheduler, DPMSolverMultistepScheduler
+from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, AgentType
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
@@ -122,7 +132,8 @@ def test_emitted_agents_are_valid(trained, diffusion: bool) -> None:  # type: ig
     em, _, rec = trained
     lay = em.layout(rec.scene)
     g = torch.Generator().manual_seed(0)
-    agents = em.emit(rec.scene, lay, np.zeros((0, 2)), 50, 25, generator=g, n_agents=16, diffusion=diffusion)
+    agents = em.emit(rec.scene, lay, np.zeros((0, 2)), 50, 25, generator=g, n_agents=16,
+                     sampling=SamplingOptions(diffusion=diffusion))
     assert len(agents) == 16
     _check_valid(em, rec, agents, 50, 25)
 
@@ -134,7 +145,8 @@ def test_diffusion_decides_origins(trained) -> None:  # type: ignore[no-untyped-
     g = torch.Generator().manual_seed(1)
     a = em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 25, generator=g, n_agents=16)
     g = torch.Generator().manual_seed(1)
-    b = em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 25, generator=g, n_agents=16, diffusion=False)
+    b = em.emit(rec.scene, lay, np.zeros((0, 2)), 0, 25, generator=g, n_agents=16,
+                sampling=SamplingOptions(diffusion=False))
     assert [x.start for x in a] != [x.start for x in b]
 
 
@@ -164,8 +176,7 @@ def test_population_rule(trained) -> None:  # type: ignore[no-untyped-def]
     # with goals and paces, agents that leave within the window (25 frames = 5 s) are not counted
     goals = np.array([[8.5, 6.0], [15.0, 6.0], [8.0, 11.0]])
     paces = np.array([1.0, 1.0, 0.2])  # remaining: 0.5 s, 12 s, 50 s
-    out = em.emit(rec.scene, l5, cur, 0, generator=g, current_goals=goals, current_paces=paces,
-                  population_state=PopulationState())
+    out = em.emit(rec.scene, l5, CurrentCrowd(cur, goals, paces), 0, generator=g, population_state=PopulationState())
     assert len(out) == 3
     assert em.emit(rec.scene, lay.with_probs(delta(0)), cur, 0, generator=g) == []
     # the within-window departure correction: with half the new agents leaving early, ask for twice as many
@@ -236,11 +247,10 @@ def test_population_blocks_are_stratified_and_keep_the_fitted_persistence(traine
         t_arr = np.asarray(t).reshape(-1, 20)
         for v, n in ((2, 10), (6, 6), (12, 4)):  # exactly 20 x P per block
             assert (np.sum(t_arr == v, axis=1) == n).all()
-        em2 = Emitter.__new__(Emitter)  # the quantile path alone, finer than three values
-        for block, lag_lo, lag_hi in ((20, 0.26, 0.34), (1, 0.26, 0.34)):
-            em2.config = cfg.model_copy(update={"population_correlation": 0.3, "population_block": block})
+        for block, lag_lo, lag_hi in ((20, 0.26, 0.34), (1, 0.26, 0.34)):  # the quantile path alone
             g, st = torch.Generator().manual_seed(4), PopulationState()
-            u = np.array([em2._next_quantile(st, g, new_stream=(i == 0)) for i in range(20000)])
+            u = np.array([next_quantile(st, g, rho=0.3, population_block=block, new_stream=(i == 0))
+                          for i in range(20000)])
             assert lag_lo < np.corrcoef(u[:-1], u[1:])[0, 1] < lag_hi
             runs = u[:19980].reshape(-1, 60).mean(axis=1)  # 10-minute runs
             if block == 20:
@@ -380,7 +390,8 @@ def test_sampler_choice_and_old_checkpoints(trained, tmp_path: Path) -> None:  #
         runs[name] = a
     assert runs["dpm"] != runs["ddim"]
     with pytest.raises(ValidationError, match="eta"):
-        em.emit(rec.scene, lay, cur, 0, generator=torch.Generator().manual_seed(0), n_agents=2, eta=0.5)
+        em.emit(rec.scene, lay, cur, 0, generator=torch.Generator().manual_seed(0), n_agents=2,
+                sampling=SamplingOptions(eta=0.5))
 
 
 def test_checkpoint_errors(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -414,6 +425,13 @@ def test_bad_emit_arguments(trained) -> None:  # type: ignore[no-untyped-def]
         em.emit(rec.scene, lay, np.zeros((0, 2)), 0, controls={"population": 3})
     with pytest.raises(ValidationError, match="n_agents"):
         em.emit(rec.scene, lay, np.zeros((0, 2)), 0, n_agents=-1)
+    with pytest.raises(ValidationError, match="current_goals"):  # the new form: same checks
+        em.emit(rec.scene, lay, CurrentCrowd(np.zeros((1, 2)), np.zeros((1, 2)), [1.0]), 0,
+                current_goals=np.zeros((1, 2)), current_paces=[1.0])
+    with pytest.raises(ValidationError, match="not both"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), 0, sampling=SamplingOptions(), diffusion=False)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'curent_goals'"):
+        em.emit(rec.scene, lay, np.zeros((0, 2)), 0, curent_goals=np.zeros((0, 2)))
     with pytest.raises(ValidationError, match="population probabilities"):
         lay.with_probs([0.0, 0.0])
 
@@ -457,7 +475,8 @@ def test_groups_walk_side_by_side(trained, diffusion: bool) -> None:  # type: ig
     lay = pairs.layout(rec.scene)
     g = torch.Generator().manual_seed(5)
     for w in range(4):
-        out = pairs.emit(rec.scene, lay, np.zeros((0, 2)), w * 25, generator=g, n_agents=8, diffusion=diffusion)
+        out = pairs.emit(rec.scene, lay, np.zeros((0, 2)), w * 25, generator=g, n_agents=8,
+                         sampling=SamplingOptions(diffusion=diffusion))
         assert len(out) == 8
         _check_valid(pairs, rec, out, w * 25, 25)
         for lead, mate in zip(out[0::2], out[1::2], strict=True):
@@ -522,3 +541,109 @@ def test_population_model_is_chosen_by_leave_one_map_out_cv() -> None:
     assert scale == ("training_template" if best == "template" else "training_median")
     p = em.layout(recs[0].scene).population_probs
     assert p.shape == (32,) and np.isclose(p.sum(), 1.0)
+
+
+def test_current_crowd_is_validated() -> None:
+    c = CurrentCrowd([[1.0, 2.0]], [[3.0, 4.0]], [1.2])
+    assert c.positions.dtype == np.float64 and c.goals is not None and c.paces is not None
+    assert c.goals.shape == (1, 2) and c.paces.tolist() == [1.2] and len(c) == 1
+    with pytest.raises(ValueError):
+        c.positions[0, 0] = 5.0  # read-only
+    assert CurrentCrowd([]).positions.shape == (0, 2) and CurrentCrowd(np.zeros((0, 2)), [], []).goals is not None
+    for args, match in (
+        (([[1.0, 2.0, 3.0]],), "current_positions"),
+        (([[np.inf, 2.0]],), "current_positions"),
+        (([[1.0, 2.0]], [[3.0, 4.0]]), "together"),
+        (([[1.0, 2.0]], None, [1.0]), "together"),
+        (([[1.0, 2.0]], [[3.0, 4.0], [5.0, 6.0]], [1.0]), "must match"),
+        (([[1.0, 2.0]], [[3.0, 4.0]], [0.0]), "current_paces finite and > 0"),
+        (([[1.0, 2.0]], [[np.nan, 4.0]], [1.0]), "current_goals must be finite"),
+    ):
+        with pytest.raises(ValidationError, match=match):
+            CurrentCrowd(*args)
+
+
+def test_current_crowd_n_staying() -> None:
+    """Remaining navmesh path / pace against the time ahead; without goals everyone stays."""
+    scene = _synthetic(2, n_frames=100).scene
+    assert scene.walkable is not None
+    nav = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+    cur = np.array([[8.0, 6.0], [3.0, 6.0], [8.0, 1.0]])
+    crowd = CurrentCrowd(cur, [[8.5, 6.0], [15.0, 6.0], [8.0, 11.0]], [1.0, 1.0, 0.2])  # 0.5 s, 12 s, 50 s
+    assert [crowd.n_staying(nav, s) for s in (0.1, 5.0, 20.0, 60.0)] == [3, 2, 1, 0]
+    assert CurrentCrowd(cur).n_staying(nav, 5.0) == 3
+    assert CurrentCrowd(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)).n_staying(nav, 5.0) == 0
+    # a goal on another island (no navmesh path): the straight distance counts
+    far = CurrentCrowd([[8.0, 6.0]], [[1.0, 1.0]], [1.0])
+    assert far.n_staying(nav, 1.0) == 1 and far.n_staying(nav, 60.0) == 0
+
+
+def test_old_keywords_give_the_new_forms_output(trained) -> None:  # type: ignore[no-untyped-def]
+    """current_goals / current_paces / diffusion / num_inference_steps / eta map onto CurrentCrowd and
+    SamplingOptions: identical agents for the same seed."""
+    import copy
+
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    cur = np.array([[8.0, 6.0], [3.0, 6.0], [8.0, 1.0]])
+    goals, paces = np.array([[8.5, 6.0], [15.0, 6.0], [8.0, 11.0]]), np.array([1.0, 1.0, 0.2])
+    ddim = copy.copy(em)
+    ddim.config = em.config.model_copy(update={"sampler": "ddim"})
+    for e, old_kw, opts in (
+        (em, {"diffusion": True, "num_inference_steps": 3}, SamplingOptions(num_inference_steps=3)),
+        (em, {"diffusion": False}, SamplingOptions(diffusion=False)),
+        (em, {"num_inference_steps": None, "eta": None}, None),
+        (ddim, {"eta": 0.5}, SamplingOptions(eta=0.5)),
+    ):
+        runs = []
+        for form in ("old", "new"):
+            g = torch.Generator().manual_seed(7)
+            out = []
+            for k in range(3):  # the stream's population state is kept per generator
+                if form == "old":
+                    out += e.emit(rec.scene, lay, cur, 25 * k, generator=g, warmup=(k == 0), current_goals=goals,
+                                  current_paces=paces, controls=None, **old_kw)
+                else:
+                    out += e.emit(rec.scene, lay, CurrentCrowd(cur, goals, paces), 25 * k, generator=g,
+                                  warmup=(k == 0), sampling=opts)
+            runs.append(out)
+        assert runs[0] == runs[1] and len(runs[0]) > 0
+    # positions alone = CurrentCrowd(positions)
+    a = em.emit(rec.scene, lay, cur, 0, generator=torch.Generator().manual_seed(3))
+    b = em.emit(rec.scene, lay, CurrentCrowd(cur), 0, generator=torch.Generator().manual_seed(3))
+    assert a == b
+
+
+def test_an_injected_sampler_steps_the_diffusion(trained, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Any scheduler with set_timesteps / step can be injected; the default's own scheduler gives
+    the same agents, and it is called once per sampler step."""
+    em, _, rec = trained
+
+    class _Counting:
+        def __init__(self, inner: DPMSolverMultistepScheduler | DDIMScheduler) -> None:
+            self.inner, self.steps = inner, 0
+
+        def set_timesteps(self, num_inference_steps: int) -> torch.Tensor:
+            return self.inner.set_timesteps(num_inference_steps)
+
+        def step(self, *a: object, **k: object) -> tuple[torch.Tensor, torch.Tensor]:
+            self.steps += 1
+            return self.inner.step(*a, **k)  # type: ignore[arg-type]
+
+    wrap = _Counting(DPMSolverMultistepScheduler(em.scheduler.config))
+    assert isinstance(wrap, Sampler)
+    em2 = Emitter(em.layout_net, em.denoiser, em.scheduler, em.stats, em.config, sampler=wrap)
+    assert em2.pipeline.scheduler is wrap and em.pipeline.scheduler is not wrap
+    lay = em.layout(rec.scene)
+    cur = np.array([[8.0, 6.0]])
+    a = em.emit(rec.scene, lay, cur, 25, generator=torch.Generator().manual_seed(4), n_agents=6)
+    b = em2.emit(rec.scene, lay, cur, 25, generator=torch.Generator().manual_seed(4), n_agents=6)
+    assert a == b and wrap.steps == em.config.num_inference_steps
+    em2.emit(rec.scene, lay, cur, 25, generator=torch.Generator().manual_seed(4), n_agents=6,
+             sampling=SamplingOptions(num_inference_steps=3))
+    assert wrap.steps == em.config.num_inference_steps + 3
+    other = Emitter(em.layout_net, em.denoiser, em.scheduler, em.stats, em.config,
+                    sampler=DDIMScheduler(em.scheduler.config))
+    assert other.emit(rec.scene, lay, cur, 25, generator=torch.Generator().manual_seed(4), n_agents=6) != a
+    em.save_pretrained(tmp_path / "ck")
+    assert Emitter.from_pretrained(tmp_path / "ck", sampler=wrap).pipeline.scheduler is wrap

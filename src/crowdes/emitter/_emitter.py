@@ -342,12 +342,7 @@ class Emitter:
                 or the new and the old form of an argument given together.
         """
         opts = _sampling_options(sampling, legacy)
-        w = self.config.window_frames if window_frames is None else window_frames
-        if isinstance(w, bool) or int(w) != w or int(w) < 1:
-            raise ValidationError(f"window_frames must be a positive integer, got {window_frames!r}")
-        w = int(w)
-        if isinstance(window_start, bool) or int(window_start) != window_start or window_start < 0:
-            raise ValidationError(f"window_start must be an integer frame >= 0, got {window_start!r}")
+        w = _check_window(window_start, window_frames, self.config.window_frames)
         cur = _current_crowd(crowd, legacy)
         state = None
         if n_agents is None:
@@ -430,6 +425,16 @@ class Emitter:
             out: FloatArray = raw[0]
             return out
         return guided_pick(layout, raw, generator)
+
+
+def _check_window(window_start: Any, window_frames: Any, default: int) -> int:
+    """The window's length in frames (``default`` for None), after checking both window arguments."""
+    w = default if window_frames is None else window_frames
+    if isinstance(w, bool) or int(w) != w or int(w) < 1:
+        raise ValidationError(f"window_frames must be a positive integer, got {window_frames!r}")
+    if isinstance(window_start, bool) or int(window_start) != window_start or window_start < 0:
+        raise ValidationError(f"window_start must be an integer frame >= 0, got {window_start!r}")
+    return int(w)
 
 
 def _sampling_options(sampling: SamplingOptions | None, legacy: dict[str, Any]) -> SamplingOptions:

@@ -25,7 +25,7 @@ import ot
 import torch
 
 from crowdes._types import FloatArray
-from crowdes.emitter import Emitter, blur_normalise
+from crowdes.emitter import CurrentCrowd, Emitter, SamplingOptions, blur_normalise
 from crowdes.params import AgentParams
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
@@ -166,6 +166,7 @@ def rollout(
     lay = emitter.layout(scene)
     nm = lay.navmesh
     gen = torch.Generator().manual_seed(seed)
+    sampling = SamplingOptions(diffusion=diffusion, num_inference_steps=num_inference_steps)
     params: list[AgentParams] = []
     durations: list[float] = []
     t_emit = 0.0
@@ -187,10 +188,9 @@ def rollout(
             paces = np.array([params[i].pace for i in alive.tolist()])
         else:
             cur, g, paces = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-        extra: dict[str, Any] = {} if paper_rule else {"current_goals": g, "current_paces": paces}
+        crowd = CurrentCrowd(cur) if paper_rule else CurrentCrowd(cur, g, paces)
         t0 = time.perf_counter()
-        new = emitter.emit(scene, lay, cur, k * w, w, generator=gen, warmup=(k == 0), diffusion=diffusion,
-                           num_inference_steps=num_inference_steps, **extra)
+        new = emitter.emit(scene, lay, crowd, k * w, w, generator=gen, warmup=(k == 0), sampling=sampling)
         t_emit += time.perf_counter() - t0
         n_win += 1
         if new:
