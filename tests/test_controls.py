@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError as PydanticError
 
 from crowdes import AgentParams, AgentType, Controls, Region
-from crowdes.errors import ValidationError
+from crowdes.errors import CrowdESError, FieldValidationError, ValidationError
 from crowdes.navmesh import NavMesh
 
 
@@ -23,8 +23,46 @@ def test_all_fields_optional_and_frozen() -> None:
     assert all(getattr(c, k) in (None, ()) for k in Controls.model_fields)
     with pytest.raises(PydanticError):
         c.population = 3  # type: ignore[misc]
-    with pytest.raises(PydanticError, match="extra"):
+    with pytest.raises(PydanticError, match="'populaton': Extra inputs are not permitted"):
         Controls(populaton=3)  # type: ignore[call-arg]
+
+
+@pytest.mark.parametrize("build, text", [
+    (lambda: Controls(population=-1),
+     "invalid controls (Controls): field 'population': Input should be greater than or equal to 0 (got -1)"),
+    (lambda: AgentParams(pace=-1, start_time=0, start=(0, 0), end=(1, 0)),
+     "AgentParams: field 'pace': Input should be greater than 0 (got -1)"),
+    (lambda: Region(polygons=[[(0, 0), (1, 1)]]),
+     "Region: field 'polygons': polygon 0 has 2 vertices; a polygon needs at least 3 (got [[(0, 0), (1, 1)]])"),
+    (lambda: Controls(agents=[{"pace": 0, "start_time": 0, "start": (0, 0), "end": (1, 0)}]),
+     "invalid controls (Controls): field 'agents.0.pace': Input should be greater than 0 (got 0)"),
+    (lambda: Controls.model_validate_json('{"seed": -2}'),
+     "invalid controls (Controls): field 'seed': Input should be greater than or equal to 0 (got -2)"),
+    (lambda: AgentParams.model_validate({"start_time": 0, "start": (0, 0), "end": (1, 0)}),
+     "AgentParams: field 'pace': Field required"),
+    (lambda: Controls(population=1, population_schedule=[(0, 1)]),
+     "invalid controls (Controls): give population or population_schedule, not both"),
+])
+def test_invalid_records_raise_one_line_crowdes_errors(build: object, text: str) -> None:
+    with pytest.raises(FieldValidationError) as info:
+        build()  # type: ignore[operator]
+    err = info.value
+    assert isinstance(err, CrowdESError) and isinstance(err, ValidationError)
+    assert isinstance(err, PydanticError) and err.errors()  # pydantic's view is kept
+    assert str(err) == text
+
+
+def test_assignment_and_copy_keep_pydantic_semantics() -> None:
+    c = Controls(population=3)
+    with pytest.raises(FieldValidationError, match="frozen"):
+        c.population = 4  # type: ignore[misc]
+    assert c.model_copy(update={"population": 5}).population == 5
+    assert Controls.model_validate({"population": 2}) == Controls(population=2)
+
+
+def test_bad_region_mask_file_is_named(tmp_path: object) -> None:
+    with pytest.raises(FieldValidationError, match="cannot read region mask image .*nope.png.*not found"):
+        Controls(spawn_region=str(tmp_path) + "/nope.png")
 
 
 def test_every_field_documents_units() -> None:

@@ -67,8 +67,8 @@ def register(sub: Any) -> None:
 
 def _load_scene(args: argparse.Namespace) -> Any:
     from crowdes import scenes
-    from crowdes.pipeline import resolve_scene
     from crowdes.scene import Scene
+    from crowdes.scenes import resolve_scene
 
     h = None
     if args.scene_json:

@@ -4,17 +4,27 @@ Every error crowdes raises on bad input is a :class:`CrowdESError`. Errors about
 a specific place in a file carry that place (``path``, ``line``, ``column``,
 ``value``) both as attributes and in the message, so a user can fix the input
 without reading a traceback.
+
+Invalid fields of crowdes' pydantic records (:class:`~crowdes.AgentParams`,
+:class:`~crowdes.Controls`, ...) raise :class:`FieldValidationError`: a
+:class:`ValidationError` that is also a ``pydantic.ValidationError`` (so
+``errors()`` still lists every field), with a one-line message naming the
+record, the field and the value.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import pydantic_core
 
 __all__ = [
     "CheckpointError",
     "CrowdESError",
     "DataFormatError",
     "DatasetError",
+    "FieldValidationError",
     "MetricError",
     "NavMeshError",
     "ScenarioError",
@@ -29,6 +39,70 @@ class CrowdESError(Exception):
 
 class ValidationError(CrowdESError, ValueError):
     """A value given to a public function is invalid (says which and why)."""
+
+
+class FieldValidationError(ValidationError, pydantic_core.ValidationError):
+    """Invalid fields of a pydantic record (also a ``pydantic.ValidationError``).
+
+    Build one with :meth:`from_pydantic`; ``str()`` is one line naming the
+    record, the first invalid field (a dotted path for nested records), why,
+    and the value given; ``errors()`` keeps pydantic's full list.
+
+    Example:
+        >>> from crowdes import AgentParams
+        >>> try:
+        ...     AgentParams(pace=-1, start_time=0, start=(0, 0), end=(1, 0))
+        ... except FieldValidationError as exc:
+        ...     print(exc)
+        AgentParams: field 'pace': Input should be greater than 0 (got -1)
+    """
+
+    _label: str = ""
+
+    @classmethod
+    def from_pydantic(
+        cls, exc: pydantic_core.ValidationError, *, label: str | None = None
+    ) -> FieldValidationError:
+        """The same errors as ``exc``, with the one-line message.
+
+        Args:
+            exc: A ``pydantic.ValidationError``.
+            label: How the message names the record (default: ``exc.title``,
+                the record's class name).
+        """
+        if isinstance(exc, FieldValidationError) and label is None:
+            return exc
+        details = exc.errors(include_url=False)
+        try:
+            out = cls.from_exception_data(exc.title, details)  # type: ignore[arg-type]
+        except (KeyError, TypeError, ValueError):  # a custom error type: keep its message
+            out = cls.from_exception_data(exc.title, [
+                {"type": pydantic_core.PydanticCustomError(str(d["type"]), "{msg}", {"msg": d["msg"]}),
+                 "loc": d["loc"], "input": d["input"]}
+                for d in details
+            ])
+        out._label = exc.title if label is None else label
+        return out
+
+    def __str__(self) -> str:
+        details = self.errors(include_url=False)
+        if not details:  # pragma: no cover - pydantic always reports one
+            return f"{self._label or self.title}: invalid"
+        d = details[0]
+        loc = ".".join(str(x) for x in d["loc"])
+        msg = str(d["msg"])
+        for lead in ("Value error, ", "Assertion failed, "):
+            if msg.startswith(lead):
+                msg = msg[len(lead):]
+        where = f"field {loc!r}: " if loc else ""
+        got = "" if d["type"] == "missing" or not loc else f" (got {_short_repr(d['input'])})"
+        more = f" (and {len(details) - 1} more)" if len(details) > 1 else ""
+        return f"{self._label or self.title}: {where}{msg}{got}{more}"
+
+
+def _short_repr(value: Any, limit: int = 80) -> str:
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class DataFormatError(CrowdESError, ValueError):

@@ -1,7 +1,10 @@
 """User-facing records: agent types, per-agent parameters and generation controls.
 
-These are small frozen pydantic models: validated once at the public boundary,
-hashable, and safe to share between threads.
+These are small frozen pydantic models (:class:`crowdes._model.Record`):
+validated once at the public boundary, hashable, and safe to share between
+threads. An invalid field raises :class:`crowdes.errors.FieldValidationError`
+(a :class:`~crowdes.errors.CrowdESError` and a ``pydantic.ValidationError``)
+naming the record, the field and the value.
 """
 
 from __future__ import annotations
@@ -15,13 +18,15 @@ from typing import Annotated, Any
 import numpy as np
 import numpy.typing as npt
 from pydantic import (
-    BaseModel,
     ConfigDict,
     Field,
     field_serializer,
     field_validator,
     model_validator,
 )
+
+from crowdes._model import Record
+from crowdes.errors import DataFormatError
 
 __all__ = ["AgentParams", "AgentType", "Controls", "Point2", "Region", "normalised_shares"]
 
@@ -50,7 +55,7 @@ def _finite(v: float) -> float:
 Point2 = Annotated[tuple[float, float], Field(description="(x, y) in world metres")]
 
 
-class AgentParams(BaseModel):
+class AgentParams(Record):
     """The parameters that define one agent's trip.
 
     Example:
@@ -97,13 +102,12 @@ class AgentParams(BaseModel):
 def _as_mask(v: Any) -> npt.NDArray[np.bool_]:
     """A (H, W) bool mask from an array, nested lists or a PNG path (non-zero = inside)."""
     if isinstance(v, (str, Path)):
-        from PIL import Image, UnidentifiedImageError
+        from crowdes.scene import read_image
 
         try:
-            with Image.open(v) as im:
-                arr = np.asarray(im.convert("L"))
-        except (OSError, UnidentifiedImageError) as exc:
-            raise ValueError(f"cannot read region mask image {str(v)!r}: {exc}") from None
+            arr = read_image(v, mode="L")
+        except DataFormatError as exc:
+            raise ValueError(f"cannot read region mask image {str(v)!r}: {exc.reason}") from None
         return np.ascontiguousarray(arr > 0)
     arr = np.asarray(v)
     if arr.ndim != 2 or arr.size == 0:
@@ -117,7 +121,7 @@ def _as_mask(v: Any) -> npt.NDArray[np.bool_]:
     return out
 
 
-class Region(BaseModel):
+class Region(Record):
     """An area of the scene: polygons in world metres and/or a pixel mask.
 
     A point is inside the region when it is inside any polygon or on a
@@ -254,7 +258,7 @@ def normalised_shares(v: tuple[float, ...], name: str) -> tuple[float, ...]:
     return tuple(float(x) / sum(v) for x in v)
 
 
-class Controls(BaseModel):
+class Controls(Record):
     """User controls of a generated crowd; every field optional (``None`` = the model decides).
 
     Population (agents simultaneously in the scene): ``population`` fixes the
@@ -268,10 +272,16 @@ class Controls(BaseModel):
     and ``pace_by_type`` fixes the pace of the listed types;
     ``group_size_probs`` sets how many walk together. ``agents`` adds
     explicit agents (validated against the scene's navmesh), ``on_emit`` edits
-    every window's new agents in code. Seeds: ``seed`` is the default of the
-    facade's ``seed`` argument; ``emitter_seed`` / ``simulator_seed`` fix one
-    stage's randomness alone (same emitter seed = same agents, other
-    trajectories).
+    every window's new agents in code.
+
+    Calibration and seeds are not controls: they belong to the call
+    (``CrowdES.generate(..., seed=, meters_per_pixel=, homography=)``) or to
+    the :class:`~crowdes.scene.Scene`. The fields ``meters_per_pixel``,
+    ``homography``, ``seed``, ``emitter_seed`` and ``simulator_seed`` are kept
+    as deprecated aliases of those arguments: the facade still reads them when
+    the call does not give them (``seed`` = the default of the ``seed``
+    argument; ``emitter_seed`` / ``simulator_seed`` fix one stage's randomness
+    alone: same emitter seed = same agents, other trajectories).
 
     Example:
         >>> c = Controls(population=20, pace_scale=1.2, type_mix={"pedestrian": 0.9, "rider": 0.1})
@@ -282,6 +292,7 @@ class Controls(BaseModel):
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
+    _error_label = "invalid controls (Controls)"
 
     population: int | None = Field(
         default=None, ge=0,
@@ -327,14 +338,15 @@ class Controls(BaseModel):
         description="Hook called with each window's new agents (after the other controls); "
         "returns the agents to add.",
     )
-    seed: int | None = Field(default=None, ge=0, description="Default seed of generation (unitless); >= 0.")
-    emitter_seed: int | None = Field(default=None, ge=0, description="Seed of the emitter's randomness only; >= 0.")
-    simulator_seed: int | None = Field(default=None, ge=0, description="Seed of the simulator's randomness only; >= 0.")
+    seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's seed argument: its default (unitless); >= 0.")
+    emitter_seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's emitter seed: the emitter's randomness only; >= 0.")
+    simulator_seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's simulator seed: the simulator's randomness only; >= 0.")
     meters_per_pixel: float | None = Field(
-        default=None, gt=0.0, description="Scale (m/px) of an image/mask input without calibration."
+        default=None, gt=0.0, description="Deprecated alias of the call's meters_per_pixel: scale (m/px) of an uncalibrated image/mask."
     )
     homography: tuple[tuple[float, float, float], ...] | None = Field(
-        default=None, description="3x3 pixel (col, row, 1) -> world metres of an image/mask input."
+        default=None, description="Deprecated alias of the call's homography: 3x3 pixel (col, row, 1) -> world metres of an "
+        "image/mask input."
     )
 
     @field_validator("population_multiplier", "pace_scale", "meters_per_pixel")

@@ -31,6 +31,8 @@ __all__ = [
     "Scene",
     "SemanticClass",
     "apply_homography",
+    "read_image",
+    "read_image_size",
 ]
 
 
@@ -70,6 +72,8 @@ SEMANTIC_PALETTE: dict[SemanticClass, tuple[int, int, int]] = {
 """RGB colour of each class in a colour-coded semantic PNG (:meth:`Scene.from_image`)."""
 
 _N_CLASSES = len(SemanticClass)
+# source image modes Scene.from_image accepts (others, e.g. 16-bit or float, are not colour maps)
+_COLOUR_MODES = ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr")
 
 
 def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
@@ -333,14 +337,8 @@ class Scene:
             DataFormatError: unreadable file or a colour outside the palette.
         """
         p = Path(path)
-        rgb = _read_rgb(p)
-        codes = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
-        keys = np.array([(r << 16) | (g << 8) | b for r, g, b in SEMANTIC_PALETTE.values()], dtype=np.int32)
-        vals = np.array([int(c) for c in SEMANTIC_PALETTE], dtype=np.uint8)
-        order = np.argsort(keys)
-        keys, vals = keys[order], vals[order]
-        idx = np.clip(np.searchsorted(keys, codes), 0, keys.size - 1)
-        ok = keys[idx] == codes
+        rgb = read_image(p, modes=_COLOUR_MODES)
+        sem, ok = _decode_palette(rgb)
         if not ok.all():
             r, c = (int(v) for v in np.argwhere(~ok)[0])
             colour = tuple(int(v) for v in rgb[r, c])
@@ -352,8 +350,59 @@ class Scene:
                 path=p, value=colour,
             )
         return cls.from_semantic(
-            vals[idx], homography=homography, meters_per_pixel=meters_per_pixel, fps=fps,
+            sem, homography=homography, meters_per_pixel=meters_per_pixel, fps=fps,
             walkable_classes=walkable_classes, length=length, name=name or p.stem,
+        )
+
+    @classmethod
+    def from_rgb(
+        cls,
+        rgb: Any,
+        *,
+        meters_per_pixel: float | None = None,
+        homography: Any = None,
+        fps: float = 5.0,
+        name: str | None = None,
+        source: str | Path | None = None,
+    ) -> Scene:
+        """A scene from an (H, W, 3) uint8 picture: a semantic map or a walkable mask.
+
+        Every pixel a :data:`SEMANTIC_PALETTE` colour -> a 7-class semantic
+        scene; else every pixel grey (R = G = B) -> a walkable mask (value
+        >= 128 = walkable, ``semantics_known`` False).
+
+        Args:
+            rgb: (H, W, 3) uint8 colours (e.g. :func:`read_image`).
+            meters_per_pixel: Nadir scale (m/px); or give ``homography``.
+            homography: (3, 3) pixel ``(col, row, 1)`` -> world metres.
+            fps: Frame rate stored in the scene.
+            name: Scene name.
+            source: File the pixels came from (named in errors only).
+
+        Raises:
+            DataFormatError: a pixel that is neither a palette colour nor grey
+                (names the first one).
+            SceneError: bad shape or calibration.
+
+        >>> img = np.zeros((2, 3, 3), dtype=np.uint8); img[0] = 255
+        >>> Scene.from_rgb(img, meters_per_pixel=0.5).walkable.tolist()
+        [[True, True, True], [False, False, False]]
+        """
+        arr = np.asarray(rgb)
+        if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+            raise SceneError(f"an RGB scene image must be (H, W, 3) uint8, got {arr.shape} {arr.dtype}")
+        kw: dict[str, Any] = {"meters_per_pixel": meters_per_pixel, "homography": homography, "fps": fps}
+        sem, ok = _decode_palette(arr)
+        if ok.all():
+            return cls.from_semantic(sem, name=name, **kw)
+        grey = (arr[..., 0] == arr[..., 1]) & (arr[..., 1] == arr[..., 2])
+        if grey.all():  # a black/white (or grey) walkable mask: bright = walkable
+            return cls.from_walkable(arr[..., 0] >= 128, name=name, **kw)
+        r, c = (int(v) for v in np.argwhere(~ok)[0])
+        raise DataFormatError(
+            f"pixel (row={r}, col={c}) has colour {tuple(int(v) for v in arr[r, c])}: "
+            "neither a semantic class colour (see crowdes.scene.SEMANTIC_PALETTE) nor a grey walkable mask",
+            path=source,
         )
 
     # --------------------------------------------------------------- maps
@@ -492,18 +541,78 @@ def _homography_from(homography: Any, meters_per_pixel: float | None) -> FloatAr
     return _check_homography(homography, "Scene")
 
 
-def _read_rgb(path: Path) -> np.ndarray[Any, np.dtype[np.uint8]]:
+def _decode_palette(
+    rgb: np.ndarray[Any, np.dtype[np.uint8]],
+) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], BoolArray]:
+    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour".
+
+    Pixels whose colour is not in :data:`SEMANTIC_PALETTE` get an arbitrary id.
+    """
+    codes = (rgb[..., 0].astype(np.int64) << 16) | (rgb[..., 1].astype(np.int64) << 8) | rgb[..., 2]
+    keys = np.array([(r << 16) | (g << 8) | b for r, g, b in SEMANTIC_PALETTE.values()], dtype=np.int64)
+    vals = np.array([int(c) for c in SEMANTIC_PALETTE], dtype=np.uint8)
+    order = np.argsort(keys)
+    keys, vals = keys[order], vals[order]
+    idx = np.clip(np.searchsorted(keys, codes), 0, keys.size - 1)
+    ok: BoolArray = keys[idx] == codes
+    sem: np.ndarray[Any, np.dtype[np.uint8]] = vals[idx]
+    return sem, ok
+
+
+def read_image(
+    path: str | Path, *, mode: str = "RGB", modes: Iterable[str] | None = None
+) -> np.ndarray[Any, np.dtype[np.uint8]]:
+    """Read an image file as a uint8 array: the package's one image reader.
+
+    Args:
+        path: Image file (any format Pillow reads: PNG, JPEG...).
+        mode: Pillow mode to convert to: ``"RGB"`` -> (H, W, 3), ``"L"``
+            (luma) -> (H, W). An alpha channel is dropped.
+        modes: Source modes accepted (``None`` = any Pillow can convert);
+            others are an error naming the mode.
+
+    Returns:
+        (H, W, 3) or (H, W) uint8 pixels, row 0 at the top.
+
+    Raises:
+        DataFormatError: missing file, not an image, truncated, an image over
+            Pillow's decompression-bomb limit, or a mode outside ``modes``
+            (names the file).
+    """
     from PIL import Image, UnidentifiedImageError
 
+    p = Path(path)
     try:
-        with Image.open(path) as im:
+        with Image.open(p) as im:
             im.load()
-            if im.mode not in ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr"):
-                raise DataFormatError(f"unsupported image mode {im.mode!r}", path=path)
-            rgb = im.convert("RGB")
-            arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(rgb, dtype=np.uint8)
+            if modes is not None and im.mode not in tuple(modes):
+                raise DataFormatError(f"unsupported image mode {im.mode!r}", path=p)
+            arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(im.convert(mode), dtype=np.uint8)
     except FileNotFoundError:
-        raise DataFormatError("image file not found", path=path) from None
-    except (OSError, UnidentifiedImageError) as exc:
-        raise DataFormatError(f"cannot read image: {exc}", path=path) from None
+        raise DataFormatError("image file not found", path=p) from None
+    except Image.DecompressionBombError as exc:
+        raise DataFormatError(f"image too large to read safely: {exc}", path=p) from None
+    except (OSError, UnidentifiedImageError, ValueError) as exc:
+        if isinstance(exc, DataFormatError):
+            raise
+        raise DataFormatError(f"cannot read image: {exc}", path=p) from None
     return arr
+
+
+def read_image_size(path: str | Path) -> tuple[int, int]:
+    """(height, width) in pixels of an image file, read from its header only.
+
+    Raises:
+        DataFormatError: missing file or not an image (names the file).
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    try:
+        with Image.open(p) as im:
+            w, h = im.size
+    except FileNotFoundError:
+        raise DataFormatError("image file not found", path=p) from None
+    except (OSError, UnidentifiedImageError) as exc:
+        raise DataFormatError(f"cannot read image: {exc}", path=p) from None
+    return int(h), int(w)

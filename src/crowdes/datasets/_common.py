@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import DataFormatError, DatasetError
 from crowdes.scenario import CrowdScenario
-from crowdes.scene import Scene
+from crowdes.scene import Scene, read_image
 
 __all__ = [
     "DOWNLOAD",
@@ -213,16 +213,9 @@ def densify_pieces(
 
 @functools.lru_cache(maxsize=64)
 def _read_image_cached(path: str, mode: str) -> np.ndarray[Any, np.dtype[np.uint8]]:
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as im:
-            arr = np.asarray(im.convert(mode), dtype=np.uint8)
-    except FileNotFoundError:
-        raise DatasetError(f"missing image {path}") from None
-    except (OSError, UnidentifiedImageError) as exc:
-        raise DataFormatError(f"cannot read image: {exc}", path=path) from None
-    arr = np.array(arr)
+    if not os.path.exists(path):
+        raise DatasetError(f"missing image {path}")
+    arr = np.array(read_image(path, mode=mode))
     arr.setflags(write=False)
     return arr
 

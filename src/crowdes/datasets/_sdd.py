@@ -19,7 +19,7 @@ from crowdes._types import FloatArray, IntArray
 from crowdes.datasets._common import Recording, build_scenario, densify, read_gray, require
 from crowdes.errors import DataFormatError, DatasetError
 from crowdes.params import AgentType
-from crowdes.scene import Scene, SemanticClass
+from crowdes.scene import Scene, SemanticClass, read_image_size
 
 __all__ = [
     "LUNA_SDD_CLASSES",
@@ -256,10 +256,7 @@ def load_sdd(name: str, root: Path) -> Recording:
             # id + 100000 * k, so ids stay unique and traceable to the file
             pieces.append((int(tid[a]) + 100000 * k, int(atype[a]), fr, xy))
     tracks, offset = build_scenario(pieces, fps=SDD_FPS, name=name)
-    from PIL import Image
-
-    with Image.open(ref) as im:
-        w, h = im.size
+    h, w = read_image_size(ref)
     sem, known, src = sdd_semantic(root, scene, video, (h, w))
     sc = Scene.from_semantic(sem, meters_per_pixel=scale, fps=SDD_FPS, length=tracks.n_frames, name=name)
     if not known:
