@@ -131,3 +131,57 @@ def test_replace_rederives_walkable() -> None:
     r2 = s.replace(fps=12.5)
     np.testing.assert_array_equal(r2.walkable, s.walkable)
     assert r2.fps == 12.5
+
+
+def test_read_image_is_the_one_reader(tmp_path: Path) -> None:
+    from crowdes.scene import read_image, read_image_size
+
+    rgb = np.zeros((3, 4, 3), dtype=np.uint8)
+    rgb[1, 2] = (200, 100, 50)
+    p = tmp_path / "a.png"
+    Image.fromarray(rgb).save(p)
+    got = read_image(p)
+    assert got.dtype == np.uint8 and got.shape == (3, 4, 3) and np.array_equal(got, rgb)
+    grey = read_image(p, mode="L")
+    assert grey.shape == (3, 4) and grey[1, 2] == np.asarray(Image.fromarray(rgb).convert("L"))[1, 2]
+    assert read_image_size(p) == (3, 4)
+    with pytest.raises(DataFormatError, match="image file not found") as ei:
+        read_image(tmp_path / "missing.png")
+    assert ei.value.path == str(tmp_path / "missing.png")
+    junk = tmp_path / "junk.png"
+    junk.write_text("not an image")
+    with pytest.raises(DataFormatError, match="cannot read image"):
+        read_image(junk)
+    with pytest.raises(DataFormatError, match="cannot read image"):
+        read_image_size(junk)
+    with pytest.raises(DataFormatError, match="unsupported image mode 'RGB'"):
+        read_image(p, modes=("L",))
+
+
+def test_read_image_refuses_decompression_bombs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from crowdes.scene import read_image
+
+    p = tmp_path / "big.png"
+    Image.fromarray(np.zeros((40, 40), dtype=np.uint8)).save(p)
+    monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 100)  # 1600 px > 2 x 100: a "bomb"
+    with pytest.raises(DataFormatError, match="too large") as ei:
+        read_image(p)
+    assert ei.value.path == str(p)
+
+
+def test_from_rgb_decodes_palette_grey_or_names_the_pixel() -> None:
+    sem = _semantic()
+    s = Scene.from_rgb(Scene.from_semantic(sem).semantic_rgb(), meters_per_pixel=0.5, name="x")
+    assert np.array_equal(s.semantic, sem) and s.semantics_known and s.name == "x"
+    assert s.homography[0, 0] == 0.5
+    grey = np.zeros((3, 3, 3), dtype=np.uint8)
+    grey[0] = 128  # also the sidewalk colour: a pure palette picture wins only if all pixels are
+    grey[1] = 40
+    m = Scene.from_rgb(grey)
+    assert not m.semantics_known and m.walkable.tolist() == [[True] * 3, [False] * 3, [False] * 3]
+    bad = Scene.from_semantic(sem[:3, :3]).semantic_rgb().copy()
+    bad[2, 1] = (1, 2, 3)
+    with pytest.raises(DataFormatError, match=r"img.png: pixel \(row=2, col=1\) has colour \(1, 2, 3\)"):
+        Scene.from_rgb(bad, source="img.png")
+    with pytest.raises(SceneError, match=r"\(H, W, 3\) uint8"):
+        Scene.from_rgb(np.zeros((3, 3), dtype=np.uint8))

@@ -74,3 +74,50 @@ def test_cli_list_and_export(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     back = Scene.from_image(png, homography=Scene.from_json(sj).homography)
     assert np.array_equal(back.semantic, scenes.load("campus").semantic)
     assert main(["scenes", "export", "mars", "--png", str(png)]) == 2
+
+
+def test_resolve_scene_inputs(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from crowdes.errors import DataFormatError, SceneError
+    from crowdes.scenes import resolve_scene
+
+    campus = scenes.load("campus")
+    assert resolve_scene("campus") is campus
+    assert resolve_scene(campus) is campus
+    assert resolve_scene(campus, meters_per_pixel=0.2).homography[0, 0] == 0.2
+    png = tmp_path / "map.png"
+    Image.fromarray(campus.semantic_rgb()).save(png)
+    s = resolve_scene(png, meters_per_pixel=0.16)
+    assert s.name == "map" and np.array_equal(s.semantic, campus.semantic) and s.semantics_known
+    mask = np.zeros((6, 8), dtype=np.uint8)
+    mask[1:4, 2:6] = 255
+    Image.fromarray(mask).save(tmp_path / "mask.png")
+    m = resolve_scene(str(tmp_path / "mask.png"), homography=np.diag([0.1, 0.1, 1.0]), fps=10)
+    assert not m.semantics_known and int(m.walkable.sum()) == 12 and m.fps == 10.0
+    assert resolve_scene(mask > 0, meters_per_pixel=1.0).walkable.sum() == 12
+    assert resolve_scene(campus.semantic, meters_per_pixel=0.16).semantics_known
+    assert np.array_equal(resolve_scene(campus.semantic_rgb(), meters_per_pixel=0.16).semantic, campus.semantic)
+    with pytest.raises(ValidationError, match="needs its scale"):
+        resolve_scene(png)
+    with pytest.raises(ValidationError, match="array map needs its scale"):
+        resolve_scene(mask)
+    with pytest.raises(DataFormatError, match="image file not found"):
+        resolve_scene(tmp_path / "nope.png", meters_per_pixel=1.0)
+    with pytest.raises(SceneError, match="no walkable pixel"):
+        resolve_scene(np.zeros((3, 3), dtype=bool), meters_per_pixel=1.0)
+    with pytest.raises(SceneError, match="shape"):
+        resolve_scene(np.zeros((2, 2, 2, 2)), meters_per_pixel=1.0)
+    with pytest.raises(SceneError, match="no walkable/semantic map"):
+        resolve_scene(Scene(height=4, width=4))
+
+
+def test_scene_resolution_imports_no_torch() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom crowdes.scenes import resolve_scene\nresolve_scene('campus')\n"
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -1,9 +1,11 @@
 """crowdes: continuous, realistic, controllable crowds from one scene map.
 
-The light-weight parts (data model, controls, metrics, navmesh, datasets,
-built-in scenes) import without torch; the learned emitter and simulator need
-it. ``crowdes.CrowdES`` (the generation facade) is imported lazily on first
-access, so ``import crowdes`` never imports torch.
+The public object model: ``from crowdes import CrowdES, Emitter, Simulator,
+NavMesh, CrowdScenario, AgentParams, Controls, Scene``. The light-weight parts
+(data model, controls, metrics, navmesh, datasets, built-in scenes) import
+without torch; the learned emitter and simulator need it. ``CrowdES`` (the
+generation facade), ``Emitter``, ``Simulator`` and ``NavMesh`` are imported
+lazily on first access, so ``import crowdes`` never imports torch.
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene, SemanticClass
 
 if TYPE_CHECKING:  # pragma: no cover
+    from crowdes.emitter import Emitter
+    from crowdes.navmesh import NavMesh
     from crowdes.pipeline import CrowdES
+    from crowdes.simulator import Simulator
 
 __all__ = [
     "AgentParams",
@@ -26,18 +31,27 @@ __all__ = [
     "CrowdES",
     "CrowdESError",
     "CrowdScenario",
+    "Emitter",
+    "NavMesh",
     "Region",
     "Scene",
     "SemanticClass",
+    "Simulator",
     "__version__",
 ]
 
-_LAZY = {"CrowdES": "crowdes.pipeline"}
+# name -> module imported on first access (the facade, emitter and simulator need torch)
+_LAZY = {
+    "CrowdES": "crowdes.pipeline",
+    "Emitter": "crowdes.emitter",
+    "Simulator": "crowdes.simulator",
+    "NavMesh": "crowdes.navmesh",
+}
 _SUBMODULES = frozenset({"scenes", "metrics", "navmesh", "datasets", "render", "pipeline"})
 
 
 def __getattr__(name: str) -> Any:
-    # PEP 562: the torch-backed facade is imported on first use only
+    # PEP 562: the torch-backed classes (and the navmesh) are imported on first use only
     if name in _LAZY:
         import importlib
 

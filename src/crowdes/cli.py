@@ -2,8 +2,13 @@
 
 Each feature registers its sub-commands from its own module (listed in
 ``_SUBCOMMAND_MODULES``) through a ``register(subparsers)`` function, so the CLI
-stays a thin layer on top of the library. Errors are one line on stderr with
-exit code 2; warnings are one line too (``crowdes: warning: ...``).
+stays a thin layer on top of the library. The parser is built lazily: a
+command line naming a sub-command imports and registers only the module of
+that command (``_COMMANDS``), and ``crowdes --version`` registers none, so
+that light commands (``crowdes --version``, ``crowdes scenes list``) never
+import torch; help and unknown commands build the full parser. Errors are
+one line on stderr with exit code 2; warnings are one line too
+(``crowdes: warning: ...``).
 """
 
 from __future__ import annotations
@@ -30,20 +35,48 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes._generate_cli",
 )
 
+# top-level command -> the module in _SUBCOMMAND_MODULES that registers it
+_COMMANDS: dict[str, str] = {
+    "evaluate": "crowdes.metrics._cli",
+    "train": "crowdes.training._cli",
+    "benchmark": "crowdes._benchmark_cli",
+    "data": "crowdes.datasets._cli",
+    "scenes": "crowdes._scenes_cli",
+    "generate": "crowdes._generate_cli",
+    "render": "crowdes._generate_cli",
+}
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit code 2
         self.exit(2, f"crowdes: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full ``crowdes`` argument parser."""
+def build_parser(modules: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``crowdes`` argument parser.
+
+    Args:
+        modules: Sub-command modules to register (default: all of
+            ``_SUBCOMMAND_MODULES``, the full parser).
+    """
     parser = _Parser(prog="crowdes", description="Continuous crowd generation and crowd metrics.")
     parser.add_argument("--version", action="version", version=f"crowdes {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for mod in _SUBCOMMAND_MODULES:
+    for mod in _SUBCOMMAND_MODULES if modules is None else modules:
         importlib.import_module(mod).register(sub)
     return parser
+
+
+def _modules_for(argv: Sequence[str]) -> tuple[str, ...] | None:
+    """The sub-command modules a command line needs (``None`` = all: help, no or unknown command)."""
+    for arg in argv:
+        if arg in ("-h", "--help"):
+            return None
+        if arg == "--version":
+            return ()
+        if not arg.startswith("-"):
+            return (_COMMANDS[arg],) if arg in _COMMANDS else None
+    return None
 
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -53,8 +86,9 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``crowdes`` console script; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_modules_for(args_in))
+    args = parser.parse_args(args_in)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -39,11 +39,12 @@ from crowdes.metrics._collision import colliding_rows
 from crowdes.metrics._dtw import MinDTW, dtw, min_pairwise_dtw
 from crowdes.metrics._emd import emd_1d
 from crowdes.metrics._kinematics import AgentKinematics, agent_kinematics
-from crowdes.metrics._report import METRIC_KEYS, MetricReport, evaluate
+from crowdes.metrics._report import METRIC_KEYS, METRIC_TITLES, MetricReport, evaluate
 from crowdes.metrics._scene_level import QuadratSeries, quadrat_series
 
 __all__ = [
     "METRIC_KEYS",
+    "METRIC_TITLES",
     "AgentKinematics",
     "MetricReport",
     "MinDTW",

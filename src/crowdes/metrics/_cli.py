@@ -12,11 +12,14 @@ __all__ = ["register"]
 
 
 def register(sub: Any) -> None:
+    from crowdes.metrics._report import METRIC_TITLES
+
+    *first, last = METRIC_TITLES.values()
     p: argparse.ArgumentParser = sub.add_parser(
         "evaluate",
         help="compute the 8 crowd-realism metrics of generated tracks against a reference",
         description=(
-            "Compute Dens., Freq., Cov., Pop., Kinem., DTW, Div. and Col. of GENERATED against "
+            f"Compute {', '.join(first)} and {last} of GENERATED against "
             "REFERENCE (benchmark CSVs: scene, agent_id, agent_type, frame, x, y)."
         ),
     )

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -23,17 +24,27 @@ from crowdes.metrics._scene_level import OutsideRule, population_emd
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
 
-__all__ = ["METRIC_KEYS", "MetricReport", "evaluate"]
+__all__ = ["METRIC_KEYS", "METRIC_TITLES", "MetricReport", "evaluate"]
 
 METRIC_KEYS = (
     "density", "frequency", "coverage", "population", "kinematics", "dtw", "diversity",
     "collision", "travel_velocity", "travel_acceleration", "travel_distance", "travel_time",
 )
 
+METRIC_TITLES: Mapping[str, str] = MappingProxyType({
+    "density": "Dens.", "frequency": "Freq.", "coverage": "Cov.", "population": "Pop.",
+    "kinematics": "Kinem.", "dtw": "DTW", "diversity": "Div.", "collision": "Col.",
+})
+"""The benchmark's eight metrics in the paper's table order: key -> short column title.
+
+>>> ", ".join(METRIC_TITLES.values())
+'Dens., Freq., Cov., Pop., Kinem., DTW, Div., Col.'
+"""
+
+# the report's rows: (title, which way is better); Col. is in percent, the components indented
 _TITLES = {
-    "density": ("Dens.", "lower"), "frequency": ("Freq.", "lower"), "coverage": ("Cov.", "lower"),
-    "population": ("Pop.", "lower"), "kinematics": ("Kinem.", "lower"), "dtw": ("DTW", "lower"),
-    "diversity": ("Div.", "higher"), "collision": ("Col. (%)", "lower"),
+    **{k: (t + (" (%)" if k == "collision" else ""), "higher" if k == "diversity" else "lower")
+       for k, t in METRIC_TITLES.items()},
     "travel_velocity": ("  velocity", "lower"), "travel_acceleration": ("  acceleration", "lower"),
     "travel_distance": ("  distance", "lower"), "travel_time": ("  time", "lower"),
 }
