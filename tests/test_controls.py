@@ -61,7 +61,7 @@ def test_assignment_and_copy_keep_pydantic_semantics() -> None:
 
 
 def test_bad_region_mask_file_is_named(tmp_path: object) -> None:
-    with pytest.raises(FieldValidationError, match="cannot read region mask image .*nope.png.*not found"):
+    with pytest.raises(FieldValidationError, match=r"cannot read region mask image .*nope.png.*not found"):
         Controls(spawn_region=str(tmp_path) + "/nope.png")
 
 

@@ -43,7 +43,7 @@ def test_record_errors_name_record_field_and_value() -> None:
     with pytest.raises(FieldValidationError, match=r"^_Box: field 'label': label too long: 4 characters "
                        r"\(got 'long'\)$"):
         _Box(width=1, label="long")
-    with pytest.raises(FieldValidationError, match="^invalid box: field 'width': Field required$"):
+    with pytest.raises(FieldValidationError, match=r"^invalid box: field 'width': Field required$"):
         _Named()
     with pytest.raises(FieldValidationError, match="'colour': Extra inputs are not permitted"):
         _Box.model_validate({"width": 1, "colour": "red"})

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from crowdes._image import decode_colours, read_image, read_image_size
 from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError
 
@@ -544,75 +545,5 @@ def _homography_from(homography: Any, meters_per_pixel: float | None) -> FloatAr
 def _decode_palette(
     rgb: np.ndarray[Any, np.dtype[np.uint8]],
 ) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], BoolArray]:
-    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour".
-
-    Pixels whose colour is not in :data:`SEMANTIC_PALETTE` get an arbitrary id.
-    """
-    codes = (rgb[..., 0].astype(np.int64) << 16) | (rgb[..., 1].astype(np.int64) << 8) | rgb[..., 2]
-    keys = np.array([(r << 16) | (g << 8) | b for r, g, b in SEMANTIC_PALETTE.values()], dtype=np.int64)
-    vals = np.array([int(c) for c in SEMANTIC_PALETTE], dtype=np.uint8)
-    order = np.argsort(keys)
-    keys, vals = keys[order], vals[order]
-    idx = np.clip(np.searchsorted(keys, codes), 0, keys.size - 1)
-    ok: BoolArray = keys[idx] == codes
-    sem: np.ndarray[Any, np.dtype[np.uint8]] = vals[idx]
-    return sem, ok
-
-
-def read_image(
-    path: str | Path, *, mode: str = "RGB", modes: Iterable[str] | None = None
-) -> np.ndarray[Any, np.dtype[np.uint8]]:
-    """Read an image file as a uint8 array: the package's one image reader.
-
-    Args:
-        path: Image file (any format Pillow reads: PNG, JPEG...).
-        mode: Pillow mode to convert to: ``"RGB"`` -> (H, W, 3), ``"L"``
-            (luma) -> (H, W). An alpha channel is dropped.
-        modes: Source modes accepted (``None`` = any Pillow can convert);
-            others are an error naming the mode.
-
-    Returns:
-        (H, W, 3) or (H, W) uint8 pixels, row 0 at the top.
-
-    Raises:
-        DataFormatError: missing file, not an image, truncated, an image over
-            Pillow's decompression-bomb limit, or a mode outside ``modes``
-            (names the file).
-    """
-    from PIL import Image, UnidentifiedImageError
-
-    p = Path(path)
-    try:
-        with Image.open(p) as im:
-            im.load()
-            if modes is not None and im.mode not in tuple(modes):
-                raise DataFormatError(f"unsupported image mode {im.mode!r}", path=p)
-            arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(im.convert(mode), dtype=np.uint8)
-    except FileNotFoundError:
-        raise DataFormatError("image file not found", path=p) from None
-    except Image.DecompressionBombError as exc:
-        raise DataFormatError(f"image too large to read safely: {exc}", path=p) from None
-    except (OSError, UnidentifiedImageError, ValueError) as exc:
-        if isinstance(exc, DataFormatError):
-            raise
-        raise DataFormatError(f"cannot read image: {exc}", path=p) from None
-    return arr
-
-
-def read_image_size(path: str | Path) -> tuple[int, int]:
-    """(height, width) in pixels of an image file, read from its header only.
-
-    Raises:
-        DataFormatError: missing file or not an image (names the file).
-    """
-    from PIL import Image, UnidentifiedImageError
-
-    p = Path(path)
-    try:
-        with Image.open(p) as im:
-            w, h = im.size
-    except FileNotFoundError:
-        raise DataFormatError("image file not found", path=p) from None
-    except (OSError, UnidentifiedImageError) as exc:
-        raise DataFormatError(f"cannot read image: {exc}", path=p) from None
-    return int(h), int(w)
+    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour"."""
+    return decode_colours(rgb, {int(k): v for k, v in SEMANTIC_PALETTE.items()})

@@ -47,6 +47,7 @@ def resolve_scene(
     0.25
     """
     calib = meters_per_pixel is not None or homography is not None
+    scene: Scene
     if isinstance(image, Scene):
         if image.walkable is None:
             raise SceneError("the scene has no walkable/semantic map; build it with Scene.from_semantic, "
