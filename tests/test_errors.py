@@ -67,7 +67,8 @@ def test_errors_survive_pickling_and_one_line_in_messages() -> None:
         Controls(population=-1)
     except FieldValidationError as exc:
         back = pickle.loads(pickle.dumps(exc))
-        assert isinstance(back, pydantic.ValidationError)
+        assert isinstance(back, FieldValidationError) and str(back) == str(exc)
+        assert back.errors() == exc.errors()
         assert "\n" not in str(exc)
     else:  # pragma: no cover
         raise AssertionError("Controls(population=-1) did not raise")

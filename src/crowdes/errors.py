@@ -72,17 +72,11 @@ class FieldValidationError(ValidationError, pydantic_core.ValidationError):
         """
         if isinstance(exc, FieldValidationError) and label is None:
             return exc
-        details = exc.errors(include_url=False)
-        try:
-            out = cls.from_exception_data(exc.title, details)  # type: ignore[arg-type]
-        except (KeyError, TypeError, ValueError):  # a custom error type: keep its message
-            out = cls.from_exception_data(exc.title, [
-                {"type": pydantic_core.PydanticCustomError(str(d["type"]), "{msg}", {"msg": d["msg"]}),
-                 "loc": d["loc"], "input": d["input"]}
-                for d in details
-            ])
-        out._label = exc.title if label is None else label
-        return out
+        return _build_field_error(cls, exc.title, exc.errors(include_url=False),
+                                  exc.title if label is None else label)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:  # pickling keeps the class and the label
+        return _build_field_error, (type(self), self.title, self.errors(include_url=False), self._label)
 
     def __str__(self) -> str:
         details = self.errors(include_url=False)
@@ -98,6 +92,21 @@ class FieldValidationError(ValidationError, pydantic_core.ValidationError):
         got = "" if d["type"] == "missing" or not loc else f" (got {_short_repr(d['input'])})"
         more = f" (and {len(details) - 1} more)" if len(details) > 1 else ""
         return f"{self._label or self.title}: {where}{msg}{got}{more}"
+
+
+def _build_field_error(
+    cls: type[FieldValidationError], title: str, details: Any, label: str
+) -> FieldValidationError:
+    try:
+        out = cls.from_exception_data(title, details)
+    except (KeyError, TypeError, ValueError):  # a custom error type: keep its message
+        out = cls.from_exception_data(title, [
+            {"type": pydantic_core.PydanticCustomError(str(d["type"]), "{msg}", {"msg": d["msg"]}),
+             "loc": d["loc"], "input": d["input"]}
+            for d in details
+        ])
+    out._label = label
+    return out
 
 
 def _short_repr(value: Any, limit: int = 80) -> str:

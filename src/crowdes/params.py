@@ -338,15 +338,28 @@ class Controls(Record):
         description="Hook called with each window's new agents (after the other controls); "
         "returns the agents to add.",
     )
-    seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's seed argument: its default (unitless); >= 0.")
-    emitter_seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's emitter seed: the emitter's randomness only; >= 0.")
-    simulator_seed: int | None = Field(default=None, ge=0, description="Deprecated alias of the call's simulator seed: the simulator's randomness only; >= 0.")
+    # deprecated aliases of the call's arguments (calibration and seeds are not controls)
+    seed: int | None = Field(
+        default=None, ge=0,
+        description="Deprecated alias of the call's seed argument (its default; unitless); >= 0.",
+    )
+    emitter_seed: int | None = Field(
+        default=None, ge=0,
+        description="Deprecated alias of a call argument: seed of the emitter's randomness only; >= 0.",
+    )
+    simulator_seed: int | None = Field(
+        default=None, ge=0,
+        description="Deprecated alias of a call argument: seed of the simulator's randomness only; >= 0.",
+    )
     meters_per_pixel: float | None = Field(
-        default=None, gt=0.0, description="Deprecated alias of the call's meters_per_pixel: scale (m/px) of an uncalibrated image/mask."
+        default=None, gt=0.0,
+        description="Deprecated alias of the call's meters_per_pixel: scale (m/px) of an uncalibrated "
+        "image/mask input.",
     )
     homography: tuple[tuple[float, float, float], ...] | None = Field(
-        default=None, description="Deprecated alias of the call's homography: 3x3 pixel (col, row, 1) -> world metres of an "
-        "image/mask input."
+        default=None,
+        description="Deprecated alias of the call's homography: 3x3 pixel (col, row, 1) -> world metres "
+        "of an image/mask input.",
     )
 
     @field_validator("population_multiplier", "pace_scale", "meters_per_pixel")
