@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from crowdes._image import decode_colours, read_image, read_image_size
 from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError
 
@@ -31,6 +32,8 @@ __all__ = [
     "Scene",
     "SemanticClass",
     "apply_homography",
+    "read_image",
+    "read_image_size",
 ]
 
 
@@ -70,6 +73,8 @@ SEMANTIC_PALETTE: dict[SemanticClass, tuple[int, int, int]] = {
 """RGB colour of each class in a colour-coded semantic PNG (:meth:`Scene.from_image`)."""
 
 _N_CLASSES = len(SemanticClass)
+# source image modes Scene.from_image accepts (others, e.g. 16-bit or float, are not colour maps)
+_COLOUR_MODES = ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr")
 
 
 def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
@@ -333,14 +338,8 @@ class Scene:
             DataFormatError: unreadable file or a colour outside the palette.
         """
         p = Path(path)
-        rgb = _read_rgb(p)
-        codes = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) | rgb[..., 2]
-        keys = np.array([(r << 16) | (g << 8) | b for r, g, b in SEMANTIC_PALETTE.values()], dtype=np.int32)
-        vals = np.array([int(c) for c in SEMANTIC_PALETTE], dtype=np.uint8)
-        order = np.argsort(keys)
-        keys, vals = keys[order], vals[order]
-        idx = np.clip(np.searchsorted(keys, codes), 0, keys.size - 1)
-        ok = keys[idx] == codes
+        rgb = read_image(p, modes=_COLOUR_MODES)
+        sem, ok = _decode_palette(rgb)
         if not ok.all():
             r, c = (int(v) for v in np.argwhere(~ok)[0])
             colour = tuple(int(v) for v in rgb[r, c])
@@ -352,8 +351,59 @@ class Scene:
                 path=p, value=colour,
             )
         return cls.from_semantic(
-            vals[idx], homography=homography, meters_per_pixel=meters_per_pixel, fps=fps,
+            sem, homography=homography, meters_per_pixel=meters_per_pixel, fps=fps,
             walkable_classes=walkable_classes, length=length, name=name or p.stem,
+        )
+
+    @classmethod
+    def from_rgb(
+        cls,
+        rgb: Any,
+        *,
+        meters_per_pixel: float | None = None,
+        homography: Any = None,
+        fps: float = 5.0,
+        name: str | None = None,
+        source: str | Path | None = None,
+    ) -> Scene:
+        """A scene from an (H, W, 3) uint8 picture: a semantic map or a walkable mask.
+
+        Every pixel a :data:`SEMANTIC_PALETTE` colour -> a 7-class semantic
+        scene; else every pixel grey (R = G = B) -> a walkable mask (value
+        >= 128 = walkable, ``semantics_known`` False).
+
+        Args:
+            rgb: (H, W, 3) uint8 colours (e.g. :func:`read_image`).
+            meters_per_pixel: Nadir scale (m/px); or give ``homography``.
+            homography: (3, 3) pixel ``(col, row, 1)`` -> world metres.
+            fps: Frame rate stored in the scene.
+            name: Scene name.
+            source: File the pixels came from (named in errors only).
+
+        Raises:
+            DataFormatError: a pixel that is neither a palette colour nor grey
+                (names the first one).
+            SceneError: bad shape or calibration.
+
+        >>> img = np.zeros((2, 3, 3), dtype=np.uint8); img[0] = 255
+        >>> Scene.from_rgb(img, meters_per_pixel=0.5).walkable.tolist()
+        [[True, True, True], [False, False, False]]
+        """
+        arr = np.asarray(rgb)
+        if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+            raise SceneError(f"an RGB scene image must be (H, W, 3) uint8, got {arr.shape} {arr.dtype}")
+        kw: dict[str, Any] = {"meters_per_pixel": meters_per_pixel, "homography": homography, "fps": fps}
+        sem, ok = _decode_palette(arr)
+        if ok.all():
+            return cls.from_semantic(sem, name=name, **kw)
+        grey = (arr[..., 0] == arr[..., 1]) & (arr[..., 1] == arr[..., 2])
+        if grey.all():  # a black/white (or grey) walkable mask: bright = walkable
+            return cls.from_walkable(arr[..., 0] >= 128, name=name, **kw)
+        r, c = (int(v) for v in np.argwhere(~ok)[0])
+        raise DataFormatError(
+            f"pixel (row={r}, col={c}) has colour {tuple(int(v) for v in arr[r, c])}: "
+            "neither a semantic class colour (see crowdes.scene.SEMANTIC_PALETTE) nor a grey walkable mask",
+            path=source,
         )
 
     # --------------------------------------------------------------- maps
@@ -492,18 +542,8 @@ def _homography_from(homography: Any, meters_per_pixel: float | None) -> FloatAr
     return _check_homography(homography, "Scene")
 
 
-def _read_rgb(path: Path) -> np.ndarray[Any, np.dtype[np.uint8]]:
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as im:
-            im.load()
-            if im.mode not in ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr"):
-                raise DataFormatError(f"unsupported image mode {im.mode!r}", path=path)
-            rgb = im.convert("RGB")
-            arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(rgb, dtype=np.uint8)
-    except FileNotFoundError:
-        raise DataFormatError("image file not found", path=path) from None
-    except (OSError, UnidentifiedImageError) as exc:
-        raise DataFormatError(f"cannot read image: {exc}", path=path) from None
-    return arr
+def _decode_palette(
+    rgb: np.ndarray[Any, np.dtype[np.uint8]],
+) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], BoolArray]:
+    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour"."""
+    return decode_colours(rgb, {int(k): v for k, v in SEMANTIC_PALETTE.items()})
