@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -10,9 +13,26 @@ from crowdes.baselines import OrcaParams, OrcaSimulator, SEOrca, SurfaceEmitter,
 from crowdes.navmesh import NavMesh
 from crowdes.scene import Scene
 
-pytestmark = pytest.mark.skipif(not orca_available(), reason="optional extra 'orca' (pyrvo) not installed")
+needs_orca = pytest.mark.skipif(not orca_available(), reason="optional extra 'orca' (pyrvo) not installed")
 
 
+def test_baselines_and_surface_emitter_fit_import_no_torch() -> None:
+    code = (
+        "import sys\n"
+        "import numpy as np\n"
+        "import crowdes.baselines\n"
+        "from crowdes import CrowdScenario\n"
+        "from crowdes.baselines import SurfaceEmitter\n"
+        "sc = CrowdScenario.from_arrays([0, 0, 1, 1], [0, 1, 0, 1], [0.0, 0.2, 1.0, 1.0], [0.0] * 4, fps=5.0)\n"
+        "em = SurfaceEmitter.fit([sc])\n"
+        "assert em.paces[0].size == 2\n"
+        "assert 'torch' not in sys.modules, sorted(m for m in sys.modules if m.startswith('torch'))[:3]\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+
+
+@needs_orca
 def test_head_on_agents_avoid_each_other_and_arrive(block_scene: Scene, block_nav: NavMesh) -> None:
     agents = [
         AgentParams(pace=1.2, start_time=0.0, start=(2.0, 2.0), end=(18.0, 2.0), agent_id=0),
@@ -32,6 +52,7 @@ def test_head_on_agents_avoid_each_other_and_arrive(block_scene: Scene, block_na
     assert block_nav.contains(out.xy).all()
 
 
+@needs_orca
 def test_detour_around_the_block_and_lifecycle(block_scene: Scene, block_nav: NavMesh) -> None:
     agents = [
         AgentParams(pace=1.0, start_time=0.0, start=(6.0, 5.0), end=(14.0, 5.0), agent_id=0),  # behind block
@@ -51,6 +72,7 @@ def test_detour_around_the_block_and_lifecycle(block_scene: Scene, block_nav: Na
     np.testing.assert_array_equal(out.x, out2.x)
 
 
+@needs_orca
 def test_surface_emitter_statistics_and_samples(block_nav: NavMesh) -> None:
     sc = CrowdScenario.from_arrays(
         [0, 0, 0, 1, 1, 1], [0, 1, 2, 1, 2, 3], [0, 1, 2, 0, 0.5, 1.0], [0, 0, 0, 1, 1, 1],
@@ -69,6 +91,7 @@ def test_surface_emitter_statistics_and_samples(block_nav: NavMesh) -> None:
     assert ag[0] == em.sample_window(block_nav, 50, start_frame=100, seed=0)[0]
 
 
+@needs_orca
 def test_se_orca_window_loop(block_scene: Scene, block_nav: NavMesh) -> None:
     em = SurfaceEmitter(paces={0: np.array([1.0, 1.3])}, type_probs=[1, 0, 0], population=np.array([6]))
     out = SEOrca(em).generate(block_scene, block_nav, n_frames=150, seed=0)

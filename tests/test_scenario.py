@@ -10,6 +10,8 @@ import pytest
 
 from crowdes import AgentParams, AgentType, CrowdScenario, Scene
 from crowdes.errors import CrowdESError, DataFormatError, ScenarioError
+from crowdes.scenario import agent_params_from_tracks, smooth_tracks, track_pace
+from crowdes.scenario._stats import _smooth_track
 
 HEADER = "scene,agent_id,agent_type,frame,x,y\n"
 
@@ -144,3 +146,101 @@ def test_pickle_round_trip() -> None:
     s = CrowdScenario.from_arrays([0, 0], [0, 1], [0.0, 1.0], [0.0, 0.0], fps=5, params={0: p})
     t = pickle.loads(pickle.dumps(s))
     assert t.params[0] == p and t.x.tolist() == [0.0, 1.0] and not t.x.flags.writeable
+
+
+# ----------------------------------------------------------------- track statistics
+def test_track_pace_ignores_standing_steps() -> None:
+    xy = np.array([[0, 0], [0, 0], [0.2, 0], [0.4, 0], [0.4, 0]], float)
+    assert track_pace(xy, 5.0) == pytest.approx(1.0)
+    assert track_pace(np.zeros((4, 2)), 5.0) == pytest.approx(0.1)
+    assert track_pace(np.zeros((1, 2)), 5.0) == 0.1
+
+
+def test_agent_params_from_tracks() -> None:
+    s = CrowdScenario.from_arrays([4, 4, 4, 2, 2], [3, 4, 5, 0, 1], [0.0, 0.2, 0.4, 1.0, 1.0], [0.0] * 5,
+                                  agent_type=[1, 1, 1, 0, 0], fps=5)
+    p = agent_params_from_tracks(s)
+    assert list(p) == [2, 4]
+    assert p[4].agent_type == AgentType.RIDER and p[4].pace == pytest.approx(1.0)
+    assert p[4].start_time == pytest.approx(0.6) and p[4].start == (0.0, 0.0) and p[4].end == (0.4, 0.0)
+    assert p[2].agent_id == 2 and p[2].pace == pytest.approx(0.1)
+    with pytest.raises(CrowdESError):
+        agent_params_from_tracks(CrowdScenario.from_arrays([0], [0], [1.0], [1.0], fps=5, coords="pixel"))
+
+
+def test_smoothing_keeps_straight_walks_and_end_points() -> None:
+    v = 0.25 * np.arange(30.0)
+    np.testing.assert_allclose(_smooth_track(v, 1.0), v, atol=1e-12)  # edge replication would move the ends
+    rng = np.random.default_rng(0)
+    noisy = v + 0.05 * rng.standard_normal(v.size)
+    sm = _smooth_track(noisy, 1.0)
+    assert np.abs(np.diff(sm, 2)).mean() < 0.5 * np.abs(np.diff(noisy, 2)).mean()
+    assert _smooth_track(np.array([1.0, 2.0]), 1.0).shape == (2,)
+    # (n, 2) points: each coordinate as on its own, bit for bit
+    xy = np.stack([noisy, v[::-1]], axis=1)
+    np.testing.assert_array_equal(_smooth_track(xy, 1.0), np.stack([sm, _smooth_track(v[::-1], 1.0)], axis=1))
+
+
+
+class _Disc:
+    """A walkable disc of radius 3 m around the origin (duck-typed navmesh)."""
+
+    def contains(self, pts):  # type: ignore[no-untyped-def]
+        return np.hypot(pts[:, 0], pts[:, 1]) <= 3.0
+
+    def nearest_walkable(self, pts):  # type: ignore[no-untyped-def]
+        r = np.hypot(pts[:, 0], pts[:, 1])
+        return pts * np.minimum(1.0, 3.0 / np.maximum(r, 1e-12))[:, None]
+
+
+def _old_smoothing(sc: CrowdScenario, smoothing_s: float, rate: float, navmesh=None) -> CrowdScenario:  # type: ignore[no-untyped-def]
+    """The smoothing of ``SimulationState.to_scenario`` before it moved to :func:`smooth_tracks`."""
+    sig = smoothing_s * rate
+    pts = np.stack([sc.x, sc.y], axis=1)
+    for a, b in zip(*sc.agent_bounds, strict=True):
+        if b - a > 2:
+            pts[a:b] = _smooth_track(pts[a:b], sig)
+    if navmesh is not None:
+        off = ~np.asarray(navmesh.contains(pts), bool)
+        if off.any():
+            pts[off] = np.asarray(navmesh.nearest_walkable(pts[off]), np.float64)
+    return CrowdScenario.from_arrays(sc.agent_id, sc.frame, pts[:, 0], pts[:, 1], agent_type=sc.agent_type,
+                                     fps=rate, scene=sc.scene, params=dict(sc.params))
+
+
+def test_smooth_tracks_is_the_rollout_smoothing_bit_for_bit() -> None:
+    rng = np.random.default_rng(3)
+    ids, fr, xs, ys = [], [], [], []
+    for a, n in enumerate((1, 2, 3, 7, 40)):
+        t0 = int(rng.integers(0, 20))
+        ids += [a] * n
+        fr += list(range(t0, t0 + n))
+        xs += (np.cumsum(rng.normal(0.2, 0.1, n)) - 2.5).tolist()
+        ys += (np.cumsum(rng.normal(0.0, 0.3, n))).tolist()
+    p = {3: AgentParams(pace=1.0, start_time=0.0, start=(0.0, 0.0), end=(1.0, 1.0), agent_id=3)}
+    sc = CrowdScenario.from_arrays(ids, fr, xs, ys, agent_type=[a % 3 for a in ids], fps=5, scene="s", params=p)
+    for sigma in (0.1, 0.2, 0.45):
+        for nav in (None, _Disc()):
+            new, old = smooth_tracks(sc, sigma, navmesh=nav), _old_smoothing(sc, sigma, 5.0, nav)
+            for col in ("agent_id", "agent_type", "frame", "x", "y"):
+                assert getattr(new, col).tobytes() == getattr(old, col).tobytes(), col
+            assert (new.fps, new.scene, dict(new.params)) == (old.fps, old.scene, dict(old.params))
+    assert smooth_tracks(sc, 0.0) is sc
+    assert not np.array_equal(smooth_tracks(sc, 0.2).x, sc.x)
+    inside = smooth_tracks(sc, 0.2, navmesh=_Disc())
+    assert (np.hypot(inside.x, inside.y) <= 3.0 + 1e-12).all()
+
+
+def test_track_statistics_import_no_torch() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from crowdes.scenario import CrowdScenario, agent_params_from_tracks, separate_tracks, smooth_tracks\n"
+        "s = CrowdScenario.from_arrays([0, 0, 0, 1, 1, 1], [0, 1, 2] * 2, [0.0, 1, 2, 0.05, 1, 2], [0.0] * 6, fps=5)\n"
+        "smooth_tracks(s, 0.2); agent_params_from_tracks(s); separate_tracks(s.agent_id, s.frame, s.x, s.y, fps=5)\n"
+        "assert 'torch' not in sys.modules\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from crowdes._separation import separate_tracks
 from crowdes.metrics import collision_rate
-from crowdes.scenario import CrowdScenario
+from crowdes.scenario import CrowdScenario, separate_tracks
 
 
 def _crossing(fps: float = 25.0, offset: float = 0.1) -> CrowdScenario:
@@ -85,3 +84,9 @@ def test_generate_has_no_overlaps_at_a_high_output_rate() -> None:
     assert collision_rate(out) == 0.0
     assert np.array_equal(raw.agent_id, out.agent_id) and np.array_equal(raw.frame, out.frame)
     assert np.hypot(out.x - raw.x, out.y - raw.y).max() < 0.2
+
+
+def test_old_import_path_is_kept() -> None:
+    from crowdes._separation import separate_tracks as old
+
+    assert old is separate_tracks

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from crowdes._types import as_generator
 from crowdes.errors import CrowdESError, ValidationError
 from crowdes.params import AgentParams, AgentType
-from crowdes.scenario import CrowdScenario
+from crowdes.scenario import CrowdScenario, track_pace
 from crowdes.scene import Scene
 
 __all__ = [
@@ -306,8 +306,6 @@ class SurfaceEmitter:
     @classmethod
     def fit(cls, tracks: Sequence[CrowdScenario], *, window: int = 50) -> SurfaceEmitter:
         """Statistics of training recordings (world metres, any fps)."""
-        from crowdes.models._sim_geometry import track_pace
-
         paces: dict[int, list[float]] = {0: [], 1: [], 2: []}
         counts: list[np.ndarray[Any, Any]] = []
         fps = 5.0

@@ -1,0 +1,23 @@
+"""Crowd tracks and their statistics (layer 1, numpy only: no torch).
+
+* :class:`CrowdScenario` -- columnar tracks (``scene, agent_id, agent_type, frame, x, y``)
+  plus the agents' :class:`~crowdes.params.AgentParams`; :class:`AgentTrack` -- one agent's view.
+* :func:`track_pace`, :func:`agent_params_from_tracks` -- statistics of anyone's tracks.
+* :func:`smooth_tracks` -- Gaussian smoothing along time; :func:`separate_tracks` -- keep
+  output tracks at least a minimum distance apart at every frame.
+"""
+
+from crowdes.scenario._scenario import REQUIRED_COLUMNS, AgentTrack, Coords, CrowdScenario
+from crowdes.scenario._separation import separate_tracks
+from crowdes.scenario._stats import agent_params_from_tracks, smooth_tracks, track_pace
+
+__all__ = [
+    "REQUIRED_COLUMNS",
+    "AgentTrack",
+    "Coords",
+    "CrowdScenario",
+    "agent_params_from_tracks",
+    "separate_tracks",
+    "smooth_tracks",
+    "track_pace",
+]

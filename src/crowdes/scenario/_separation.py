@@ -1,0 +1,132 @@
+"""Keep output tracks apart: no two agents closer than a minimum distance at any frame.
+
+The simulator separates agents at its own 5-fps frames, but two agents that
+pass each other between two such frames can come closer than a body width in
+the linearly resampled output (e.g. 15 or 25 fps). :func:`separate_tracks`
+removes those overlaps at the output rate: every close pair of rows (same
+frame) is pushed apart symmetrically by the missing distance, and each
+agent's push is spread over its neighbouring frames with a triangular kernel
+(capped by the largest push nearby) so that the track bends smoothly instead
+of jumping; a few rounds resolve the pushes that create new overlaps.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from crowdes._types import FloatArray, IntArray
+
+__all__ = ["separate_tracks"]
+
+_FRAME_GAP = 1.0e4  # metres between frames in the (x, y, frame) search space: no cross-frame pairs
+
+
+def _close_pairs(frame: IntArray, x: FloatArray, y: FloatArray, dist: float) -> IntArray:
+    """(P, 2) row indices of same-frame pairs closer than ``dist`` (strictly)."""
+    from scipy.spatial import cKDTree
+
+    pts = np.column_stack([x, y, frame.astype(np.float64) * _FRAME_GAP])
+    pairs: IntArray = cKDTree(pts).query_pairs(dist, output_type="ndarray")
+    if pairs.size:
+        d = np.hypot(x[pairs[:, 0]] - x[pairs[:, 1]], y[pairs[:, 0]] - y[pairs[:, 1]])
+        pairs = pairs[d < dist]
+    return pairs
+
+
+def _spread(push: FloatArray, starts: IntArray, ends: IntArray, half: int) -> FloatArray:
+    """Spread each agent's per-row push over +-``half`` frames of its own track."""
+    from scipy.ndimage import maximum_filter1d
+
+    out = np.zeros_like(push)
+    k = 1.0 - np.abs(np.arange(-half, half + 1)) / (half + 1.0)  # triangular, peak 1
+    mag = np.hypot(push[:, 0], push[:, 1])
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        if not mag[s:e].any():
+            continue
+        p = push[s:e]
+        sm = np.column_stack([np.convolve(p[:, c], k)[half:half + e - s] for c in (0, 1)])
+        # a long overlap must not add up: cap at the largest push within reach
+        cap = maximum_filter1d(mag[s:e], size=2 * half + 1, mode="constant")
+        n = np.hypot(sm[:, 0], sm[:, 1])
+        scale = np.where(n > cap, cap / np.maximum(n, 1e-12), 1.0)
+        out[s:e] = sm * scale[:, None]
+    return out
+
+
+def separate_tracks(
+    agent_id: IntArray,
+    frame: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    *,
+    fps: float,
+    min_distance: float = 0.2,
+    spread_s: float = 0.4,
+    rounds: int = 20,
+    navmesh: Any = None,
+) -> tuple[FloatArray, FloatArray, int]:
+    """Push apart the rows of different agents that are closer than ``min_distance``.
+
+    Args:
+        agent_id: (R,) agent of each row; rows sorted by (agent, frame), each
+            agent's frames consecutive.
+        frame: (R,) frame index.
+        x, y: (R,) world positions (m).
+        fps: Frame rate of the rows (frames per second).
+        min_distance: Smallest allowed centre distance between two agents (m).
+        spread_s: Each push fades out linearly over this many seconds before
+            and after the frame that needs it.
+        rounds: Most push rounds (a round can create a new close pair).
+        navmesh: Optional; rows pushed off the walkable area are projected back
+            with ``nearest_walkable``.
+
+    Returns:
+        ``(x, y, n_close)``: new positions (copies) and the number of rows
+        still closer than ``min_distance`` to another agent afterwards
+        (0 unless the crowd is too dense to resolve in ``rounds``).
+
+    >>> x, y, left = separate_tracks(np.array([0, 0, 1, 1]), np.array([0, 1, 0, 1]),
+    ...                              np.array([0.0, 1.0, 0.05, 3.0]), np.zeros(4), fps=1.0)
+    >>> round(float(x[2] - x[0]), 3) >= 0.2, left
+    (True, 0)
+    """
+    x = np.array(x, dtype=np.float64)
+    y = np.array(y, dtype=np.float64)
+    if x.size < 2 or min_distance <= 0:
+        return x, y, 0
+    frame = np.asarray(frame, np.int64)
+    aid = np.asarray(agent_id)
+    cut = np.flatnonzero(aid[1:] != aid[:-1]) + 1
+    starts = np.concatenate([[0], cut]).astype(np.int64)
+    ends = np.concatenate([cut, [aid.size]]).astype(np.int64)
+    half = max(round(spread_s * fps), 0)
+    target = min_distance * (1.0 + 1e-3)  # land outside the strict threshold (with room for rounding)
+    pairs = _close_pairs(frame, x, y, min_distance)
+    for _ in range(rounds):
+        if pairs.size == 0:
+            break
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = np.column_stack([x[i] - x[j], y[i] - y[j]])
+        dist = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.maximum(dist, 1e-12)[:, None]
+        u[dist < 1e-12] = (1.0, 0.0)  # coincident: split along a fixed axis
+        w = (0.5 * (target - dist))[:, None] * u
+        push = np.zeros((x.size, 2))
+        np.add.at(push, i, w)
+        np.add.at(push, j, -w)
+        if half:
+            push = _spread(push, starts, ends, half)
+        x += push[:, 0]
+        y += push[:, 1]
+        if navmesh is not None:
+            moved = np.flatnonzero(np.abs(push).sum(axis=1) > 0)
+            p = np.column_stack([x[moved], y[moved]])
+            off = ~np.asarray(navmesh.contains(p), bool)
+            if off.any():
+                q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
+                x[moved[off]], y[moved[off]] = q[:, 0], q[:, 1]
+        pairs = _close_pairs(frame, x, y, min_distance)
+    n_close = int(np.unique(pairs).size) if pairs.size else 0
+    return x, y, n_close
