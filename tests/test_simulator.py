@@ -10,19 +10,21 @@ import torch
 
 from crowdes import AgentParams, CrowdScenario
 from crowdes.errors import CheckpointError
-from crowdes.models._sim_geometry import (
-    agent_frames,
-    assign_states,
-    fit_states,
-    gather_neighbours,
-    to_local,
-    to_world,
-    track_pace,
-)
 from crowdes.models.simulator_net import SimulatorNetConfig
 from crowdes.navmesh import NavMesh
 from crowdes.scene import Scene
-from crowdes.simulator import RolloutRules, Simulator, agent_params_from_tracks, scene_maps
+from crowdes.simulator import (
+    RolloutRules,
+    Simulator,
+    agent_frames,
+    agent_params_from_tracks,
+    assign_states,
+    fit_states,
+    gather_neighbours,
+    scene_maps,
+    to_local,
+    to_world,
+)
 from crowdes.training._sim_data import build_samples, fit_state_model
 from crowdes.training.simulator import SimulatorTrainConfig, train_simulator
 
@@ -110,12 +112,6 @@ def test_gather_neighbours_matches_a_stable_sort() -> None:
         want = np.full((n, k), -1)
         want[:, : order.shape[1]] = np.where(np.take_along_axis(d, order, axis=1) < np.inf, order, -1)
         np.testing.assert_array_equal(gather_neighbours(ego, ego_ids, cand, ids, k=k, radius=2.5), want)
-
-
-def test_track_pace_ignores_standing_steps() -> None:
-    xy = np.array([[0, 0], [0, 0], [0.2, 0], [0.4, 0], [0.4, 0]], float)
-    assert track_pace(xy, 5.0) == pytest.approx(1.0)
-    assert track_pace(np.zeros((4, 2)), 5.0) == pytest.approx(0.1)
 
 
 # ----------------------------------------------------------------- samples
@@ -301,10 +297,10 @@ def test_arrival_rules_without_network(trained, block_scene: Scene, block_nav: N
 
         def __call__(self, s, idx, nav_, gen, **kw):
             for i in idx.tolist():
-                step = 1.5 if s.ids[i] == 0 else 1.0
-                s.plan[i] = s.hist[i, -1] + np.outer(np.arange(1, tf + 1), [step, 0.0])
-                s.plan_out[i] = False
-                s.plan_pos[i] = 0
+                step = 1.5 if s._ids[i] == 0 else 1.0
+                s._plan[i] = s._hist[i, -1] + np.outer(np.arange(1, tf + 1), [step, 0.0])
+                s._plan_out[i] = False
+                s._plan_pos[i] = 0
 
     sim._plan = Scripted()  # type: ignore[method-assign]
     sim.step(st, block_nav, n_frames=12)

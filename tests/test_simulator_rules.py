@@ -12,7 +12,7 @@ from crowdes.errors import ValidationError
 from crowdes.models.simulator_net import SimulatorNetConfig
 from crowdes.navmesh import NavMesh
 from crowdes.scene import Scene
-from crowdes.simulator import RolloutRules, Simulator, _smooth_track, annotation_kind, scene_maps
+from crowdes.simulator import RolloutRules, Simulator, annotation_kind, scene_maps
 from crowdes.training.simulator import SimulatorTrainConfig, fit_output_smoothing, train_simulator
 
 
@@ -52,9 +52,9 @@ class _Scripted:
 
     def __call__(self, s, idx, nav_, gen, **kw):
         for i in idx.tolist():
-            s.plan[i] = s.hist[i, -1] + np.outer(np.arange(1, self.tf + 1), [self.step, 0.0])
-            s.plan_out[i] = False
-            s.plan_pos[i] = 0
+            s._plan[i] = s._hist[i, -1] + np.outer(np.arange(1, self.tf + 1), [self.step, 0.0])
+            s._plan_out[i] = False
+            s._plan_pos[i] = 0
 
 
 def _scripted(sim: Simulator, rules: RolloutRules, step: float) -> Simulator:
@@ -75,19 +75,6 @@ def test_finish_at_goal_ends_on_the_goal(sim: Simulator, block_scene: Scene, blo
     steps = np.linalg.norm(np.diff(tr_on.xy, axis=0), axis=1)
     assert steps.max() <= 1.5 / 5 + 1e-9  # the final walk is at the pace (0.3 m per frame)
     np.testing.assert_array_equal(np.diff(tr_on.frames), 1)
-
-
-def test_smoothing_keeps_straight_walks_and_end_points() -> None:
-    v = 0.25 * np.arange(30.0)
-    np.testing.assert_allclose(_smooth_track(v, 1.0), v, atol=1e-12)  # edge replication would move the ends
-    rng = np.random.default_rng(0)
-    noisy = v + 0.05 * rng.standard_normal(v.size)
-    sm = _smooth_track(noisy, 1.0)
-    assert np.abs(np.diff(sm, 2)).mean() < 0.5 * np.abs(np.diff(noisy, 2)).mean()
-    assert _smooth_track(np.array([1.0, 2.0]), 1.0).shape == (2,)
-    # (n, 2) points: each coordinate as on its own, bit for bit
-    xy = np.stack([noisy, v[::-1]], axis=1)
-    np.testing.assert_array_equal(_smooth_track(xy, 1.0), np.stack([sm, _smooth_track(v[::-1], 1.0)], axis=1))
 
 
 def test_annotation_kind_and_smoothing_table(sim: Simulator, tmp_path) -> None:
@@ -139,10 +126,11 @@ def test_unstick_samples_walking_states(sim: Simulator, block_scene: Scene, bloc
     agents = [AgentParams(pace=1.0, start_time=0.0, start=(1.0 + 0.5 * i, 2.0), end=(19.0, 2.0)) for i in range(12)]
     s.add_agents(st, agents, block_nav)
     s.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=1)
-    idx = np.flatnonzero(st.status == 1)
-    cnav = block_nav.control_points(st.hist[idx, -1], st.goal[idx], st.pace[idx] * s.config.nav_horizon_s)
+    idx = np.flatnonzero(np.isin(st.slot_ids(), st.active().ids))
+    act = st.active()
+    cnav = block_nav.control_points(act.positions, act.goals, act.paces * s.config.nav_horizon_s)
     s._plan(st, idx, cnav, torch.Generator().manual_seed(1), stuck=np.ones(idx.size, bool))
-    assert walk[st.prev_state[idx]].all()
+    assert walk[st._prev_state[idx]].all()  # _plan's private output
 
 
 def test_drain_rows_and_compact(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
@@ -157,18 +145,20 @@ def test_drain_rows_and_compact(sim: Simulator, block_scene: Scene, block_nav: N
     for _ in range(8):
         sim.step(st, block_nav, generator=g, n_frames=5)
         rows += st.drain_rows()
-        assert st.rows == []
+        assert st.drain_rows() == []
         st.compact()
-        assert (st.status != 2).all() and set(st.params) == set(st.ids.tolist())
-        assert all(getattr(st, n).shape[0] == st.ids.size for n in ("hist", "plan", "external", "ext_vel"))
+        held = st.slot_ids()
+        assert held.size == st.n_active + st.n_pending  # nobody gone is left
+        assert all(st.agent_params(i) is not None for i in held.tolist())
     ids = np.concatenate([r[0] for r in rows])
-    assert 0 in ids and not (st.ids == 0).any()  # agent 0 left and was compacted away
+    assert 0 in ids and 0 not in st.slot_ids()  # agent 0 left and was compacted away
+    assert st.agent_params(0) is None
     # the same seed without draining gives the same rows
     st2 = sim.init_state(block_scene)
     sim.add_agents(st2, agents, block_nav)
     sim.step(st2, block_nav, generator=torch.Generator().manual_seed(0), n_frames=40)
     a = np.concatenate([r[3] for r in rows])
-    b = np.concatenate([r[3] for r in st2.rows])
+    b = np.concatenate([r[3] for r in st2.drain_rows()])
     np.testing.assert_array_equal(a, b)
 
 
@@ -183,11 +173,10 @@ def test_set_external_agents(sim: Simulator, block_scene: Scene, block_nav: NavM
     g = torch.Generator().manual_seed(0)
     for _ in range(15):
         s.step(st, block_nav, generator=g, n_frames=1)
-    ext = st.external & (st.status == 1)
-    assert ext.sum() == 2  # never retired, even outside the image
-    e1 = np.flatnonzero(st.ids == -1)[0]
-    np.testing.assert_allclose(st.hist[e1, -1], [5.0 - 14 / 5.0, 2.0])  # exactly on its line, never pushed
-    np.testing.assert_allclose(np.diff(st.hist[e1, :, 0]), -0.2)  # with a consistent history
+    assert np.isin([-1, -2], st.slot_ids()).all()  # never retired, even outside the image
+    e1 = np.flatnonzero(st.slot_ids() == -1)[0]
+    np.testing.assert_allclose(st._hist[e1, -1], [5.0 - 14 / 5.0, 2.0])  # exactly on its line, never pushed
+    np.testing.assert_allclose(np.diff(st._hist[e1, :, 0]), -0.2)  # with a consistent history
     sc = st.to_scenario()
     assert set(sc.agent_ids.tolist()) <= {0, -7}  # external agents are not emitted
     assert st.n_active == 2
@@ -197,12 +186,13 @@ def test_set_external_agents(sim: Simulator, block_scene: Scene, block_nav: NavM
     d = np.hypot(crowd.xy[:, 0] - ext_x, crowd.xy[:, 1] - 2.0)
     assert d.min() > 0.45
     # same count: moved in place (history kept); other count: replaced; empty: removed
-    s.set_external(st, [[6.0, 2.0], [30.0, 30.0]])
-    assert (st.external & (st.status == 1)).sum() == 2
-    s.set_external(st, [[6.0, 2.0]])
-    assert (st.external & (st.status != 2)).sum() == 1
-    s.set_external(st, np.zeros((0, 2)))
-    assert not (st.external & (st.status != 2)).any()
+    held = st.slot_ids().size
+    assert s.set_external(st, [[6.0, 2.0], [30.0, 30.0]]).tolist() == [-1, -2]
+    assert st.slot_ids().size == held  # moved in place
+    assert s.set_external(st, [[6.0, 2.0]]).tolist() == [-1]
+    assert np.isin(st.slot_ids(), [-1, -2]).sum() == 1
+    assert s.set_external(st, np.zeros((0, 2))).tolist() == []
+    assert not np.isin(st.slot_ids(), [-1, -2]).any()
     with pytest.raises(ValidationError):
         s.set_external(st, [[1.0, np.nan]])
     with pytest.raises(ValidationError):
@@ -255,7 +245,7 @@ def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, block_scene: 
     assert [(f, n) for f, n, _ in seen] == [(2, 2)]
     slots, xy, _, alive = seen[0][2]
     for k, slot in enumerate(slots.tolist()):  # no pushes here: the tracks are exact
-        np.testing.assert_allclose(st.hist[slot], xy[k, 2 : 2 + th], atol=1e-9)
+        np.testing.assert_allclose(st._hist[slot], xy[k, 2 : 2 + th], atol=1e-9)
     pend = int(np.flatnonzero(slots == slots[-1])[0])  # the entrant is the last slot
     assert alive[pend].tolist() == [False, False, True, True, True]
     steps = np.linalg.norm(np.diff(xy[pend, th + 1 :], axis=0), axis=1)  # after entering: on at its pace
@@ -263,7 +253,7 @@ def test_tracks_ahead_follow_plans_and_entry_lines(sim: Simulator, block_scene: 
 
 
 def test_separation_kernel_matches_pairwise_reference() -> None:
-    from crowdes.simulator import _separate_kernel
+    from crowdes.simulator._kernels import separate_kernel as _separate_kernel
 
     rng = np.random.default_rng(0)
     sep = 0.3
@@ -289,3 +279,96 @@ def test_separation_kernel_matches_pairwise_reference() -> None:
             ref = ref + push
         np.testing.assert_allclose(_separate_kernel(p, fixed, sep), ref, atol=1e-12)
     np.testing.assert_array_equal(_separate_kernel(p, np.zeros((0, 2)), 0.0), p)  # off
+
+
+# ----------------------------------------------------------------- the state API
+def test_state_add_active_remove_and_slot_ids(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
+    st = sim.init_state(block_scene)
+    assert st.frame == 0 and st.slot_ids().tolist() == [] and st.active().ids.size == 0
+    agents = [AgentParams(pace=1.2, start_time=0.0, start=(1.0, 2.0), end=(19.0, 2.0)),
+              AgentParams(pace=0.9, start_time=1.0, start=(1.0, 8.0), end=(19.0, 8.0), agent_id=5, agent_type=1)]
+    assert st.add_agents(agents, block_nav) == [0, 5]
+    assert sim.add_agents(st, [AgentParams(pace=1.0, start_time=9.0, start=(2.0, 8.0), end=(9.0, 8.0))],
+                          block_nav) == [6]
+    with pytest.raises(ValidationError, match="already"):
+        st.add_agents([agents[1]], block_nav)
+    assert st.slot_ids().tolist() == [0, 5, 6] and st.n_pending == 3
+    assert st.agent_params(5) == agents[1] and st.agent_params(0).agent_id == 0 and st.agent_params(99) is None
+    res = sim.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=1)
+    assert st.frame == 1
+    assert res.arrived.tolist() == [0] and res.arrival_frames.tolist() == [0] and res.departed.tolist() == []
+    assert res.rows is not None and res.rows[0].tolist() == [0]
+    act = st.active()
+    assert act.ids.tolist() == [0] and act.types.tolist() == [0]
+    np.testing.assert_array_equal(act.positions, [[res.rows[3][-1], res.rows[4][-1]]])
+    np.testing.assert_array_equal(act.goals, [[19.0, 2.0]])
+    np.testing.assert_array_equal(act.paces, [1.2])
+    act.positions[:] = 99.0  # a copy
+    assert st.active().positions[0, 0] != 99.0
+    with pytest.raises(AttributeError):
+        act.ids = np.zeros(0)  # type: ignore[misc]
+    # agent 5 enters at frame 5: it arrives in the step that simulates frame 5
+    res = sim.step(st, block_nav, generator=torch.Generator().manual_seed(1), n_frames=5)
+    assert res.arrived.tolist() == [5] and res.arrival_frames.tolist() == [5]
+    assert st.drain_rows()[-1][0].tolist() == res.rows[0].tolist()
+    # remove: only crowd agents still there, in slot order; a second call finds nothing
+    assert st.remove_agents([6, 77, 5]) == [5, 6]
+    assert st.remove_agents([5]) == [] and st.remove_agents(0) == [0]
+    assert st.slot_ids().tolist() == [0, 5, 6]  # gone, not compacted yet
+    assert st.n_active == 0 and st.n_pending == 0
+    res = sim.step(st, block_nav, n_frames=2)
+    assert res.rows is None and res.departed.tolist() == []  # removed before the step
+    assert st.compact() == 3 and st.slot_ids().tolist() == []
+    for bad in ([True], [-1], ["3"], [1.5], [2, None]):
+        with pytest.raises(ValidationError, match="integers >= 0"):
+            st.remove_agents(bad)  # type: ignore[arg-type]
+
+
+def test_step_result_departures(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
+    s = _scripted(sim, RolloutRules(smoothing_s=0.0, warm_start=False), 0.3)
+    st = s.init_state(block_scene)
+    st.add_agents([AgentParams(pace=1.5, start_time=0.0, start=(2.0, 2.0), end=(4.0, 2.0), agent_id=3),
+                   AgentParams(pace=1.5, start_time=0.0, start=(2.0, 8.0), end=(12.0, 8.0), agent_id=4)], block_nav)
+    assert st.set_external([[10.0, 9.5]]).tolist() == [-1]
+    departed = []
+    for _ in range(6):
+        departed += s.step(st, block_nav, n_frames=3).departed.tolist()
+    assert departed == [3]  # externals never depart; agent 4 is still walking
+    assert st.active().ids.tolist() == [4]
+    assert st.to_scenario().agent_ids.tolist() == [3, 4]
+
+
+def test_rules_are_passed_per_call(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
+    agents = [AgentParams(pace=1.0, start_time=0.2 * k, start=(1.0, 1.0 + 0.9 * k), end=(19.0, 1.0 + 0.9 * k))
+              for k in range(5)]
+    other = RolloutRules(phase_align=True, min_separation=0.6, temperature=0.8)
+    shared = Simulator(sim.net)
+    before = shared.rules
+    own = Simulator(sim.net, rules=other)
+    out = []
+    for s, rules in ((shared, other), (own, None), (shared, None)):
+        st = s.init_state(block_scene)
+        st.add_agents(agents, block_nav)
+        res = s.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=30, rules=rules)
+        assert res.rows is not None
+        out.append(res.rows)
+    assert shared.rules is before  # never assigned
+    for a, b in zip(out[0], out[1], strict=True):
+        np.testing.assert_array_equal(a, b)  # the call's rules = a simulator built with them
+    assert not all(np.array_equal(a, b) for a, b in zip(out[0], out[2], strict=True))
+
+
+def test_to_scenario_smoothing_is_smooth_tracks(sim: Simulator, block_scene: Scene, block_nav: NavMesh) -> None:
+    from crowdes.scenario import smooth_tracks
+
+    st = sim.init_state(block_scene)
+    st.add_agents([AgentParams(pace=1.2, start_time=0.0, start=(1.0, y), end=(19.0, y)) for y in (2.0, 8.0)],
+                  block_nav)
+    sim.step(st, block_nav, generator=torch.Generator().manual_seed(0), n_frames=30)
+    raw = st.to_scenario()
+    for nav in (None, block_nav):
+        a = st.to_scenario(smoothing_s=0.3, navmesh=nav)
+        b = smooth_tracks(raw, 0.3, navmesh=nav)
+        for col in ("agent_id", "agent_type", "frame", "x", "y"):
+            assert getattr(a, col).tobytes() == getattr(b, col).tobytes()
+        assert dict(a.params) == dict(b.params) and len(a.params) == 2

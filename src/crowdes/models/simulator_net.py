@@ -1,6 +1,6 @@
 """The simulator's networks: shared encoder, transition head and decoder (torch).
 
-All inputs are in the agent frame of :mod:`crowdes.models._sim_geometry`
+All inputs are in the agent frame of the simulator's geometry (:mod:`crowdes.simulator`)
 (origin at the agent, x towards its navigation control point, metres):
 
 * ``hist``   (N, T_h, 2)   the agent's last T_h positions (the last is the origin),
@@ -33,12 +33,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
 from crowdes.errors import CheckpointError
-from crowdes.models._sim_geometry import MAP_CHANNELS
 from crowdes.models.denoiser import _linear, _mlp
 
 __all__ = [
     "AGENT_DIM",
     "CONFIG_VERSION",
+    "MAP_CHANNELS",
     "SimBatch",
     "SimulatorNet",
     "SimulatorNetConfig",
@@ -46,6 +46,8 @@ __all__ = [
 ]
 
 CONFIG_VERSION = 1
+MAP_CHANNELS = 11
+"""Channels of a map crop: walkable, 7 semantic one-hot, semantics-known flag, population, population-known flag."""
 AGENT_DIM = 8
 _POS_SCALE = 2.0  # metres -> network units (keeps inputs O(1))
 

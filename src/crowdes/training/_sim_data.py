@@ -17,7 +17,9 @@ import numpy as np
 
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import ValidationError
-from crowdes.models._sim_geometry import (
+from crowdes.models.simulator_net import SimulatorNetConfig, agent_features
+from crowdes.scenario import CrowdScenario, track_pace
+from crowdes.simulator import (
     AgentFrames,
     SceneMaps,
     agent_frames,
@@ -26,10 +28,7 @@ from crowdes.models._sim_geometry import (
     gather_neighbours,
     normalise_segments,
     to_local,
-    track_pace,
 )
-from crowdes.models.simulator_net import SimulatorNetConfig, agent_features
-from crowdes.scenario import CrowdScenario
 
 __all__ = ["Navigator", "SampleSet", "TrackArrays", "build_samples", "dense_tracks", "fit_state_model"]
 

@@ -24,14 +24,16 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 
 from crowdes.errors import ValidationError
-from crowdes.models._sim_geometry import SceneMaps, population_map
 from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
 from crowdes.scenario import CrowdScenario
 from crowdes.simulator import (
     ANNOTATION_KINDS,
+    AgentFrames,
+    SceneMaps,
     Simulator,
     agent_params_from_tracks,
     annotation_kind,
+    population_map,
     scene_maps,
 )
 from crowdes.training._sim_data import Navigator, SampleSet, build_samples, fit_state_model
@@ -95,8 +97,6 @@ def _batch(
     device: torch.device,
 ) -> tuple[SimBatch, torch.Tensor, torch.Tensor]:
     """Batch of samples ``idx`` with per-sample flip / dropout; returns (batch, future, state)."""
-    from crowdes.models._sim_geometry import AgentFrames
-
     assert ss.state is not None and ss.state_flip is not None and ss.prev is not None and ss.prev_flip is not None
     sign = np.where(flip, -1.0, 1.0).astype(np.float32)
     hist = ss.hist[idx].copy()

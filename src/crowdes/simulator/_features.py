@@ -1,4 +1,4 @@
-"""Numpy (and numba) geometry shared by simulator training and rollout (no torch).
+"""The simulator's geometry and map features: agent frames, behaviour states, neighbours, map crops.
 
 Everything the simulator network sees is expressed in an *agent frame*: the
 origin is the agent's current position ``c_t``, the x axis points towards its
@@ -19,6 +19,8 @@ import numpy as np
 
 from crowdes._types import FloatArray, IntArray, as_generator
 from crowdes.errors import ValidationError
+from crowdes.models.simulator_net import MAP_CHANNELS
+from crowdes.scene import Scene
 
 __all__ = [
     "MAP_CHANNELS",
@@ -30,16 +32,13 @@ __all__ = [
     "gather_neighbours",
     "normalise_segments",
     "population_map",
+    "scene_maps",
     "to_local",
     "to_world",
-    "track_pace",
 ]
 
 MIN_SCALE = 0.1
 """Smallest normalisation scale in metres (an agent standing on its control point)."""
-
-MAP_CHANNELS = 11
-"""walkable, 7 semantic one-hot, semantics-known flag, population, population-known flag."""
 
 
 @dataclass(frozen=True)
@@ -428,15 +427,19 @@ def population_map(
     return out
 
 
-def track_pace(xy: FloatArray, fps: float, *, min_speed: float = 0.1) -> float:
-    """Mean speed (m/s) over the steps faster than ``min_speed`` (0.1 m/s).
+def scene_maps(scene: Scene, *, population: Any = None) -> SceneMaps:
+    """:class:`SceneMaps` of a scene with maps.
 
-    Falls back to the mean speed, then to ``min_speed`` for a standing agent.
+    Args:
+        scene: A scene with a walkable mask (and optionally semantics).
+        population: Optional (H, W) population map in [0, 1].
+
+    Raises:
+        ValidationError: the scene has no walkable mask.
     """
-    if xy.shape[0] < 2:
-        return min_speed
-    v = np.linalg.norm(np.diff(xy, axis=0), axis=1) * fps
-    fast = v > min_speed
-    if fast.any():
-        return float(v[fast].mean())
-    return max(float(v.mean()), min_speed)
+    if scene.walkable is None:
+        raise ValidationError("the scene has no walkable mask; build it with Scene.from_semantic/from_walkable")
+    return SceneMaps(
+        scene.walkable, semantic=scene.semantic, semantics_known=bool(scene.semantics_known),
+        inverse_homography=scene.inverse_homography, population=population,
+    )
