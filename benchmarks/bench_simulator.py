@@ -67,10 +67,10 @@ def main() -> None:
 
     from crowdes.baselines import OrcaSimulator, orca_available
     from crowdes.datasets import load
-    from crowdes.models._sim_geometry import fit_states
     from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
     from crowdes.navmesh import NavMesh
-    from crowdes.simulator import Simulator, agent_params_from_tracks
+    from crowdes.scenario import agent_params_from_tracks
+    from crowdes.simulator import Simulator, fit_states
 
     rec = load(args.recording, data_dir=args.data_dir).at_fps(5.0)
     scene = rec.scene
@@ -90,9 +90,9 @@ def main() -> None:
     sim.simulate(agents[:5], scene, nav, n_frames=30, generator=torch.Generator().manual_seed(0))  # warm-up
     rate_sim = 0.0
     for align in (False, True):
-        sim.rules = sim.rules.model_copy(update={"phase_align": align})
+        run = Simulator(sim.net, rules=sim.rules.model_copy(update={"phase_align": align}))
         t0, c0 = time.perf_counter(), time.process_time()
-        out = sim.simulate(agents, scene, nav, n_frames=n, generator=torch.Generator().manual_seed(0))
+        out = run.simulate(agents, scene, nav, n_frames=n, generator=torch.Generator().manual_seed(0))
         t_sim, c_sim = time.perf_counter() - t0, time.process_time() - c0
         rate_sim = rate_sim or out.n_rows / t_sim
         print(f"learned simulator (phase_align={align}): {out.n_rows} agent-frames in {t_sim:.2f} s "
