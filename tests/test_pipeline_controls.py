@@ -42,13 +42,20 @@ def test_population_fixes_the_number_in_the_scene(model: CrowdES) -> None:
 
 
 def test_population_multiplier_scales_the_learned_population(model: CrowdES) -> None:
-    from crowdes.pipeline import _Engine
+    from crowdes.pipeline import ControlPolicy
 
     scene = scenes.load("campus")
+    nav = model.navmesh(scene)
+    layout = model.emitter.layout(scene, navmesh=nav)
+
+    def policy(c: Controls) -> ControlPolicy:
+        return ControlPolicy(c, scene=scene, navmesh=nav, layout=layout,
+                             pace_quantiles=model.emitter.stats.pace_quantiles, rng=np.random.default_rng(0))
+
     mean = lambda lay: float(np.dot(np.arange(lay.population_probs.size), lay.population_probs))  # noqa: E731
-    learned = mean(_Engine(model, scene, Controls(), 0, False)._population_layout(0.0))
+    learned = mean(policy(Controls()).population_layout(0.0))
     for m in (0.3, 1.5):
-        scaled = mean(_Engine(model, scene, Controls(population_multiplier=m), 0, False)._population_layout(0.0))
+        scaled = mean(policy(Controls(population_multiplier=m)).population_layout(0.0))
         assert scaled == pytest.approx(m * learned, rel=1e-9)  # the mean is kept exactly
     lo = _count(_gen(model, seed=1, population_multiplier=0.3))
     hi = _count(_gen(model, seed=1, population_multiplier=1.5))

@@ -108,13 +108,19 @@ def test_add_and_remove_agents(model: CrowdES) -> None:
 
 
 def test_memory_stays_flat(model: CrowdES) -> None:
+    import tracemalloc
+
     s = model.stream("campus", Controls(population=6, pace_scale=2.0), seed=5)
-    sizes = []
-    for _ in range(24):  # 4 minutes of crowd
+    for _ in range(6):  # warm the caches (navmesh goal rows, layouts)
         next(s)
-        st = s._eng.state
-        sizes.append((st.ids.size, len(st.params), len(st.rows)))
-    slots = [a for a, _, _ in sizes]
-    assert max(slots[12:]) <= 3 * 6 + 10  # slots are recycled: bounded by the live population
-    assert all(r == 0 for _, _, r in sizes)  # rows are handed out, not kept
-    assert max(p for _, p, _ in sizes) <= max(slots)
+    tracemalloc.start()
+    try:
+        used = []
+        for _ in range(24):  # 4 more minutes of crowd
+            next(s)
+            used.append(tracemalloc.get_traced_memory()[0])
+            assert s.n_slots <= 3 * 6 + 10  # slots are recycled: bounded by the live population
+    finally:
+        tracemalloc.stop()
+    # rows are handed out and gone agents dropped; what grows is the navmesh's bounded goal cache
+    assert max(used[12:]) - max(used[:12]) < 1_000_000, used

@@ -102,7 +102,7 @@ class AgentParams(Record):
 def _as_mask(v: Any) -> npt.NDArray[np.bool_]:
     """A (H, W) bool mask from an array, nested lists or a PNG path (non-zero = inside)."""
     if isinstance(v, (str, Path)):
-        from crowdes.scene import read_image
+        from crowdes._image import read_image
 
         try:
             arr = read_image(v, mode="L")

@@ -16,13 +16,22 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from crowdes._image import decode_colours, read_image, read_image_size
+from crowdes._semantics import (
+    COLOUR_MODES,
+    DEFAULT_WALKABLE_CLASSES,
+    N_CLASSES,
+    SEMANTIC_PALETTE,
+    SemanticClass,
+    apply_homography,
+    check_homography,
+    homography_from,
+)
 from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError
 
@@ -35,70 +44,6 @@ __all__ = [
     "read_image",
     "read_image_size",
 ]
-
-
-class SemanticClass(IntEnum):
-    """The 7 semantic classes of a scene map (the integer is the map's pixel value).
-
-    >>> SemanticClass(5).name
-    'SIDEWALK'
-    """
-
-    BUILDING = 0
-    STRUCTURE = 1
-    BUSH = 2
-    GRASS = 3
-    TREE = 4
-    SIDEWALK = 5
-    ROAD = 6
-
-
-DEFAULT_WALKABLE_CLASSES: tuple[SemanticClass, ...] = (
-    SemanticClass.GRASS,
-    SemanticClass.TREE,
-    SemanticClass.SIDEWALK,
-    SemanticClass.ROAD,
-)
-"""Classes walkable by default (DESIGN.md): grass, tree, sidewalk, road."""
-
-SEMANTIC_PALETTE: dict[SemanticClass, tuple[int, int, int]] = {
-    SemanticClass.BUILDING: (255, 255, 0),
-    SemanticClass.STRUCTURE: (0, 0, 255),
-    SemanticClass.BUSH: (255, 0, 255),
-    SemanticClass.GRASS: (0, 255, 255),
-    SemanticClass.TREE: (0, 255, 0),
-    SemanticClass.SIDEWALK: (128, 128, 128),
-    SemanticClass.ROAD: (192, 192, 192),
-}
-"""RGB colour of each class in a colour-coded semantic PNG (:meth:`Scene.from_image`)."""
-
-_N_CLASSES = len(SemanticClass)
-# source image modes Scene.from_image accepts (others, e.g. 16-bit or float, are not colour maps)
-_COLOUR_MODES = ("RGB", "P", "PA", "RGBA", "LA", "L", "1", "CMYK", "YCbCr")
-
-
-def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
-    """Apply a 3x3 homography to (N, 2) points (projective division included).
-
-    >>> apply_homography(np.diag([2.0, 3.0, 1.0]), np.array([[1.0, 1.0]]))
-    array([[2., 3.]])
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    w = h[2, 0] * pts[..., 0] + h[2, 1] * pts[..., 1] + h[2, 2]
-    x = (h[0, 0] * pts[..., 0] + h[0, 1] * pts[..., 1] + h[0, 2]) / w
-    y = (h[1, 0] * pts[..., 0] + h[1, 1] * pts[..., 1] + h[1, 2]) / w
-    return np.stack([x, y], axis=-1)
-
-
-def _check_homography(h: Any, what: str) -> FloatArray:
-    arr = np.asarray(h, dtype=np.float64)
-    if arr.shape != (3, 3):
-        raise SceneError(f"{what}: homography must be 3x3, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise SceneError(f"{what}: homography contains NaN or inf: {arr.tolist()}")
-    if abs(np.linalg.det(arr)) < 1e-300 or np.linalg.cond(arr) > 1e15:
-        raise SceneError(f"{what}: homography is singular: {arr.tolist()}")
-    return arr
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -151,7 +96,7 @@ class Scene:
             if isinstance(self.length, bool) or int(self.length) != self.length or self.length < 0:
                 raise SceneError(f"Scene.length must be a non-negative frame count, got {self.length!r}")
             object.__setattr__(self, "length", int(self.length))
-        h = _check_homography(self.homography, "Scene")
+        h = check_homography(self.homography, "Scene")
         h.setflags(write=False)
         object.__setattr__(self, "homography", h)
         inv = np.linalg.inv(h)
@@ -164,7 +109,7 @@ class Scene:
             classes = tuple(SemanticClass(int(c)) for c in self.walkable_classes)
         except (TypeError, ValueError):
             raise SceneError(
-                f"Scene.walkable_classes must be SemanticClass values 0..{_N_CLASSES - 1}, "
+                f"Scene.walkable_classes must be SemanticClass values 0..{N_CLASSES - 1}, "
                 f"got {self.walkable_classes!r}"
             ) from None
         object.__setattr__(self, "walkable_classes", classes)
@@ -181,12 +126,12 @@ class Scene:
                 np.issubdtype(sem_arr.dtype, np.integer) or np.issubdtype(sem_arr.dtype, np.floating)
             ):
                 raise SceneError(f"Scene.semantic must hold integer class ids, got dtype {sem_arr.dtype}")
-            bad = ~np.isin(sem_arr, np.arange(_N_CLASSES))
+            bad = ~np.isin(sem_arr, np.arange(N_CLASSES))
             if bad.any():
                 r, c = (int(v) for v in np.argwhere(bad)[0])
                 raise SceneError(
                     f"Scene.semantic: pixel (row={r}, col={c}) has class {sem_arr[r, c]!r}, "
-                    f"expected an integer 0..{_N_CLASSES - 1} (SemanticClass)"
+                    f"expected an integer 0..{N_CLASSES - 1} (SemanticClass)"
                 )
             sem_arr = np.ascontiguousarray(sem_arr, dtype=np.uint8)
         if walk is not None:
@@ -280,7 +225,7 @@ class Scene:
         sem = np.asarray(semantic)
         if sem.ndim != 2:
             raise SceneError(f"semantic map must be 2-D (H, W), got shape {sem.shape}")
-        h = _homography_from(homography, meters_per_pixel)
+        h = homography_from(homography, meters_per_pixel)
         return cls(
             height=sem.shape[0], width=sem.shape[1], homography=h, fps=fps, length=length,
             name=name, semantic=sem, walkable=walkable, semantics_known=True,
@@ -310,7 +255,7 @@ class Scene:
         m = np.asarray(mask)
         if m.ndim != 2:
             raise SceneError(f"walkable mask must be 2-D (H, W), got shape {m.shape}")
-        h = _homography_from(homography, meters_per_pixel)
+        h = homography_from(homography, meters_per_pixel)
         return cls(
             height=m.shape[0], width=m.shape[1], homography=h, fps=fps, length=length,
             name=name, walkable=m,
@@ -338,7 +283,7 @@ class Scene:
             DataFormatError: unreadable file or a colour outside the palette.
         """
         p = Path(path)
-        rgb = read_image(p, modes=_COLOUR_MODES)
+        rgb = read_image(p, modes=COLOUR_MODES)
         sem, ok = _decode_palette(rgb)
         if not ok.all():
             r, c = (int(v) for v in np.argwhere(~ok)[0])
@@ -527,19 +472,6 @@ class Scene:
     def to_json(self, path: str | Path) -> None:
         """Write ``scene.json`` (readable by :meth:`from_json`)."""
         Path(path).write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
-
-
-def _homography_from(homography: Any, meters_per_pixel: float | None) -> FloatArray:
-    if homography is not None and meters_per_pixel is not None:
-        raise SceneError("give either homography or meters_per_pixel, not both")
-    if meters_per_pixel is not None:
-        mpp = float(meters_per_pixel)
-        if not (np.isfinite(mpp) and mpp > 0):
-            raise SceneError(f"meters_per_pixel must be positive, got {meters_per_pixel!r}")
-        return np.diag([mpp, mpp, 1.0])
-    if homography is None:
-        return np.eye(3)
-    return _check_homography(homography, "Scene")
 
 
 def _decode_palette(

@@ -1,0 +1,77 @@
+"""A finished generation run and its post-processing into output tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crowdes.params import AgentParams
+from crowdes.pipeline._run import GenerationRun, TrackRows
+from crowdes.pipeline._stream import concat_rows
+from crowdes.scenario import CrowdScenario, separate_tracks, smooth_tracks
+
+__all__ = ["Rollout"]
+
+
+class Rollout:
+    """One finished generation run, not post-processed yet (:meth:`CrowdES.rollout`).
+
+    Args:
+        run: The run that produced the rows.
+        rows: Its rows in output frames (the warm-up window dropped), at the simulation rate.
+        n_frames: Output frames ``0 .. n_frames - 1``.
+        fps: Output frame rate (frames per second).
+
+    Attributes:
+        n_frames: Output frames ``0 .. n_frames - 1``.
+        fps: Output frame rate (frames per second).
+    """
+
+    def __init__(self, run: GenerationRun, rows: list[TrackRows], *, n_frames: int, fps: float) -> None:
+        self._run, self._rows = run, rows
+        self.n_frames, self.fps = int(n_frames), float(fps)
+
+    def to_scenario(self, *, smoothing_s: float | None = None, min_distance: float = 0.2) -> CrowdScenario:
+        """The output tracks (world metres, every agent's :class:`AgentParams` in ``params``).
+
+        Args:
+            smoothing_s: Gaussian smoothing of each track (sigma, s; None = the run's rules'
+                ``smoothing_s``), navmesh re-projection of smoothed points kept.
+            min_distance: No two agents closer than this (m) at any output frame (0 = off);
+                see :func:`crowdes.scenario.separate_tracks`.
+
+        Agents present at frame 0 since the warm-up get ``start_time = 0`` and their
+        frame-0 position as ``start``.
+        """
+        run = self._run
+        smooth = float(run.rules.smoothing_s) if smoothing_s is None else float(smoothing_s)
+        ids, types, frames, x, y = concat_rows(self._rows)
+        sc = CrowdScenario.from_arrays(ids, frames, x, y, agent_type=types, fps=run.fps, scene=run.scene.name)
+        if smooth > 0 and sc.n_rows:
+            sc = smooth_tracks(sc, smooth, navmesh=run.nav)
+        if self.fps != run.fps and sc.n_rows:
+            sc = sc.resample(self.fps)
+        if sc.n_rows:
+            sc = sc.slice_frames(0, self.n_frames)
+        xs, ys = sc.x, sc.y
+        if min_distance > 0 and sc.n_rows:
+            xs, ys, _ = separate_tracks(sc.agent_id, sc.frame, sc.x, sc.y, fps=self.fps,
+                                        min_distance=min_distance, navmesh=run.nav)
+        return CrowdScenario(agent_id=sc.agent_id.copy(), agent_type=sc.agent_type.copy(), frame=sc.frame.copy(),
+                             x=np.array(xs), y=np.array(ys), fps=self.fps, scene=run.scene.name, coords="world",
+                             params=self._output_params(sc, xs, ys))
+
+    def _output_params(self, sc: CrowdScenario, xs: np.ndarray, ys: np.ndarray) -> dict[int, AgentParams]:
+        run = self._run
+        params: dict[int, AgentParams] = {}
+        if not sc.n_rows:
+            return params
+        starts, _ = sc.agent_bounds
+        for aid, r0 in zip(sc.agent_ids.tolist(), starts.tolist(), strict=True):
+            p = run.params[aid]
+            t = p.start_time - run.offset_s
+            if t < 0:  # entered during the warm-up: present at frame 0
+                p = p.model_copy(update={"start_time": 0.0, "start": (float(xs[r0]), float(ys[r0]))})
+            else:
+                p = p.model_copy(update={"start_time": t})
+            params[aid] = p
+        return params
