@@ -1,12 +1,20 @@
-"""``crowdes train all``: the default CrowdES model (emitter + simulator) on all ETH/UCY recordings.
+"""Whole-checkpoint training entry points over the components' trainers.
 
-It calls the components' own trainers
+* :func:`train_all` (``crowdes train all``): the default CrowdES model
+  (emitter + simulator) on every ETH/UCY recording
+  (``crowdes.datasets.ETH_UCY``), written as a
+  :class:`~crowdes.pipeline.CrowdES` checkpoint directory (``config.json``,
+  ``emitter/``, ``simulator/``) -- the layout of the model shipped in
+  ``crowdes/assets/default``.
+* :func:`train_emitter_checkpoint` / :func:`train_simulator_checkpoint`: one
+  component on a benchmark split's training recordings, saved as a checkpoint
+  directory: what ``crowdes train emitter`` / ``crowdes train simulator`` do
+  with the same settings (the benchmark trains its missing split checkpoints
+  with them).
+
+All of them call the components' own trainers
 (:func:`crowdes.training.emitter.train_emitter`,
-:func:`crowdes.training.simulator.train_simulator`) on every ETH/UCY
-recording (``crowdes.datasets.ETH_UCY``) and writes a
-:class:`~crowdes.pipeline.CrowdES` checkpoint directory (``config.json``,
-``emitter/``, ``simulator/``) -- the layout of the model shipped in
-``crowdes/assets/default``.
+:func:`crowdes.training.simulator.train_simulator`).
 """
 
 from __future__ import annotations
@@ -14,11 +22,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-__all__ = ["register_train", "train_all"]
+if TYPE_CHECKING:
+    from crowdes.models.simulator_net import SimulatorNetConfig
+    from crowdes.training.emitter import TrainSettings
+    from crowdes.training.simulator import SimulatorTrainConfig
+
+__all__ = ["register_train", "train_all", "train_emitter_checkpoint", "train_simulator_checkpoint"]
 
 
 def train_all(
@@ -87,6 +100,136 @@ def train_all(
     model = CrowdES(em.to("cpu"), res.simulator.to("cpu"), info=info)
     model.save_pretrained(out)
     return info
+
+
+def train_emitter_checkpoint(
+    split: str,
+    out: str | Path,
+    *,
+    data_dir: str | Path | None = None,
+    seed: int = 0,
+    device: str = "cpu",
+    settings: TrainSettings | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train a split's emitter and save it to ``out`` (what ``crowdes train emitter`` does).
+
+    The emitter is trained on the split's training recordings with K =
+    ``MAX_POPULATION`` of the recordings' dataset family (128 when unknown);
+    ``training_info["split"]`` records the split.
+
+    Args:
+        split: Benchmark split name (eth, hotel, univ, zara1, zara2, sdd, gcs, edin).
+        out: Checkpoint directory to write (``config.json``, ``emitter.pt``).
+        data_dir: Dataset root (``$CROWDES_DATA`` when None).
+        seed: Seed of the trainer (same seed and thread count -> same checkpoint).
+        device: Torch device.
+        settings: Hyper-parameters (the defaults of :class:`~crowdes.training.emitter.TrainSettings`
+            when None).
+        progress: Progress bars.
+
+    Returns:
+        The trainer's info (timings in ``info["seconds"]``, loss curves).
+
+    Raises:
+        DatasetError: The split has no training recordings.
+    """
+    from crowdes.datasets import benchmark_split
+    from crowdes.errors import DatasetError
+    from crowdes.training.emitter import MAX_POPULATION, TrainSettings, train_emitter
+
+    sp = benchmark_split(split, data_dir=data_dir)
+    if not sp.train:
+        raise DatasetError(f"split {split!r}: no training recordings found (missing: {sp.missing})")
+    family = sp.train[0].dataset
+    em, info = train_emitter(
+        sp.train, seed=seed, device=device, max_population=MAX_POPULATION.get(family, 128),
+        settings=settings or TrainSettings(), progress=progress,
+    )
+    em.training_info["split"] = split
+    em.save_pretrained(Path(out))
+    return info
+
+
+def train_simulator_checkpoint(
+    split: str,
+    out: str | Path,
+    *,
+    data_dir: str | Path | None = None,
+    seed: int = 0,
+    device: str = "cpu",
+    max_steps: int | None = None,
+    train_config: SimulatorTrainConfig | None = None,
+    net_config: SimulatorNetConfig | None = None,
+    threads: int = 1,
+    fit_smoothing: bool = True,
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Train a split's simulator and save it to ``out`` (what ``crowdes train simulator`` does).
+
+    Sets torch's CPU thread count to ``threads`` (and leaves it so), trains on
+    the split's training recordings at the network's rate, then (unless
+    ``fit_smoothing`` is False) fits the output smoothing per annotation kind on
+    the same recordings (:func:`~crowdes.training.simulator.fit_output_smoothing`)
+    and saves the checkpoint with the training summary.
+
+    Args:
+        split: Benchmark split name.
+        out: Checkpoint directory to write (``config.json``, ``weights.pt``).
+        data_dir: Dataset root (``$CROWDES_DATA`` when None).
+        seed: Trainer seed (used when ``train_config`` is None).
+        device: Torch device (``cuda`` must be available when asked for).
+        max_steps: Cap on optimiser steps (used when ``train_config`` is None;
+            None keeps :class:`~crowdes.training.simulator.SimulatorTrainConfig`'s default).
+        train_config: All optimisation settings; give ``seed`` and ``max_steps`` inside it.
+        net_config: Network architecture (the defaults when None).
+        threads: Torch CPU threads (1: deterministic and fast on a shared CPU).
+        fit_smoothing: Fit the output smoothing per annotation kind.
+        progress: Progress bars.
+        log: Receives one line per recording of the smoothing fit (silent when None).
+
+    Returns:
+        The summary stored in the checkpoint's ``config.json`` (``split``,
+        ``train_seconds``, ``seed``, ``val``, ``output_smoothing``).
+
+    Raises:
+        ValidationError: ``cuda`` asked for but not available, or ``train_config``
+            given together with ``seed`` / ``max_steps``.
+    """
+    import torch
+
+    from crowdes.datasets import benchmark_split
+    from crowdes.errors import ValidationError
+    from crowdes.models.simulator_net import SimulatorNetConfig
+    from crowdes.training.simulator import (
+        SimulatorTrainConfig,
+        fit_output_smoothing,
+        split_recordings,
+        train_simulator,
+    )
+
+    torch.set_num_threads(threads)
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValidationError("--device cuda requested but CUDA is not available")
+    if train_config is not None and (seed != 0 or max_steps is not None):
+        raise ValidationError("give seed and max_steps inside train_config")
+    tc_kw: dict[str, Any] = {"seed": seed} if max_steps is None else {"seed": seed, "max_steps": max_steps}
+    tc = train_config or SimulatorTrainConfig(**tc_kw)
+    net_cfg = net_config or SimulatorNetConfig()
+    t0 = time.perf_counter()
+    recs = split_recordings(split, data_dir, fps=net_cfg.fps)
+    res = train_simulator(recs, net_config=net_cfg, train_config=tc, device=device, progress=progress)
+    last = next((h for h in reversed(res.history) if "val_l1" in h), None)
+    extra: dict[str, Any] = {"split": split, "train_seconds": round(time.perf_counter() - t0, 1), "seed": tc.seed}
+    if last is not None:
+        extra["val"] = {k[4:]: round(v, 5) for k, v in last.items() if k.startswith("val_")}
+    if fit_smoothing:
+        table = fit_output_smoothing(res.simulator, benchmark_split(split, data_dir=data_dir).train, log=log)
+        res.simulator.meta["output_smoothing"] = table
+        extra["output_smoothing"] = table
+    res.simulator.save_pretrained(out, extra=extra)
+    return extra
 
 
 def register_train(sub: Any) -> None:
