@@ -24,9 +24,9 @@ import numpy as np
 import torch
 
 from crowdes import CrowdScenario, Scene
-from crowdes._benchmark_learned import _split_model
+from crowdes.benchmark import load_split_model
 from crowdes.datasets import benchmark_split
-from crowdes.metrics._scene_level import quadrat_series
+from crowdes.metrics import quadrat_series
 from crowdes.training._emit_data import fit_groups
 
 
@@ -61,8 +61,8 @@ def main() -> None:
     for split in args.splits:
         t0 = time.perf_counter()
         sp = benchmark_split(split, data_dir=args.data_dir)
-        model = _split_model(split, args.checkpoints, data_dir=args.data_dir, device="cpu", say=print,
-                             train_missing=False)
+        model = load_split_model(split, args.checkpoints, data_dir=args.data_dir, device="cpu", log=print,
+                                 train_missing=False)
         rec = sp.test[0]
         fps = rec.native_fps
         n = rec.tracks.n_frames

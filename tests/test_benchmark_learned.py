@@ -1,14 +1,26 @@
-"""``crowdes benchmark --emitter learned``: protocol keys, the annotation-smoothing rows, errors."""
+"""``crowdes benchmark --emitter learned`` (:mod:`crowdes.benchmark`): protocol keys, the
+annotation-smoothing rows, errors, the split checkpoints trained through :mod:`crowdes.training`
+with the settings of the documented commands."""
 
 from __future__ import annotations
 
+import ast
+import inspect
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
 
+import crowdes.benchmark
+import crowdes.training
 from crowdes import CrowdES
-from crowdes._benchmark_learned import learned_benchmark
+from crowdes.benchmark import (
+    SIMULATOR_STEPS,
+    learned_benchmark,
+    load_split_model,
+    training_commands,
+)
 from crowdes.errors import ValidationError
 
 
@@ -57,3 +69,94 @@ def test_cli_bad_threads_and_json_path_fail_at_once(tmp_path: Path, capsys: pyte
     bad = tmp_path / "missing" / "out.json"
     assert main(["benchmark", "--split", "eth", "--json", str(bad), "--data-dir", str(tmp_path)]) == 2
     assert f"--json {bad}: the folder" in capsys.readouterr().err
+
+
+def test_old_import_paths_still_work() -> None:
+    from crowdes._benchmark_cli import EMITTERS, format_table, ground_truth_benchmark, register
+    from crowdes._benchmark_learned import learned_benchmark as old
+
+    assert old is learned_benchmark and EMITTERS == crowdes.benchmark.EMITTERS
+    assert ground_truth_benchmark is crowdes.benchmark.ground_truth_benchmark
+    assert format_table is crowdes.benchmark.format_table and callable(register)
+
+
+def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """load_split_model trains through crowdes.training with exactly the settings that the argv of
+    training_commands gives the CLI (parsed by the real ``crowdes`` parser), and restores the torch
+    thread count that the simulator trainer changes."""
+    from crowdes.cli import build_parser
+    from crowdes.models.simulator_net import SimulatorNetConfig
+    from crowdes.training.simulator import SimulatorTrainConfig
+
+    default = CrowdES.from_pretrained()
+    calls: dict[str, dict[str, Any]] = {}
+
+    def fake_emitter(split: str, out: Path, **kw: Any) -> dict[str, Any]:
+        calls["emitter"] = {"split": split, "out": out, **kw}
+        default.emitter.save_pretrained(out)
+        return {}
+
+    def fake_simulator(split: str, out: Path, **kw: Any) -> dict[str, Any]:
+        calls["simulator"] = {"split": split, "out": out, **kw}
+        torch.set_num_threads(1)  # as the real trainer does
+        default.simulator.save_pretrained(out)
+        return {}
+
+    monkeypatch.setattr(crowdes.training, "train_emitter_checkpoint", fake_emitter)
+    monkeypatch.setattr(crowdes.training, "train_simulator_checkpoint", fake_simulator)
+    n = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        model = load_split_model("zara1", tmp_path, data_dir="data", device="cpu")
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(n)
+    assert isinstance(model, CrowdES)
+    em_argv, sim_argv = training_commands("zara1", tmp_path, "data", "cpu")
+    parser = build_parser()
+    ea, sa = parser.parse_args(em_argv), parser.parse_args(sim_argv)
+    e, s = calls["emitter"], calls["simulator"]
+    for args, call in ((ea, e), (sa, s)):
+        assert (call["split"], str(call["out"]), call["data_dir"], call["seed"], call["device"]) == (
+            args.split, args.out, args.data_dir, args.seed, args.device)
+    # emitter: --quiet, no step overrides -> the default TrainSettings
+    assert e["progress"] is (not ea.quiet) and e.get("settings") is None
+    assert (ea.layout_steps, ea.diffusion_steps, ea.batch_size, ea.crops) == (None, None, None, None)
+    # simulator: --max-steps, --no-progress; every other flag at the CLI's default = the function's defaults
+    assert s["max_steps"] == sa.max_steps == SIMULATOR_STEPS and s["progress"] is (not sa.no_progress)
+    assert s.get("train_config") is None and s.get("net_config") is None
+    defaults = inspect.signature(crowdes.training.all.train_simulator_checkpoint).parameters
+    assert sa.threads == defaults["threads"].default and not sa.no_fit_smoothing
+    assert SimulatorTrainConfig(
+        epochs=sa.epochs, max_steps=sa.max_steps, batch_size=sa.batch_size, lr=sa.lr, seed=sa.seed,
+        stride=sa.stride, time_reversal=not sa.no_time_reversal,
+    ) == SimulatorTrainConfig(seed=0, max_steps=SIMULATOR_STEPS)
+    assert SimulatorNetConfig(
+        future=sa.future, history=sa.history, n_states=sa.states, state_mode=sa.state_mode,
+        nav_horizon_s=sa.nav_horizon, hidden=sa.hidden,
+    ) == SimulatorNetConfig()
+
+
+def _src(mod: Any) -> list[Path]:
+    p = Path(mod.__file__)
+    return sorted(p.parent.glob("*.py")) if p.name == "__init__.py" else [p]
+
+
+def test_benchmark_imports_no_cli_and_touches_no_private_attribute() -> None:
+    import crowdes._benchmark_cli
+    import crowdes._benchmark_learned
+
+    files = _src(crowdes.benchmark) + _src(crowdes.training) + _src(crowdes._benchmark_learned)
+    for f in files:
+        tree = ast.parse(f.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                assert node.module != "crowdes.cli" and not (
+                    node.module == "crowdes" and any(a.name == "cli" for a in node.names)), f
+            elif isinstance(node, ast.Import):
+                assert all(a.name != "crowdes.cli" for a in node.names), f
+    for f in _src(crowdes.benchmark) + _src(crowdes._benchmark_cli) + _src(crowdes._benchmark_learned):
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Attribute):
+                assert not (node.attr.startswith("_") and not node.attr.startswith("__")), (f, node.attr)
