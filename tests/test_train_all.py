@@ -6,8 +6,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
+import crowdes.training
+from crowdes.errors import ValidationError
 from crowdes.pipeline import CrowdES
-from crowdes.training.all import train_all
+from crowdes.training import train_all, train_simulator_checkpoint
 
 
 def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> None:
@@ -37,3 +41,13 @@ def test_population_correlation_is_fitted_from_the_recordings() -> None:
     assert n_hi == n_lo == 59
     assert hi > 0.8 and lo < 0.3
     assert fit_population_correlation([np.full(500, 3)], 50) == (0.0, 0)  # constant: no information
+
+
+def test_checkpoint_entry_points_are_public_and_check_their_arguments(tmp_path: Path) -> None:
+    from crowdes.training.simulator import SimulatorTrainConfig
+
+    assert set(crowdes.training.__all__) >= {"train_all", "train_emitter_checkpoint", "train_simulator_checkpoint"}
+    with pytest.raises(ValidationError, match="inside train_config"):
+        train_simulator_checkpoint("zara1", tmp_path, train_config=SimulatorTrainConfig(), max_steps=3)
+    with pytest.raises(ValidationError, match="inside train_config"):
+        train_simulator_checkpoint("zara1", tmp_path, train_config=SimulatorTrainConfig(), seed=1)

@@ -209,11 +209,11 @@ def train_simulator_checkpoint(
         train_simulator,
     )
 
+    if train_config is not None and (seed != 0 or max_steps is not None):
+        raise ValidationError("give seed and max_steps inside train_config")
     torch.set_num_threads(threads)
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise ValidationError("--device cuda requested but CUDA is not available")
-    if train_config is not None and (seed != 0 or max_steps is not None):
-        raise ValidationError("give seed and max_steps inside train_config")
     tc_kw: dict[str, Any] = {"seed": seed} if max_steps is None else {"seed": seed, "max_steps": max_steps}
     tc = train_config or SimulatorTrainConfig(**tc_kw)
     net_cfg = net_config or SimulatorNetConfig()
