@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdes._benchmark_learned import _split_model
+from crowdes.benchmark import load_split_model
 from crowdes.datasets import benchmark_split
 from crowdes.emitter import Emitter, EmitterConfig
 from crowdes.metrics import density, emd_1d, frequency, population
@@ -94,8 +94,8 @@ def main() -> None:
     for split in args.splits:
         t0 = time.perf_counter()
         sp = benchmark_split(split, data_dir=args.data_dir)
-        model = _split_model(split, args.checkpoints, data_dir=args.data_dir, device="cpu", say=lambda *a: None,
-                             train_missing=False)
+        model = load_split_model(split, args.checkpoints, data_dir=args.data_dir, device="cpu",
+                                 train_missing=False)
         a = _runs(model, sp.test, args.reference_block, args.seeds)
         b = _runs(model, sp.test, args.block, args.seeds)
         rho = model.emitter.config.population_correlation

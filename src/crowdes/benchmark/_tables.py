@@ -11,6 +11,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from crowdes.metrics import METRIC_TITLES
+
 __all__ = [
     "ANNOTATION_MODES",
     "EMITTERS",
@@ -30,9 +32,7 @@ METHODS = ("crowdes", "se_orca")
 ANNOTATION_MODES = ("none", "auto", "both")
 """Output smoothing of CrowdES: the rollout default, the sigma fitted for the annotation kind, or both rows."""
 
-# the one metric short-name table of the benchmark (TODO at merge: crowdes.metrics.METRIC_TITLES)
-_SHORT = {"density": "Dens.", "frequency": "Freq.", "coverage": "Cov.", "population": "Pop.",
-          "kinematics": "Kinem.", "dtw": "DTW", "diversity": "Div.", "collision": "Col."}
+_SHORT = METRIC_TITLES  # key -> the paper's short title, in the paper's order
 
 
 def format_metrics(rep: dict[str, float]) -> str:

@@ -160,12 +160,8 @@ def register_train(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from crowdes.datasets import benchmark_split
+    from crowdes.training.all import train_emitter_checkpoint
 
-    split = benchmark_split(args.split, data_dir=args.data_dir)
-    if not split.train:
-        raise DatasetError(f"split {args.split!r}: no training recordings found (missing: {split.missing})")
-    family = split.train[0].dataset
     kw: dict[str, Any] = {}
     if args.layout_steps is not None:
         kw["layout_steps"] = args.layout_steps
@@ -175,13 +171,9 @@ def _run(args: argparse.Namespace) -> int:
         kw["diffusion_batch"] = args.batch_size
     if args.crops is not None:
         kw["n_crops"] = args.crops
-    em, info = train_emitter(
-        split.train, seed=args.seed, device=args.device, max_population=MAX_POPULATION.get(family, 128),
-        settings=TrainSettings(**kw), progress=not args.quiet,
-    )
-    em.training_info["split"] = args.split
+    info = train_emitter_checkpoint(args.split, args.out, data_dir=args.data_dir, seed=args.seed,
+                                    device=args.device, settings=TrainSettings(**kw), progress=not args.quiet)
     out = Path(args.out)
-    em.save_pretrained(out)
     size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
     print(
         f"emitter for split {args.split!r} written to {out} ({size / 1e6:.2f} MB) in "
