@@ -163,3 +163,13 @@ def test_metric_titles_are_the_report_titles() -> None:
     assert list(METRIC_TITLES) == list(METRIC_KEYS[:8])
     text = str(MetricReport(**dict.fromkeys(METRIC_KEYS, 0.0)))
     assert all(t in text for t in METRIC_TITLES.values()) and "Col. (%)" in text
+
+
+def test_python_m_crowdes_runs_the_cli() -> None:
+    import subprocess
+    import sys
+
+    import crowdes
+
+    r = subprocess.run([sys.executable, "-m", "crowdes", "--version"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == f"crowdes {crowdes.__version__}"
