@@ -18,8 +18,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from crowdes._model import Record
 from crowdes._types import as_generator
 from crowdes.errors import CrowdESError, ValidationError
 from crowdes.params import AgentParams, AgentType
@@ -60,7 +61,7 @@ def _rvo() -> Any:
         ) from None
 
 
-class OrcaParams(BaseModel):
+class OrcaParams(Record):
     """ORCA and life-cycle parameters (defaults: the paper's SE-ORCA baseline)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")

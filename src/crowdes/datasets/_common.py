@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from crowdes._model import Record
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import DataFormatError, DatasetError
 from crowdes.scenario import CrowdScenario
@@ -230,7 +231,7 @@ def read_gray(path: Path) -> np.ndarray[Any, np.dtype[np.uint8]]:
     return _read_image_cached(str(path), "L")
 
 
-class Recording(BaseModel):
+class Recording(Record):
     """One real recording: its scene (maps + calibration) and its tracks.
 
     Attributes:

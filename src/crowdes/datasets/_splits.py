@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import ConfigDict
 
+from crowdes._model import Record
 from crowdes.datasets._common import Recording, resolve_data_dir
 from crowdes.datasets._edinburgh import edin_days
 from crowdes.datasets._ethucy import ETH_UCY
@@ -28,7 +29,7 @@ ETH_UCY_TEST: dict[str, tuple[str, ...]] = {
 BENCHMARKS: tuple[str, ...] = ("eth", "hotel", "univ", "zara1", "zara2", "sdd", "gcs", "edin")
 
 
-class Split(BaseModel):
+class Split(Record):
     """Train and test recordings of one benchmark.
 
     Attributes:

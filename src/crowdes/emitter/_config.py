@@ -6,8 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import ConfigDict, Field, field_validator
 
+from crowdes._model import Record
 from crowdes.params import normalised_shares
 
 __all__ = ["AGENT_FIELDS", "CHECKPOINT_VERSION", "EmitterConfig", "EmitterStats", "SamplingOptions"]
@@ -28,7 +29,7 @@ LEAVE_RATE = 0.2
 """Update rate of the running leave fraction of :class:`~crowdes.emitter.PopulationState`."""
 
 
-class EmitterConfig(BaseModel):
+class EmitterConfig(Record):
     """Emission settings (stored in ``config.json``).
 
     The fitted values and the measurements behind the defaults are in docs/emitter.md.
@@ -101,7 +102,7 @@ class EmitterConfig(BaseModel):
         return normalised_shares(v, "group_size_probs")
 
 
-class EmitterStats(BaseModel):
+class EmitterStats(Record):
     """Training statistics the emitter needs at run time (stored in ``config.json``).
 
     Attributes:

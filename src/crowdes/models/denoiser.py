@@ -28,13 +28,15 @@ from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 from torch import nn
+
+from crowdes._model import Record
 
 __all__ = ["AgentDenoiser", "ConditionEncoding", "DenoiserConfig", "Prepared", "TimeTerms", "timestep_embedding"]
 
 
-class DenoiserConfig(BaseModel):
+class DenoiserConfig(Record):
     """Architecture of :class:`AgentDenoiser` (stored in ``config.json``).
 
     Attributes:

@@ -27,8 +27,10 @@ from typing import Any, Literal
 import numpy as np
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 from torch import nn
+
+from crowdes._model import Record
 
 __all__ = ["N_SCENE_SCALARS", "LayoutNet", "LayoutNetConfig", "population_logits"]
 
@@ -36,7 +38,7 @@ N_SCENE_SCALARS = 2
 """Scene scalars fed to the population head: log walkable m^2, log image m^2."""
 
 
-class LayoutNetConfig(BaseModel):
+class LayoutNetConfig(Record):
     """Architecture of :class:`LayoutNet` (stored in ``config.json``).
 
     Attributes:

@@ -22,14 +22,15 @@ import math
 from typing import Any, Literal
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from crowdes._model import Record
 from crowdes.errors import ValidationError
 
 __all__ = ["AgentDiffusionPipeline", "DDIMScheduler", "DPMSolverMultistepScheduler", "SchedulerConfig"]
 
 
-class SchedulerConfig(BaseModel):
+class SchedulerConfig(Record):
     """Noise-schedule settings (stored in a checkpoint's ``config.json``).
 
     Attributes:

@@ -29,10 +29,11 @@ from typing import Any, Literal
 import numpy as np
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 from torch import nn
 
-from crowdes.errors import CheckpointError
+from crowdes._model import Record
+from crowdes.errors import CheckpointError, FieldValidationError
 from crowdes.models.denoiser import _linear, _mlp
 
 __all__ = [
@@ -52,7 +53,7 @@ AGENT_DIM = 8
 _POS_SCALE = 2.0  # metres -> network units (keeps inputs O(1))
 
 
-class SimulatorNetConfig(BaseModel):
+class SimulatorNetConfig(Record):
     """Hyper-parameters of the simulator network and its geometry (saved in ``config.json``).
 
     Example:
@@ -292,8 +293,8 @@ class SimulatorNet(nn.Module):
             raise CheckpointError(f"{cfg_path}: unsupported simulator checkpoint version {version!r} (this crowdes reads {CONFIG_VERSION})")
         try:
             config = SimulatorNetConfig(**meta["config"])
-        except Exception as exc:  # pydantic error -> one line
-            raise CheckpointError(f"{cfg_path}: invalid simulator config: {exc}".splitlines()[0]) from None
+        except FieldValidationError as exc:  # one line naming the field
+            raise CheckpointError(f"{cfg_path}: invalid simulator config: {exc}") from None
         w = d / "weights.pt"
         try:
             sd = torch.load(w, map_location=map_location, weights_only=True)

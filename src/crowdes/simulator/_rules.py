@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
+
+from crowdes._model import Record
 
 __all__ = ["ANNOTATION_KINDS", "NavMeshLike", "RolloutRules", "annotation_kind"]
 
@@ -47,7 +49,7 @@ class NavMeshLike(Protocol):
     def path_length(self, starts: Any, goals: Any) -> Any: ...
 
 
-class RolloutRules(BaseModel):
+class RolloutRules(Record):
     """Sampling and life-cycle rules of the rollout.
 
     Example:
