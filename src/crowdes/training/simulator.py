@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
+from crowdes._model import Record
 from crowdes.errors import ValidationError
 from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig
 from crowdes.scenario import CrowdScenario
@@ -53,7 +54,7 @@ SMOOTHING_GRID = (0.0, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3)
 """Candidate output smoothing sigmas (s) for :func:`fit_output_smoothing`."""
 
 
-class SimulatorTrainConfig(BaseModel):
+class SimulatorTrainConfig(Record):
     """Optimisation settings of :func:`train_simulator`."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -184,6 +185,33 @@ def train_simulator(
     say = log or (lambda s: print(s, file=sys.stderr, flush=True))
     dev = torch.device(device)
     t0 = time.perf_counter()
+    train, val, centres, anchors = _prepare_samples(recordings, cfg, tc, say=say, t0=t0)
+    gen = torch.Generator().manual_seed(tc.seed)
+    with torch.random.fork_rng(devices=[]):  # parameter init from the seed, global RNG restored
+        torch.manual_seed(tc.seed)
+        net = SimulatorNet(cfg, anchors=anchors, state_centres=centres).to(dev)
+    history = _optimise(net, train, val, tc, gen=gen, device=dev, progress=progress, say=say)
+    net.eval()
+    sim = Simulator(net)
+    return TrainResult(simulator=sim, history=history, n_train=len(train), n_val=len(val), seconds=time.perf_counter() - t0)
+
+
+def _prepare_samples(
+    recordings: Sequence[tuple[CrowdScenario, SceneMaps, Navigator]],
+    cfg: SimulatorNetConfig,
+    tc: SimulatorTrainConfig,
+    *,
+    say: Callable[[str], None],
+    t0: float,
+) -> tuple[SampleSet, SampleSet, np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+    """Samples of ``recordings`` split by agent group; returns (train, val, state centres, anchors).
+
+    The validation groups and the state model's seed are drawn from
+    ``numpy.random.default_rng(tc.seed)``, in that order.
+
+    Raises:
+        ValidationError: Fewer training samples than behaviour states.
+    """
     ss = build_samples(list(recordings), cfg, time_reversal=tc.time_reversal, stride=tc.stride)
     rng = np.random.default_rng(tc.seed)
     groups = np.unique(ss.group)
@@ -197,10 +225,26 @@ def train_simulator(
     assert train.state is not None
     say(f"simulator: {len(train)} training / {len(val)} validation samples from {len(recordings)} recordings "
         f"({time.perf_counter() - t0:.1f} s to build); state sizes {np.bincount(train.state, minlength=cfg.n_states).tolist()}")
-    gen = torch.Generator().manual_seed(tc.seed)
-    with torch.random.fork_rng(devices=[]):  # parameter init from the seed, global RNG restored
-        torch.manual_seed(tc.seed)
-        net = SimulatorNet(cfg, anchors=anchors, state_centres=centres).to(dev)
+    return train, val, centres, anchors
+
+
+def _optimise(
+    net: SimulatorNet,
+    train: SampleSet,
+    val: SampleSet,
+    tc: SimulatorTrainConfig,
+    *,
+    gen: torch.Generator,
+    device: torch.device,
+    progress: bool,
+    say: Callable[[str], None],
+) -> list[dict[str, float]]:
+    """Train ``net`` in place (AdamW, warm-up + cosine decay); returns one record per step.
+
+    Each record holds ``step``, ``loss``, ``l1``, ``ce`` and, at the 4
+    validation points, ``val_*`` (:func:`evaluate_samples`). The batch order and
+    the per-sample flip / dropout draws come from ``gen``.
+    """
     opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     steps_per_epoch = max(1, math.ceil(len(train) / tc.batch_size))
     total = max(1, round(tc.epochs * steps_per_epoch))
@@ -226,39 +270,55 @@ def train_simulator(
             if step >= total:
                 break
             idx = perm[s : s + tc.batch_size]
-            r = torch.rand(3, idx.size, generator=gen).numpy()
-            flip = (r[0] < 0.5) if tc.flip else np.zeros(idx.size, bool)
-            b, fut, st = _batch(
-                train, idx, cfg, flip=flip, use_sem=r[1] >= tc.semantic_dropout,
-                use_pop=r[2] >= tc.population_dropout, device=dev,
-            )
-            logits, pred = net(b, st)
-            l1 = (pred - fut).abs().mean()
-            ce = torch.nn.functional.cross_entropy(logits, st)
-            loss = l1 + tc.ce_weight * ce
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
-            opt.step()
+            rec = _train_step(net, opt, train, idx, tc, gen=gen, device=device)
             sched.step()
             step += 1
-            lv = float(loss.detach())
-            running = lv if running is None else 0.95 * running + 0.05 * lv
-            rec = {"step": float(step), "loss": lv, "l1": float(l1.detach()), "ce": float(ce.detach())}
+            rec = {"step": float(step), **rec}
+            running = rec["loss"] if running is None else 0.95 * running + 0.05 * rec["loss"]
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(loss=f"{running:.4f}", l1=f"{rec['l1']:.3f}", ce=f"{rec['ce']:.3f}")
             if (step % eval_every == 0 or step == total) and len(val):
-                v = evaluate_samples(net, val, device=dev)
+                v = evaluate_samples(net, val, device=device)
                 rec.update({f"val_{k}": x for k, x in v.items()})
                 say(f"step {step}/{total}: loss {running:.4f} | val L1 {v['l1']:.3f} m, ADE {v['ade']:.3f} m, "
                     f"FDE {v['fde']:.3f} m, state acc {100 * v['state_acc']:.1f} %")
             history.append(rec)
     if bar is not None:
         bar.close()
-    net.eval()
-    sim = Simulator(net)
-    return TrainResult(simulator=sim, history=history, n_train=len(train), n_val=len(val), seconds=time.perf_counter() - t0)
+    return history
+
+
+def _train_step(
+    net: SimulatorNet,
+    opt: torch.optim.Optimizer,
+    train: SampleSet,
+    idx: np.ndarray[Any, Any],
+    tc: SimulatorTrainConfig,
+    *,
+    gen: torch.Generator,
+    device: torch.device,
+) -> dict[str, float]:
+    """One optimiser step on the samples ``idx`` (flip / dropout drawn from ``gen``).
+
+    Returns:
+        ``loss`` (L1 + ``tc.ce_weight`` x CE), ``l1`` (metres) and ``ce`` of the batch.
+    """
+    r = torch.rand(3, idx.size, generator=gen).numpy()
+    flip = (r[0] < 0.5) if tc.flip else np.zeros(idx.size, bool)
+    b, fut, st = _batch(
+        train, idx, net.config, flip=flip, use_sem=r[1] >= tc.semantic_dropout,
+        use_pop=r[2] >= tc.population_dropout, device=device,
+    )
+    logits, pred = net(b, st)
+    l1 = (pred - fut).abs().mean()
+    ce = torch.nn.functional.cross_entropy(logits, st)
+    loss = l1 + tc.ce_weight * ce
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+    opt.step()
+    return {"loss": float(loss.detach()), "l1": float(l1.detach()), "ce": float(ce.detach())}
 
 
 def training_recordings(
@@ -397,17 +457,15 @@ def _run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)  # default 1: deterministic and fast on a shared CPU
     if str(args.device).startswith("cuda") and not torch.cuda.is_available():
         raise ValidationError("--device cuda requested but CUDA is not available")
-    try:
-        net_cfg = SimulatorNetConfig(
-            future=args.future, history=args.history, n_states=args.states, state_mode=args.state_mode,
-            nav_horizon_s=args.nav_horizon, hidden=args.hidden,
-        )
-        tc = SimulatorTrainConfig(
-            epochs=args.epochs, max_steps=args.max_steps, batch_size=args.batch_size, lr=args.lr,
-            seed=args.seed, stride=args.stride, time_reversal=not args.no_time_reversal,
-        )
-    except Exception as exc:  # pydantic -> one line
-        raise ValidationError(str(exc).splitlines()[0] + ": " + " ".join(str(exc).splitlines()[1:3])) from None
+    # a bad flag value raises FieldValidationError (a ValidationError naming the field)
+    net_cfg = SimulatorNetConfig(
+        future=args.future, history=args.history, n_states=args.states, state_mode=args.state_mode,
+        nav_horizon_s=args.nav_horizon, hidden=args.hidden,
+    )
+    tc = SimulatorTrainConfig(
+        epochs=args.epochs, max_steps=args.max_steps, batch_size=args.batch_size, lr=args.lr,
+        seed=args.seed, stride=args.stride, time_reversal=not args.no_time_reversal,
+    )
     t0 = time.perf_counter()
     if args.fit_smoothing_only:
         sim = Simulator.from_pretrained(args.out, device=args.device)
