@@ -466,7 +466,6 @@ def _run(args: argparse.Namespace) -> int:
         epochs=args.epochs, max_steps=args.max_steps, batch_size=args.batch_size, lr=args.lr,
         seed=args.seed, stride=args.stride, time_reversal=not args.no_time_reversal,
     )
-    t0 = time.perf_counter()
     if args.fit_smoothing_only:
         sim = Simulator.from_pretrained(args.out, device=args.device)
         table = _fit_and_store(sim, args.split, args.data_dir)
@@ -475,15 +474,13 @@ def _run(args: argparse.Namespace) -> int:
         print(f"refitted output smoothing of {args.out}: "
               + ", ".join(f"{k} {v:g} s" for k, v in table.items() if isinstance(v, float)))
         return 0
-    recs = split_recordings(args.split, args.data_dir, fps=net_cfg.fps)
-    res = train_simulator(recs, net_config=net_cfg, train_config=tc, device=args.device, progress=not args.no_progress)
-    last = next((h for h in reversed(res.history) if "val_l1" in h), None)
-    extra: dict[str, Any] = {"split": args.split, "train_seconds": round(time.perf_counter() - t0, 1), "seed": args.seed}
-    if last is not None:
-        extra["val"] = {k[4:]: round(v, 5) for k, v in last.items() if k.startswith("val_")}
-    if not args.no_fit_smoothing:
-        extra["output_smoothing"] = _fit_and_store(res.simulator, args.split, args.data_dir)
-    res.simulator.save_pretrained(args.out, extra=extra)
+    from crowdes.training.all import train_simulator_checkpoint  # one code path with the benchmark
+
+    extra = train_simulator_checkpoint(
+        args.split, args.out, data_dir=args.data_dir, device=args.device, train_config=tc, net_config=net_cfg,
+        threads=args.threads, fit_smoothing=not args.no_fit_smoothing, progress=not args.no_progress,
+        log=lambda s: print(f"  smoothing fit: {s}", file=sys.stderr),
+    )
     size = sum(f.stat().st_size for f in Path(args.out).iterdir())
     print(f"saved simulator checkpoint to {args.out} ({size / 1e6:.2f} MB, {extra['train_seconds']} s)")
     return 0
