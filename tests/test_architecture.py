@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "crowdes"
 
 # unit -> layer; a unit is a top-level module or package of crowdes
 LAYER: dict[str, int] = {
-    "errors": 0, "_types": 0, "_version": 0, "_model": 0, "_image": 0,
+    "errors": 0, "_types": 0, "_version": 0, "_model": 0, "_image": 0, "_limits": 0,
     "params": 1, "scene": 1, "scenario": 1, "navmesh": 1, "datasets": 1,
     "scenes": 2, "io": 2, "metrics": 2, "models": 2,
     "emitter": 3, "simulator": 3, "baselines": 3, "render": 3,

@@ -29,12 +29,13 @@ def register(sub: Any) -> None:
     p.add_argument("--duration", type=float, default=60.0, help="seconds to generate (default 60)")
     p.add_argument("--fps", type=float, default=5.0, help="output frame rate (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--population", type=int, default=None, help="fixed number of agents in the scene")
+    p.add_argument("--population", type=int, default=None,
+                   help="fixed number of agents in the scene (0..1000, $CROWDES_MAX_POPULATION)")
     p.add_argument("--controls", default=None, help="controls.json (fields of crowdes.Controls)")
     p.add_argument("--coords", choices=("world", "pixel"), default="world",
                    help="coordinates of the CSV: world metres or pixel (col, row)")
     p.add_argument("--min-distance", type=float, default=0.2,
-                   help="no two agents closer than this at any output frame (m; 0 = off; default 0.2)")
+                   help="no two agents closer than this at any output frame (m, 0..2; 0 = off; default 0.2)")
     p.add_argument("--out", required=True, help="output CSV (benchmark columns; .csv.gz compresses)")
     p.add_argument("--scene-out", default=None, help="also write the scene's calibration (scene.json)")
     p.add_argument("--model", default="default", help="checkpoint directory (default: the shipped model)")
@@ -43,6 +44,7 @@ def register(sub: Any) -> None:
                    help="torch CPU threads (default 1: the networks run on small batches, where more "
                    "threads only add overhead; 0 = torch's default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _max_memory_flag(p)
     p.set_defaults(func=_generate)
 
     r: argparse.ArgumentParser = sub.add_parser(
@@ -56,13 +58,31 @@ def register(sub: Any) -> None:
     r.add_argument("--coords", choices=("world", "pixel"), default="world", help="coordinates of the CSV")
     r.add_argument("--fps", type=float, default=5.0, help="frame rate of the CSV (default 5)")
     r.add_argument("--out", default=None, help="animation to write: .gif or .mp4")
-    r.add_argument("--heatmap", default=None, help="occupancy-density PNG to write")
+    r.add_argument("--heatmap", default=None,
+                   help="occupancy-density image to write (.png, .jpg, .bmp, .tif: the format follows the suffix)")
     r.add_argument("--trail", type=float, default=2.0, help="trail length in seconds (default 2)")
     r.add_argument("--speed", type=float, default=1.0, help="playback speed (default real time)")
-    r.add_argument("--max-frames", type=int, default=None, help="render only the first N frames")
-    r.add_argument("--scale", type=float, default=None, help="output pixels per scene pixel")
+    r.add_argument("--max-frames", type=int, default=None,
+                   help="render only the first N frames (N >= 1; at most 100000, $CROWDES_MAX_RENDER_FRAMES)")
+    r.add_argument("--scale", type=float, default=None,
+                   help="output pixels per scene pixel (> 0; a frame at most 16.8 Mpx, $CROWDES_MAX_RENDER_PIXELS)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _max_memory_flag(r)
     r.set_defaults(func=_render)
+
+
+def _max_memory_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--max-memory", type=float, default=None, metavar="GB",
+                   help="memory limit of the job in GB (default $CROWDES_MAX_MEMORY or 4); work estimated "
+                   "over it is refused before it starts")
+
+
+def _check_scene_flags(args: argparse.Namespace) -> None:
+    from crowdes._limits import FPS_RANGE, METERS_PER_PIXEL_RANGE, check_range
+
+    if args.meters_per_pixel is not None:
+        check_range(args.meters_per_pixel, "--meters-per-pixel", *METERS_PER_PIXEL_RANGE, unit="m/px")
+    check_range(args.fps, "--fps", *FPS_RANGE, unit="frames per second")
 
 
 def _load_scene(args: argparse.Namespace) -> Any:
@@ -88,10 +108,48 @@ def _load_scene(args: argparse.Namespace) -> Any:
 
 
 def _generate(args: argparse.Namespace) -> int:
+    from crowdes._limits import memory_limit
+
+    with memory_limit(args.max_memory):
+        return _generate_checked(args)
+
+
+# rows of output a generation run holds per agent-frame (columns, the state, the resampling)
+_GEN_BYTES_PER_ROW = 64
+# agents assumed in the cost estimate when the population is the model's (the built-in scenes hold fewer)
+_GEN_TYPICAL_POPULATION = 100
+
+
+def _check_generate_flags(args: argparse.Namespace) -> None:
+    """Every generate option checked before the controls, the scene and the model are loaded."""
     from crowdes._cli_io import check_output_paths
-    from crowdes.params import Controls
+    from crowdes._limits import MAX_MIN_DISTANCE_M, check_count, check_memory, check_range
 
     check_output_paths(out=args.out, scene_out=args.scene_out)
+    out = args.out.lower()
+    if not (out.endswith(".csv") or out.endswith(".csv.gz")):
+        raise ValidationError(f"--out {args.out}: expected a .csv or .csv.gz file name")
+    if args.scene_out and not args.scene_out.lower().endswith(".json"):
+        raise ValidationError(f"--scene-out {args.scene_out}: expected a .json file name")
+    _check_scene_flags(args)
+    duration = check_range(args.duration, "--duration", 0.0, None, unit="seconds", lo_open=True)
+    check_range(args.min_distance, "--min-distance", 0.0, MAX_MIN_DISTANCE_M, unit="m")
+    if args.population is not None:
+        if args.population < 0:
+            raise ValidationError(f"--population must be >= 0 agents, got {args.population}")
+        check_count(args.population, "max_population", "--population")
+    if not 0 <= args.threads <= 1024:
+        raise ValidationError(f"--threads must be in 0..1024, got {args.threads}")
+    frames = duration * args.fps
+    pop = _GEN_TYPICAL_POPULATION if args.population is None else max(args.population, 1)
+    check_memory(frames * pop * _GEN_BYTES_PER_ROW,
+                 f"--duration {args.duration:g} s at {args.fps:g} fps ({frames:.4g} frames x {pop} agents)")
+
+
+def _read_controls(args: argparse.Namespace) -> Any:
+    from crowdes._limits import check_count
+    from crowdes.params import Controls
+
     fields: dict[str, Any] = {}
     if args.controls:
         p = Path(args.controls)
@@ -101,6 +159,8 @@ def _generate(args: argparse.Namespace) -> int:
             raise DataFormatError(f"cannot read controls file: {exc.strerror}", path=p) from None
         except json.JSONDecodeError as exc:
             raise DataFormatError(f"invalid JSON: {exc.msg}", path=p, line=exc.lineno) from None
+        except UnicodeDecodeError:
+            raise DataFormatError("not UTF-8 text", path=p) from None
         if not isinstance(fields, dict):
             raise DataFormatError("expected a JSON object of Controls fields", path=p)
     if args.population is not None:
@@ -116,13 +176,28 @@ def _generate(args: argparse.Namespace) -> int:
             raise DataFormatError(e.get("msg", str(exc)), path=args.controls, field=loc or None,
                                   value=e.get("input") if not isinstance(e.get("input"), dict) else None) from None
         raise ValidationError(str(exc)) from None
+    pop = getattr(controls, "population", None)
+    if pop is not None and args.population is None:
+        try:
+            check_count(pop, "max_population", "population")
+        except ValidationError as exc:
+            raise DataFormatError(str(exc), path=args.controls, field="population", value=pop) from None
+    for _, n in getattr(controls, "population_schedule", None) or ():
+        try:
+            check_count(n, "max_population", "a population_schedule population")
+        except ValidationError as exc:
+            raise DataFormatError(str(exc), path=args.controls, field="population_schedule", value=n) from None
+    return controls
+
+
+def _generate_checked(args: argparse.Namespace) -> int:
+    _check_generate_flags(args)
+    controls = _read_controls(args)
     scene = _load_scene(args)
     import torch
 
     from crowdes.pipeline import CrowdES
 
-    if args.threads < 0:
-        raise ValidationError(f"--threads must be >= 0, got {args.threads}")
     if args.threads > 0:
         torch.set_num_threads(int(args.threads))
     model = CrowdES.from_pretrained(args.model).to(args.device)
@@ -140,21 +215,58 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from crowdes.render import save_animation, save_heatmap
+    from crowdes._limits import memory_limit
+
+    with memory_limit(args.max_memory):
+        return _render_checked(args)
+
+
+def _render_checked(args: argparse.Namespace) -> int:
+    from crowdes._cli_io import check_output_paths
+    from crowdes.render import (
+        check_animation_options,
+        check_heatmap_options,
+        save_animation,
+        save_heatmap,
+    )
     from crowdes.scenario import CrowdScenario
 
     if not args.out and not args.heatmap:
         raise ValidationError("give --out crowd.gif|crowd.mp4 and/or --heatmap out.png")
-    from crowdes._cli_io import check_output_paths
-
     check_output_paths(out=args.out, heatmap=args.heatmap)
+    _check_scene_flags(args)
+    try:  # every output option before the scene and the tracks are read
+        if args.out:
+            check_animation_options(args.out, max_frames=args.max_frames, scale=args.scale, trail_s=args.trail,
+                                    speed=args.speed)
+        if args.heatmap:
+            check_heatmap_options(args.heatmap, scale=args.scale)
+    except ValidationError as exc:
+        raise ValidationError(_flag_names(str(exc))) from None
     scene = _load_scene(args)
     tracks = CrowdScenario.from_csv(args.tracks, fps=args.fps, coords=args.coords)
     if args.out:
         save_animation(tracks, scene, args.out, trail_s=args.trail, speed=args.speed, max_frames=args.max_frames,
                        scale=args.scale, progress=not args.quiet)
+        _written(args.out, "--out")
         print(f"animation written to {args.out}")
     if args.heatmap:
         save_heatmap(tracks, scene, args.heatmap, scale=args.scale)
+        _written(args.heatmap, "--heatmap")
         print(f"heatmap written to {args.heatmap}")
     return 0
+
+
+def _flag_names(msg: str) -> str:
+    """The library's option names as the CLI spells them."""
+    for lib, flag in (("max_frames", "--max-frames"), ("trail_s", "--trail"), ("speed", "--speed"),
+                      ("scale", "--scale")):
+        if msg.startswith(lib + " "):
+            return flag + msg[len(lib):]
+    return msg
+
+
+def _written(path: str, flag: str) -> None:
+    p = Path(path)
+    if not (p.is_file() and p.stat().st_size > 0):
+        raise ValidationError(f"{flag} {p}: nothing was written")

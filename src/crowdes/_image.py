@@ -8,12 +8,14 @@ goes through them, so a missing, unreadable or oversized file is always a
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from crowdes._limits import LimitError, check_memory, limit
 from crowdes._types import BoolArray
 from crowdes.errors import DataFormatError
 
@@ -64,22 +66,22 @@ def read_image(
 
     Raises:
         DataFormatError: missing file, not an image, truncated, an image over
-            Pillow's decompression-bomb limit, or a mode outside ``modes``
-            (names the file).
+            the pixel limit (100 Mpx by default, ``CROWDES_MAX_IMAGE_PIXELS``;
+            checked from the header, before decoding) or the memory limit, or a
+            mode outside ``modes`` (names the file).
     """
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     p = Path(path)
     try:
-        with Image.open(p) as im:
+        with _open(p) as im:
+            _check_pixels(p, *im.size)
             im.load()
             if modes is not None and im.mode not in tuple(modes):
                 raise DataFormatError(f"unsupported image mode {im.mode!r}", path=p)
             arr: np.ndarray[Any, np.dtype[np.uint8]] = np.asarray(im.convert(mode), dtype=np.uint8)
     except FileNotFoundError:
         raise DataFormatError("image file not found", path=p) from None
-    except Image.DecompressionBombError as exc:
-        raise DataFormatError(f"image too large to read safely: {exc}", path=p) from None
     except (OSError, UnidentifiedImageError, ValueError) as exc:
         if isinstance(exc, DataFormatError):
             raise
@@ -87,17 +89,57 @@ def read_image(
     return arr
 
 
+# bytes per pixel while a map is read and decoded (RGB, the int64 colour codes, class ids, masks)
+_BYTES_PER_PIXEL = 32
+
+
+def _check_pixels(p: Path, width: int, height: int) -> None:
+    n = int(width) * int(height)
+    top = limit("max_image_pixels")
+    if n > top:
+        raise DataFormatError(
+            f"image is {width} x {height} = {n:,} pixels, over the limit of {int(top):,} pixels "
+            "(raise it with CROWDES_MAX_IMAGE_PIXELS)", path=p,
+        )
+    try:
+        check_memory(n * _BYTES_PER_PIXEL, f"reading a {width} x {height} image")
+    except LimitError as exc:
+        raise DataFormatError(str(exc), path=p) from None
+
+
+@contextmanager
+def _open(p: Path) -> Iterator[Any]:
+    """``PIL.Image.open``, Pillow's decompression-bomb error as a DataFormatError naming the file and the limits."""
+    import warnings
+
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)  # crowdes' own check follows
+            im = Image.open(p)
+    except Image.DecompressionBombError:
+        pil = 2 * int(Image.MAX_IMAGE_PIXELS or 0)
+        raise DataFormatError(
+            f"image too large to read safely: over Pillow's decompression-bomb limit of {pil:,} pixels "
+            f"(PIL.Image.MAX_IMAGE_PIXELS x 2) and crowdes' limit of {int(limit('max_image_pixels')):,} "
+            "pixels (CROWDES_MAX_IMAGE_PIXELS)", path=p,
+        ) from None
+    with im:
+        yield im
+
+
 def read_image_size(path: str | Path) -> tuple[int, int]:
     """(height, width) in pixels of an image file, read from its header only.
 
     Raises:
-        DataFormatError: missing file or not an image (names the file).
+        DataFormatError: missing file, not an image, or over the pixel limit (names the file).
     """
-    from PIL import Image, UnidentifiedImageError
+    from PIL import UnidentifiedImageError
 
     p = Path(path)
     try:
-        with Image.open(p) as im:
+        with _open(p) as im:
             w, h = im.size
     except FileNotFoundError:
         raise DataFormatError("image file not found", path=p) from None

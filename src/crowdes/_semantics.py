@@ -7,8 +7,16 @@ from typing import Any
 
 import numpy as np
 
+from crowdes._limits import (
+    FPS_RANGE,
+    METERS_PER_PIXEL_RANGE,
+    as_int,
+    as_number,
+    check_count,
+    check_range,
+)
 from crowdes._types import FloatArray
-from crowdes.errors import SceneError
+from crowdes.errors import DataFormatError, SceneError, ValidationError
 
 __all__ = [
     "DEFAULT_WALKABLE_CLASSES",
@@ -16,7 +24,9 @@ __all__ = [
     "SemanticClass",
     "apply_homography",
     "check_homography",
+    "check_meters_per_pixel",
     "homography_from",
+    "parse_scene_fields",
 ]
 
 
@@ -74,7 +84,11 @@ def apply_homography(h: FloatArray, points: FloatArray) -> FloatArray:
 
 
 def check_homography(h: Any, what: str) -> FloatArray:
-    arr = np.asarray(h, dtype=np.float64)
+    """``h`` as a finite, invertible (3, 3) float array (``what`` names the owner in errors)."""
+    try:
+        arr = np.asarray(h, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: homography must be a 3x3 array of numbers, got {h!r:.80}") from None
     if arr.shape != (3, 3):
         raise SceneError(f"{what}: homography must be 3x3, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -84,14 +98,104 @@ def check_homography(h: Any, what: str) -> FloatArray:
     return arr
 
 
+def check_meters_per_pixel(value: Any, name: str = "meters_per_pixel") -> float:
+    """``value`` as a scale in :data:`~crowdes._limits.METERS_PER_PIXEL_RANGE` (0.001..100 m/px).
+
+    Raises:
+        SceneError: not a number (bools and strings are not) or out of the range.
+    """
+    try:
+        return check_range(value, name, *METERS_PER_PIXEL_RANGE, unit="m/px")
+    except ValidationError as exc:
+        raise SceneError(str(exc)) from None
+
+
 def homography_from(homography: Any, meters_per_pixel: float | None) -> FloatArray:
     if homography is not None and meters_per_pixel is not None:
         raise SceneError("give either homography or meters_per_pixel, not both")
     if meters_per_pixel is not None:
-        mpp = float(meters_per_pixel)
-        if not (np.isfinite(mpp) and mpp > 0):
-            raise SceneError(f"meters_per_pixel must be positive, got {meters_per_pixel!r}")
+        mpp = check_meters_per_pixel(meters_per_pixel)
         return np.diag([mpp, mpp, 1.0])
     if homography is None:
         return np.eye(3)
     return check_homography(homography, "Scene")
+
+
+def parse_scene_fields(data: Any, path: Any) -> dict[str, Any]:
+    """The ``Scene`` keyword arguments of a parsed ``scene.json`` object, strictly typed.
+
+    Keys: ``height``, ``width`` (whole numbers >= 1, at most the ``max_scene_side``
+    limit), ``fps`` (a number in :data:`~crowdes._limits.FPS_RANGE`; not a bool, not a
+    string), ``homography_pixel_xy_to_world`` (3 rows of 3 finite numbers), and the
+    optional ``length`` (a whole number >= 1 of frames; ``null`` or absent = unknown;
+    0 is refused) and ``name`` (a string). Other keys are ignored.
+
+    Raises:
+        DataFormatError: naming the file, the key and the value, and why.
+    """
+
+    if not isinstance(data, dict):
+        raise DataFormatError(f"expected a JSON object, got {type(data).__name__}", path=path)
+    for key in ("height", "width", "fps", "homography_pixel_xy_to_world"):
+        if key not in data:
+            raise DataFormatError("missing required key", path=path, field=key)
+
+    def field(key: str, parse: Any) -> Any:
+        try:
+            return parse(data[key])
+        except ValidationError as exc:  # as_int / check_range / a limit: keep the message, name the key
+            raise DataFormatError(str(exc), path=path, field=key, value=json_repr(data[key])) from None
+
+    def side(key: str) -> Any:
+        def parse(v: Any) -> int:
+            n = as_int(v, key)
+            if n < 1:
+                raise ValidationError(f"{key} must be a whole number of pixels >= 1")
+            check_count(n, "max_scene_side", f"scene {key}")
+            return n
+        return parse
+
+    def length(v: Any) -> int:
+        n = as_int(v, "length")
+        if n < 1:
+            raise ValidationError("length must be a whole number of frames >= 1 (null or no key = unknown)")
+        return n
+
+    out: dict[str, Any] = {
+        "height": field("height", side("height")),
+        "width": field("width", side("width")),
+        "fps": field("fps", lambda v: check_range(v, "fps", *FPS_RANGE, unit="frames per second")),
+        "length": None if data.get("length") is None else field("length", length),
+    }
+    out["homography"] = _parse_homography(data["homography_pixel_xy_to_world"], path)
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise DataFormatError("name must be a string", path=path, field="name", value=json_repr(name))
+    out["name"] = name
+    return out
+
+
+def _parse_homography(h: Any, path: Any) -> FloatArray:
+
+    key = "homography_pixel_xy_to_world"
+    if not isinstance(h, list) or len(h) != 3 or not all(isinstance(r, list) and len(r) == 3 for r in h):
+        shape = [len(r) if isinstance(r, list) else type(r).__name__ for r in h] if isinstance(h, list) else None
+        raise DataFormatError(f"expected 3 rows of 3 numbers, got rows {shape}" if shape is not None
+                              else f"expected 3 rows of 3 numbers, got {type(h).__name__}",
+                              path=path, field=key)
+    try:
+        arr = np.array([[as_number(v, f"{key}[{i}][{j}]") for j, v in enumerate(r)] for i, r in enumerate(h)])
+    except ValidationError as exc:
+        raise DataFormatError(str(exc), path=path, field=key) from None
+    return arr
+
+
+def json_repr(value: Any, n: int = 40) -> str:
+    """Short JSON text of a value (for messages)."""
+    import json
+
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."

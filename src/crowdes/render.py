@@ -18,15 +18,20 @@ from typing import Any
 
 import numpy as np
 
+from crowdes._limits import LimitError, as_int, as_number, check_count, check_memory
 from crowdes.errors import CrowdESError, ValidationError
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene, SemanticClass
 
 __all__ = [
+    "ANIMATION_SUFFIXES",
     "DISPLAY_PALETTE",
+    "HEATMAP_FORMATS",
     "TYPE_COLOURS",
     "VizDependencyError",
     "background",
+    "check_animation_options",
+    "check_heatmap_options",
     "heatmap",
     "render_frames",
     "save_animation",
@@ -53,6 +58,72 @@ TYPE_COLOURS = {0: (214, 39, 40), 1: (31, 119, 180), 2: (255, 127, 14)}
 """RGB per agent type: pedestrian red, rider blue, vehicle orange."""
 
 
+ANIMATION_SUFFIXES = (".gif", ".mp4")
+"""File suffixes :func:`save_animation` writes (the format follows the suffix)."""
+
+HEATMAP_FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".bmp": "BMP", ".tif": "TIFF", ".tiff": "TIFF"}
+"""File suffix -> Pillow format of :func:`save_heatmap` (the format follows the suffix)."""
+
+# bytes per output pixel of one drawn frame (the background copy, the RGBA draw, the RGB result)
+_FRAME_BYTES_PER_PIXEL = 16
+# bytes per scene pixel of a heatmap (counts, the smoothed map, log scale, RGBA colours, blend)
+_HEATMAP_BYTES_PER_PIXEL = 120
+
+
+def _check_scale(scale: float | None) -> float | None:
+    if scale is None:
+        return None
+    v = as_number(scale, "scale")
+    if not v > 0:
+        raise ValidationError(f"scale must be a positive number of output pixels per scene pixel, got {scale!r}")
+    return v
+
+
+def check_animation_options(path: str | Path, *, max_frames: int | None = None, scale: float | None = None,
+                            trail_s: float = 2.0, speed: float = 1.0) -> Path:
+    """Validate :func:`save_animation`'s options before any work (the CLI calls it before reading the tracks).
+
+    Raises:
+        ValidationError: a suffix other than .gif / .mp4, ``max_frames`` < 1 or not a
+            whole number, ``scale`` or ``speed`` not positive, ``trail_s`` negative
+            (each names the option and the value).
+    """
+    p = Path(path)
+    if p.suffix.lower() not in ANIMATION_SUFFIXES:
+        raise ValidationError(f"{p}: the animation must be a .gif or .mp4 file (got suffix {p.suffix!r})")
+    if max_frames is not None and as_int(max_frames, "max_frames") < 1:
+        raise ValidationError(f"max_frames must be >= 1 frame, got {max_frames!r}")
+    _check_scale(scale)
+    if not as_number(trail_s, "trail_s") >= 0:
+        raise ValidationError(f"trail_s must be >= 0 seconds, got {trail_s!r}")
+    if not as_number(speed, "speed") > 0:
+        raise ValidationError(f"speed must be positive, got {speed!r}")
+    return p
+
+
+def check_heatmap_options(path: str | Path, *, scale: float | None = None) -> Path:
+    """Validate :func:`save_heatmap`'s path (suffix in :data:`HEATMAP_FORMATS`) and ``scale`` before any work.
+
+    Raises:
+        ValidationError: an unknown suffix or a non-positive ``scale``.
+    """
+    p = Path(path)
+    if p.suffix.lower() not in HEATMAP_FORMATS:
+        raise ValidationError(
+            f"{p}: unknown heatmap image suffix {p.suffix!r}; expected one of {', '.join(HEATMAP_FORMATS)}"
+        )
+    _check_scale(scale)
+    return p
+
+
+def _out_size(scene: Scene, scale: float) -> tuple[int, int]:
+    """(height, width) of a frame at ``scale``, checked against the render pixel limit."""
+    h, w = max(1, round(scene.height * scale)), max(1, round(scene.width * scale))
+    check_count(float(h) * float(w), "max_render_pixels",
+                f"a {w} x {h} output frame (scene {scene.width} x {scene.height} px at scale {scale:g})")
+    return h, w
+
+
 def _need(module: str) -> Any:
     import importlib
 
@@ -65,7 +136,12 @@ def _need(module: str) -> Any:
 
 
 def background(scene: Scene, *, scale: float = 1.0) -> np.ndarray[Any, np.dtype[np.uint8]]:
-    """(H', W', 3) uint8 map image of ``scene`` (nearest-neighbour upscaled by ``scale``)."""
+    """(H', W', 3) uint8 map image of ``scene`` (nearest-neighbour upscaled by ``scale``).
+
+    Raises:
+        ValidationError: ``scale`` not positive; LimitError: the output over the
+            render pixel limit (``CROWDES_MAX_RENDER_PIXELS``, 16.8 Mpx) or the memory limit.
+    """
     if scene.semantic is not None and scene.semantics_known:
         lut = np.zeros((256, 3), np.uint8)
         for k, v in DISPLAY_PALETTE.items():
@@ -75,12 +151,18 @@ def background(scene: Scene, *, scale: float = 1.0) -> np.ndarray[Any, np.dtype[
         img = np.where(scene.walkable[..., None], np.uint8(235), np.uint8(120)).repeat(3, axis=2).astype(np.uint8)
     else:
         img = np.full((scene.height, scene.width, 3), 220, np.uint8)
+    scale = float(_check_scale(scale) or 1.0)
     if scale != 1.0:
-        h, w = max(1, round(scene.height * scale)), max(1, round(scene.width * scale))
+        h, w = _out_size(scene, scale)
+        check_memory(3.0 * h * w, f"a {w} x {h} background")
         rows = np.minimum((np.arange(h) / scale).astype(np.int64), scene.height - 1)
         cols = np.minimum((np.arange(w) / scale).astype(np.int64), scene.width - 1)
         img = img[rows][:, cols]
     return np.ascontiguousarray(img)
+
+
+def _default_scale(scene: Scene) -> float:
+    return float(min(2.0, max(1.0, 800.0 / scene.width)))
 
 
 def _pixel_tracks(tracks: CrowdScenario, scene: Scene) -> CrowdScenario:
@@ -109,8 +191,9 @@ def render_frames(
     from PIL import Image, ImageDraw
 
     px = _pixel_tracks(tracks, scene)
-    if scale is None:
-        scale = float(min(2.0, max(1.0, 800.0 / scene.width)))
+    scale = _default_scale(scene) if scale is None else float(_check_scale(scale) or 1.0)
+    oh, ow = _out_size(scene, scale)
+    check_memory(float(oh) * ow * _FRAME_BYTES_PER_PIXEL, f"drawing {ow} x {oh} frames")
     bg = background(scene, scale=scale)
     mpp = float(np.sqrt(abs(np.linalg.det(scene.homography[:2, :2])))) or 1.0
     rad = max(2.0, radius_m / mpp * scale)
@@ -163,24 +246,31 @@ def save_animation(
         path: ``*.gif`` or ``*.mp4``.
         trail_s: Trail length in seconds.
         speed: Playback speed (1 = real time; GIF frame delays are 10 ms steps).
-        max_frames: Draw at most this many frames from frame 0.
-        scale: Output pixels per scene pixel.
+        max_frames: Draw at most this many frames from frame 0 (>= 1).
+        scale: Output pixels per scene pixel (> 0).
         progress: Show a progress bar.
 
     Raises:
         VizDependencyError: imageio (or imageio-ffmpeg for MP4) missing.
-        ValidationError: unknown suffix or empty tracks.
+        ValidationError: unknown suffix, empty tracks, a bad option (see
+            :func:`check_animation_options`).
+        LimitError: more frames than ``CROWDES_MAX_RENDER_FRAMES`` (100,000), an
+            output frame over ``CROWDES_MAX_RENDER_PIXELS``, or a GIF over the
+            memory limit (the GIF writer holds every frame), all before drawing.
     """
-    p = Path(path)
+    p = check_animation_options(path, max_frames=max_frames, scale=scale, trail_s=trail_s, speed=speed)
     suffix = p.suffix.lower()
-    if suffix not in (".gif", ".mp4"):
-        raise ValidationError(f"{p}: the animation must be a .gif or .mp4 file")
     if tracks.n_rows == 0:
         raise ValidationError("nothing to render: the tracks are empty")
-    if not (math.isfinite(speed) and speed > 0):
-        raise ValidationError(f"speed must be positive, got {speed!r}")
-    iio = _need("imageio.v2")
     n = tracks.n_frames if max_frames is None else min(tracks.n_frames, int(max_frames))
+    try:
+        check_count(n, "max_render_frames", f"the animation ({tracks.n_frames} frames in the tracks)")
+    except LimitError as exc:
+        raise LimitError(f"{exc}; or render the first N frames with max_frames (--max-frames N)") from None
+    oh, ow = _out_size(scene, _default_scale(scene) if scale is None else float(scale))
+    if suffix == ".gif":  # the GIF writer holds every frame until it closes the file
+        check_memory(float(n) * oh * ow * 3, f"a GIF of {n} frames of {ow} x {oh} px")
+    iio = _need("imageio.v2")
     frames = render_frames(tracks, scene, trail_s=trail_s, scale=scale, frames=range(n))
     from tqdm import tqdm
 
@@ -214,6 +304,8 @@ def heatmap(tracks: CrowdScenario, scene: Scene, *, sigma_m: float = 0.5) -> np.
     """
     from scipy.ndimage import gaussian_filter
 
+    check_memory(float(scene.height) * scene.width * _HEATMAP_BYTES_PER_PIXEL,
+                 f"a heatmap of the {scene.width} x {scene.height} px scene")
     px = _pixel_tracks(tracks, scene)
     col = np.floor(px.x + 0.5).astype(np.int64)
     row = np.floor(px.y + 0.5).astype(np.int64)
@@ -230,7 +322,17 @@ def heatmap(tracks: CrowdScenario, scene: Scene, *, sigma_m: float = 0.5) -> np.
 
 def save_heatmap(tracks: CrowdScenario, scene: Scene, path: str | Path, *, sigma_m: float = 0.5,
                  scale: float | None = None) -> Path:
-    """Write a PNG of the occupancy density (``magma`` colour map, log scale) over the map."""
+    """Write an image of the occupancy density (``magma`` colour map, log scale) over the map.
+
+    The format follows the suffix (:data:`HEATMAP_FORMATS`: .png, .jpg, .bmp, .tif).
+
+    Raises:
+        ValidationError: an unknown suffix or a non-positive ``scale`` (before any work).
+        LimitError: the output over the render pixel limit or the memory limit.
+    """
+    p = check_heatmap_options(path, scale=scale)
+    scale = _default_scale(scene) if scale is None else float(scale)
+    oh, ow = _out_size(scene, scale)
     mpl = _need("matplotlib")
     from PIL import Image
 
@@ -242,10 +344,7 @@ def save_heatmap(tracks: CrowdScenario, scene: Scene, path: str | Path, *, sigma
     alpha = np.clip(v * 1.5, 0.0, 0.85)[..., None]
     img = (1 - alpha) * bg + alpha * rgba[..., :3]
     out = Image.fromarray((img * 255).astype(np.uint8))
-    if scale is None:
-        scale = float(min(2.0, max(1.0, 800.0 / scene.width)))
     if scale != 1.0:
-        out = out.resize((round(scene.width * scale), round(scene.height * scale)), Image.Resampling.NEAREST)
-    p = Path(path)
-    out.save(p, format="PNG")
+        out = out.resize((ow, oh), Image.Resampling.NEAREST)
+    out.save(p, format=HEATMAP_FORMATS[p.suffix.lower()])
     return p

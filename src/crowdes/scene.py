@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from crowdes._image import decode_colours, read_image, read_image_size
+from crowdes._limits import FPS_RANGE, as_int, check_count, check_range
 from crowdes._semantics import (
     COLOUR_MODES,
     DEFAULT_WALKABLE_CLASSES,
@@ -30,10 +31,12 @@ from crowdes._semantics import (
     SemanticClass,
     apply_homography,
     check_homography,
+    check_meters_per_pixel,
     homography_from,
+    parse_scene_fields,
 )
 from crowdes._types import BoolArray, FloatArray
-from crowdes.errors import DataFormatError, SceneError
+from crowdes.errors import DataFormatError, SceneError, ValidationError
 
 __all__ = [
     "DEFAULT_WALKABLE_CLASSES",
@@ -84,18 +87,22 @@ class Scene:
     walkable_classes: tuple[SemanticClass, ...] = DEFAULT_WALKABLE_CLASSES
 
     def __post_init__(self) -> None:
-        for attr in ("height", "width"):
-            v = getattr(self, attr)
-            if isinstance(v, bool) or int(v) != v or int(v) <= 0:
-                raise SceneError(f"Scene.{attr} must be a positive integer number of pixels, got {v!r}")
-            object.__setattr__(self, attr, int(v))
-        if not (np.isfinite(self.fps) and self.fps > 0):
-            raise SceneError(f"Scene.fps must be a positive number of frames per second, got {self.fps!r}")
-        object.__setattr__(self, "fps", float(self.fps))
-        if self.length is not None:
-            if isinstance(self.length, bool) or int(self.length) != self.length or self.length < 0:
-                raise SceneError(f"Scene.length must be a non-negative frame count, got {self.length!r}")
-            object.__setattr__(self, "length", int(self.length))
+        try:
+            for attr in ("height", "width"):
+                v = as_int(getattr(self, attr), f"Scene.{attr}")
+                if v <= 0:
+                    raise SceneError(f"Scene.{attr} must be a positive integer number of pixels, got {v!r}")
+                check_count(v, "max_scene_side", f"Scene.{attr}")
+                object.__setattr__(self, attr, v)
+            object.__setattr__(self, "fps", check_range(self.fps, "Scene.fps", *FPS_RANGE,
+                                                        unit="frames per second"))
+            if self.length is not None:
+                n = as_int(self.length, "Scene.length")
+                if n < 0:
+                    raise SceneError(f"Scene.length must be a non-negative frame count, got {n!r}")
+                object.__setattr__(self, "length", n)
+        except ValidationError as exc:  # a bool, a string, a limit: one SceneError naming the field
+            raise SceneError(str(exc)) from None
         h = check_homography(self.homography, "Scene")
         h.setflags(write=False)
         object.__setattr__(self, "homography", h)
@@ -187,10 +194,14 @@ class Scene:
     def from_meters_per_pixel(
         cls, height: int, width: int, meters_per_pixel: float, **kwargs: Any
     ) -> Scene:
-        """A nadir scene where world = pixel x ``meters_per_pixel`` (y down)."""
-        if not (np.isfinite(meters_per_pixel) and meters_per_pixel > 0):
-            raise SceneError(f"meters_per_pixel must be positive, got {meters_per_pixel!r}")
-        h = np.diag([meters_per_pixel, meters_per_pixel, 1.0])
+        """A nadir scene where world = pixel x ``meters_per_pixel`` (y down).
+
+        Raises:
+            SceneError: ``meters_per_pixel`` not a number in 0.001..100 m/px
+                (:data:`crowdes._limits.METERS_PER_PIXEL_RANGE`).
+        """
+        mpp = check_meters_per_pixel(meters_per_pixel)
+        h = np.diag([mpp, mpp, 1.0])
         return cls(height=height, width=width, homography=h, **kwargs)
 
     @classmethod
@@ -429,7 +440,17 @@ class Scene:
     @classmethod
     def from_json(cls, path: str | Path) -> Scene:
         """Read a ``scene.json`` (keys ``height, width, length, fps,
-        homography_pixel_xy_to_world``; ``name`` optional)."""
+        homography_pixel_xy_to_world``; ``name`` optional).
+
+        Types are strict (docs/metrics.md, "scene.json"): ``height`` and
+        ``width`` whole numbers 1..100000 px; ``fps`` a number in 0.001..10000
+        (``true`` and ``"5"`` are not numbers); ``length`` a whole number >= 1
+        of frames, or ``null`` / absent when unknown (0 is refused); the
+        homography 3 rows of 3 finite numbers, invertible.
+
+        Raises:
+            DataFormatError: naming the file, the key and the value.
+        """
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
@@ -439,20 +460,9 @@ class Scene:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise DataFormatError(f"invalid JSON: {exc.msg}", path=p, line=exc.lineno) from None
-        if not isinstance(data, dict):
-            raise DataFormatError("expected a JSON object", path=p)
-        for key in ("height", "width", "fps", "homography_pixel_xy_to_world"):
-            if key not in data:
-                raise DataFormatError("missing required key", path=p, field=key)
+        fields = parse_scene_fields(data, p)
         try:
-            return cls(
-                height=data["height"],
-                width=data["width"],
-                fps=data["fps"],
-                length=data.get("length"),
-                homography=np.asarray(data["homography_pixel_xy_to_world"], dtype=np.float64),
-                name=data.get("name"),
-            )
+            return cls(**fields)
         except (SceneError, TypeError, ValueError) as exc:
             raise DataFormatError(str(exc), path=p) from None
 

@@ -10,7 +10,7 @@ from typing import Any
 
 from crowdes.datasets._registry import available, load
 from crowdes.datasets._stats import recording_info
-from crowdes.errors import ValidationError
+from crowdes.errors import DatasetError, ValidationError
 
 __all__ = ["register"]
 
@@ -26,7 +26,8 @@ def register(sub: Any) -> None:
                       help="recordings (default: every recording present)")
     info.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
     info.add_argument("--json", dest="json_out", default=None, metavar="OUT.json",
-                      help="also write {name: {agents, frames, ...}} here")
+                      help="also write {name: {agents, frames, ...}} here (strict JSON: a statistic that "
+                      "does not exist is null)")
     info.add_argument("--fps", type=float, default=None,
                       help="compute the statistics after resampling to this rate")
     info.set_defaults(func=_run_info)
@@ -49,9 +50,36 @@ def _check_fps(fps: float | None) -> None:
         raise ValidationError(f"--fps must be a positive number, got {fps!r}")
 
 
+def _check_out(flag: str, path: str | None, suffixes: tuple[str, ...]) -> None:
+    """An output file name: its folder exists, it is not a folder, its suffix is one of ``suffixes``."""
+    if not path:
+        return
+    p = Path(path)
+    name = p.name.lower()
+    if not any(name.endswith(s) for s in suffixes):
+        raise ValidationError(f"{flag} {p}: expected a {' or '.join(suffixes)} file name")
+    if p.is_dir():
+        raise ValidationError(f"{flag} {p}: is a folder, expected a file name")
+    if not p.parent.is_dir():
+        raise ValidationError(f"{flag} {p}: the folder {p.parent} does not exist")
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every NaN / infinite float replaced by ``None`` (strict JSON ``null``)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    return value
+
+
 def _run_info(args: argparse.Namespace) -> int:
     _check_fps(args.fps)
+    _check_out("--json", args.json_out, (".json",))
     names = args.names or list(available(args.data_dir))
+    if not names:
+        where = args.data_dir or "$CROWDES_DATA"
+        raise DatasetError(f"no recording found under {where} (see docs/datasets.md for the expected layout)")
     rows: dict[str, dict[str, Any]] = {}
     head = (f"{'recording':<16}{'agents':>7}{'frames':>8}{'fps':>5}{'duration_s':>11}"
             f"{'med_speed':>10}{'max_sim':>8}{'walkable':>9}  types (ped/rider/veh)")
@@ -68,12 +96,16 @@ def _run_info(args: argparse.Namespace) -> int:
               f"{info['max_simultaneous']:>8}{info['walkable_fraction']:>9.4f}  "
               f"{t['pedestrian']}/{t['rider']}/{t['vehicle']}", flush=True)
     if args.json_out:
-        Path(args.json_out).write_text(json.dumps(rows, indent=1), encoding="utf-8")
+        # strict JSON: a statistic that does not exist (no moving agent, no map) is null, not NaN
+        Path(args.json_out).write_text(json.dumps(_strict(rows), indent=1, allow_nan=False), encoding="utf-8")
     return 0
 
 
 def _run_export(args: argparse.Namespace) -> int:
     _check_fps(args.fps)
+    _check_out("--out", args.out, (".csv", ".csv.gz"))
+    _check_out("--scene-out", args.scene_out, (".json",))
+    _check_out("--map-out", args.map_out, (".png",))
     rec = load(args.name, args.data_dir)
     if args.fps is not None:
         rec = rec.at_fps(args.fps)

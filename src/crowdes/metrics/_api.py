@@ -14,13 +14,16 @@ Table 1; see docs/metrics.md):
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from crowdes._limits import FPS_RANGE, MAX_COORDINATE_M, as_int, check_memory, check_range
 from crowdes._types import FloatArray, IntArray
-from crowdes.errors import MetricError
+from crowdes.errors import MetricError, ValidationError
 from crowdes.metrics._collision import colliding_rows
 from crowdes.metrics._dtw import MinDTW, min_pairwise_dtw
 from crowdes.metrics._emd import emd_1d
@@ -46,6 +49,9 @@ __all__ = [
 
 Extent = tuple[float, float, float, float]
 
+MAX_GRID = 1000
+"""Largest quadrat grid (Q per side) of the scene-level metrics."""
+
 
 @dataclass(frozen=True)
 class _Pair:
@@ -67,8 +73,13 @@ def _pair(
         if not isinstance(s, CrowdScenario):
             raise MetricError(f"{name} must be a CrowdScenario, got {type(s).__name__}")
     gen, ref = generated, reference
+    if length is not None:
+        length = _as_metric(as_int, length, "length")
     if resample_fps is not None:
+        resample_fps = _as_metric(lambda v, n: check_range(v, n, *FPS_RANGE), resample_fps, "resample_fps")
         old = ref.fps
+        check_resample(gen, resample_fps, "generated")
+        check_resample(ref, resample_fps, "reference")
         gen, ref = gen.resample(resample_fps), ref.resample(resample_fps)
         if length is None and scene is not None and scene.length is not None:
             length = int(np.ceil(scene.length * resample_fps / old - 1e-9))
@@ -78,11 +89,12 @@ def _pair(
             "resample one (CrowdScenario.resample) or pass resample_fps"
         )
     if length is None:
-        length = scene.length if (scene is not None and scene.length and resample_fps is None) else None
+        length = scene.length if (scene is not None and resample_fps is None) else None
     if length is None:
         length = ref.n_frames
     if length <= 0:
         raise MetricError(f"nothing to compare: length is {length} frames")
+    check_length(length, gen.fps)
     gen = _frames_below(gen, length)
     ref = _frames_below(ref, length)
     if ref.n_rows == 0:
@@ -90,6 +102,55 @@ def _pair(
     if gen.n_rows == 0:
         raise MetricError("the generated scenario is empty in frames 0..length-1")
     return _Pair(gen, ref, length, gen.fps)
+
+
+def _as_metric(parse: Callable[[Any, str], Any], value: Any, name: str) -> Any:
+    try:
+        return parse(value, name)
+    except ValidationError as exc:
+        raise MetricError(str(exc)) from None
+
+
+# bytes per sampled second of the scene-level series (both scenarios: counts, the three
+# series, bincounts and the sorted copies of the EMDs)
+_BYTES_PER_SAMPLE = 256
+# bytes per row of a resampled scenario (five columns and the per-agent pieces)
+_BYTES_PER_ROW = 96
+
+
+def check_length(length: int, fps: float) -> None:
+    """Raise before the scene-level series of ``length`` frames are allocated if they are over the memory limit.
+
+    Raises:
+        LimitError: naming ``length`` and the limit (``--max-memory`` / ``CROWDES_MAX_MEMORY``).
+    """
+    n = (length + _step(fps) - 1) // _step(fps)
+    check_memory(float(n) * _BYTES_PER_SAMPLE,
+                 f"comparing length {length} frames ({n} sampled seconds at {fps:g} fps)")
+
+
+def resampled_rows(s: CrowdScenario, fps: float) -> float:
+    """Rows :meth:`CrowdScenario.resample` to ``fps`` would make (computed from the agents' spans, no allocation)."""
+    if s.n_rows == 0:
+        return 0.0
+    starts, ends = s.agent_bounds
+    ratio = fps / s.fps
+    f0 = s.frame[starts].astype(np.float64) * ratio
+    f1 = s.frame[ends - 1].astype(np.float64) * ratio
+    n = np.floor(f1 + 1e-9) - np.ceil(f0 - 1e-9) + 1
+    return float(np.maximum(n, 1.0).sum())
+
+
+def check_resample(s: CrowdScenario, fps: float, what: str) -> None:
+    """Raise if resampling ``s`` to ``fps`` would be over the memory limit (names the rates and the rows).
+
+    Raises:
+        LimitError: naming ``what``, both frame rates, the rows and the limit.
+    """
+    if fps == s.fps:
+        return
+    n = resampled_rows(s, fps)
+    check_memory(n * _BYTES_PER_ROW, f"resampling {what} from {s.fps:g} to {fps:g} fps ({n:.4g} rows)")
 
 
 def _frames_below(s: CrowdScenario, length: int) -> CrowdScenario:
@@ -105,10 +166,41 @@ def _in_world(p: _Pair, scene: Scene | None) -> _Pair:
 
 def _world(s: CrowdScenario, scene: Scene | None, what: str) -> CrowdScenario:
     if s.coords == "world":
-        return s
-    if scene is None:
+        w = s
+    elif scene is None:
         raise MetricError(f"{what} is in pixel coordinates: pass scene= to convert it to metres")
-    return s.to_world(scene)
+    else:
+        w = s.to_world(scene)
+    _check_coordinates(w, what)
+    return w
+
+
+def _check_coordinates(s: CrowdScenario, what: str) -> None:
+    """World coordinates finite and within MAX_COORDINATE_M, else a MetricError naming the row."""
+    if s.n_rows == 0:
+        return
+    mag = np.maximum(np.abs(s.x), np.abs(s.y))
+    bad = ~(mag <= MAX_COORDINATE_M)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise MetricError(
+            f"{what}: agent {int(s.agent_id[i])} at frame {int(s.frame[i])} is at ({s.x[i]:.6g}, {s.y[i]:.6g}) m, "
+            f"beyond the {MAX_COORDINATE_M:g} m the metrics accept ({int(bad.sum())} such rows)"
+        )
+
+
+def _warn_outside(s: CrowdScenario, bounds: tuple[float, float, float, float], what: str, unit: str) -> None:
+    """Warn with the count of points outside ``bounds`` by more than 10 % of its size."""
+    xmin, xmax, ymin, ymax = bounds
+    mx, my = 0.1 * (xmax - xmin), 0.1 * (ymax - ymin)
+    out = (s.x < xmin - mx) | (s.x > xmax + mx) | (s.y < ymin - my) | (s.y > ymax + my)
+    n = int(out.sum())
+    if n:
+        warnings.warn(
+            f"{what}: {n} of {s.n_rows} points ({n / s.n_rows:.1%}) lie outside the scene extent "
+            f"x {xmin:g}..{xmax:g}, y {ymin:g}..{ymax:g} {unit} (by more than 10 %); "
+            "they count in the border quadrats", UserWarning, stacklevel=4,
+        )
 
 
 def _step(fps: float) -> int:
@@ -129,9 +221,13 @@ def _series(
         gen, ref = _world(p.gen, scene, "generated"), _world(p.ref, scene, "reference")
     else:
         raise MetricError("scene-level metrics need a scene (image quadrats) or an extent (world rectangle)")
+    if isinstance(grid, (bool, np.bool_)) or not isinstance(grid, (int, np.integer)) or not 1 <= grid <= MAX_GRID:
+        raise MetricError(f"grid must be a whole number of quadrats per side in 1..{MAX_GRID}, got {grid!r}")
     step = _step(p.fps)
     out = []
-    for s in (gen, ref):
+    unit = "px" if extent is None else "m"
+    for s, what in ((gen, "generated"), (ref, "reference")):
+        _warn_outside(s, bounds, what, unit)
         out.append(
             quadrat_series(
                 s.frame, s.x, s.y, s.agent_type, length=p.length, step=step, bounds=bounds,
@@ -139,6 +235,16 @@ def _series(
             )
         )
     return out[0], out[1]
+
+
+def _finite(name: str, value: float) -> float:
+    """``value`` if finite, else a MetricError naming the metric (never inf/NaN out of a metric)."""
+    if not np.isfinite(value):
+        raise MetricError(
+            f"{name} is {value!r}: the input coordinates overflow the arithmetic "
+            f"(check the tracks' units and scale)"
+        )
+    return float(value)
 
 
 def _scene_metric(
@@ -155,10 +261,10 @@ def _scene_metric(
     p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
     g, r = _series(p, scene, extent, grid, outside)
     if field == "population":
-        return population_emd(g.counts, r.counts)
+        return _finite(field, population_emd(g.counts, r.counts))
     a: FloatArray = getattr(g, field)
     b: FloatArray = getattr(r, field)
-    return emd_1d(a, b)
+    return _finite(field, emd_1d(a, b))
 
 
 def density(
@@ -287,7 +393,7 @@ def _kin_metric(key: str) -> Callable[..., float]:
         p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
         kg = _kin(_world(p.gen, scene, "generated"))
         kr = _kin(_world(p.ref, scene, "reference"))
-        return _normalised_emd(getattr(kg, field), getattr(kr, field), key.replace("_", " "))
+        return _finite(key, _normalised_emd(getattr(kg, field), getattr(kr, field), key.replace("_", " ")))
 
     metric.__name__ = key
     metric.__qualname__ = key
@@ -318,7 +424,7 @@ def kinematics(
     """Kinem.: mean of the four normalised travel EMDs (velocity, acceleration,
     distance, time); unitless."""
     p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
-    return float(np.mean(list(_kin_components(p, scene).values())))
+    return _finite("kinematics", float(np.mean(list(_kin_components(p, scene).values()))))
 
 
 def _tracks(s: CrowdScenario) -> tuple[FloatArray, IntArray]:
@@ -357,7 +463,7 @@ def dtw_distance(
     point distances)`` in metres, on the full-rate tracks.
     """
     p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
-    return _dtw_value(_min_dtw(p, scene), p.fps)
+    return _finite("dtw", _dtw_value(_min_dtw(p, scene), p.fps))
 
 
 def diversity(
@@ -408,4 +514,4 @@ def _collision_pct(s: CrowdScenario, scene: Scene | None, threshold: float) -> f
         raise MetricError(f"collision threshold must be positive metres, got {threshold!r}")
     w = _world(s, scene, "scenario")
     hit = colliding_rows(w.frame, w.x, w.y, threshold=threshold)
-    return 100.0 * float(hit.mean())
+    return _finite("collision", 100.0 * float(hit.mean()))

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -13,6 +15,7 @@ from crowdes.metrics._api import (
     _collision_pct,
     _div_value,
     _dtw_value,
+    _finite,
     _in_world,
     _kin_components,
     _min_dtw,
@@ -86,6 +89,14 @@ class MetricReport:
         """Flat mapping with the keys of :data:`METRIC_KEYS`."""
         return {k: float(v) for k, v in asdict(self).items()}
 
+    def to_json(self, **kwargs: Any) -> str:
+        """Strict JSON text of :meth:`to_dict` (no ``NaN``/``Infinity``: a non-finite value is a
+        :class:`~crowdes.errors.MetricError` naming its key). ``kwargs`` go to ``json.dumps``."""
+        d = self.to_dict()
+        for k, v in d.items():
+            _finite(k, v)
+        return json.dumps(d, allow_nan=False, **kwargs)
+
     def __str__(self) -> str:
         d = self.to_dict()
         lines = [f"{'metric':<16}{'value':>14}  better", "-" * 38]
@@ -139,7 +150,14 @@ def evaluate(
         A frozen :class:`MetricReport`.
 
     Raises:
-        MetricError: empty scenarios, fps mismatch, pixel input without a scene...
+        MetricError: empty scenarios, fps mismatch, pixel input without a scene,
+            a coordinate beyond 1e7 m, a metric that is not finite (names it)...
+        LimitError: ``length`` (or a resampling) over the memory limit
+            (``CROWDES_MAX_MEMORY``; docs/metrics.md, "Limits").
+
+    Warns:
+        UserWarning: with the count of points outside the scene extent (or
+            ``extent``) by more than 10 % of its size.
     """
     p = _pair(generated, reference, scene=scene, length=length, resample_fps=resample_fps)
     g, r = _series(p, scene, extent, grid, outside)
@@ -147,7 +165,7 @@ def evaluate(
     kin = _kin_components(p, scene)
     total = p.gen.n_agents + p.ref.n_agents
     m = _min_dtw(p, scene, None if progress is None else (lambda done: progress(done, total)))
-    return MetricReport(
+    report = MetricReport(
         density=emd_1d(g.density, r.density),
         frequency=emd_1d(g.frequency, r.frequency),
         coverage=emd_1d(g.coverage, r.coverage),
@@ -158,3 +176,6 @@ def evaluate(
         collision=_collision_pct(p.gen, scene, collision_threshold),
         **kin,
     )
+    for k, v in report.to_dict().items():
+        _finite(k, v)
+    return report
