@@ -13,14 +13,46 @@ field and the value. Configs elsewhere in the package adopt it by inheriting
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+import math
+from typing import Annotated, Any, ClassVar
 
+import numpy as np
 import pydantic
 from typing_extensions import Self
 
 from crowdes.errors import FieldValidationError
 
-__all__ = ["Record"]
+__all__ = ["Integer", "Number", "Record", "finite", "number"]
+
+
+def number(v: Any) -> Any:
+    """A field's number before pydantic reads it: numpy scalars become Python numbers; bool and str refused.
+
+    >>> number(np.int64(3)), number(np.float32(0.5))
+    (3, 0.5)
+    """
+    if isinstance(v, (bool, np.bool_)):
+        raise ValueError("Input should be a valid number, not a boolean")
+    if isinstance(v, (str, bytes)):
+        raise ValueError("Input should be a valid number, not a string")
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
+
+
+def finite(v: float) -> float:
+    """``v`` if finite, else ``ValueError`` (a validator's check)."""
+    if not math.isfinite(v):
+        raise ValueError(f"must be finite, got {v!r}")
+    return v
+
+
+Number = Annotated[float, pydantic.BeforeValidator(number)]
+"""A float field: ints and numpy scalars accepted, bool and strings refused."""
+Integer = Annotated[int, pydantic.BeforeValidator(number)]
+"""An int field: numpy integers (and integral floats) accepted, bool and strings refused."""
 
 
 class Record(pydantic.BaseModel):

@@ -12,23 +12,39 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from enum import IntEnum
-from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-import numpy.typing as npt
 from pydantic import (
+    BeforeValidator,
     ConfigDict,
     Field,
-    field_serializer,
     field_validator,
     model_validator,
 )
 
-from crowdes._model import Record
-from crowdes.errors import DataFormatError
+from crowdes._model import Integer, Number, Record, finite, number
+from crowdes.params._region import Point2, Region, normalised_shares, region_of
+from crowdes.params._region import coordinate as _coordinate
 
-__all__ = ["AgentParams", "AgentType", "Controls", "Point2", "Region", "normalised_shares"]
+__all__ = [
+    "MAX_AGENTS",
+    "MAX_COORDINATE",
+    "MAX_PACE",
+    "MAX_PACE_SCALE",
+    "MAX_POPULATION",
+    "MAX_POPULATION_MULTIPLIER",
+    "METERS_PER_PIXEL_RANGE",
+    "MIN_PACE_SCALE",
+    "AgentParams",
+    "AgentType",
+    "Controls",
+    "Integer",
+    "Number",
+    "Point2",
+    "Region",
+    "normalised_shares",
+]
 
 
 class AgentType(IntEnum):
@@ -46,13 +62,48 @@ class AgentType(IntEnum):
     """Cart, car or bus."""
 
 
-def _finite(v: float) -> float:
-    if not math.isfinite(v):
-        raise ValueError(f"must be finite, got {v!r}")
-    return v
+# ---------------------------------------------------------------- limits (module constants)
+# Each is read when a record is validated: assign a new value (e.g.
+# ``crowdes.params.MAX_POPULATION = 5000``) before building the record for a legitimately big job.
+
+MAX_PACE: dict[AgentType, float] = {AgentType.PEDESTRIAN: 12.0, AgentType.RIDER: 20.0, AgentType.VEHICLE: 40.0}
+"""Hard maximum pace (m/s) per agent type. Pedestrian 12 m/s: a sprinter's peak (the fastest
+real track of the benchmark data, a noisy SDD one, is 11.5 m/s); rider and vehicle: twice the
+emitter's largest pace (10 and 20 m/s)."""
+MAX_COORDINATE = 1e8
+"""Largest absolute coordinate (metres, or pixels for pixel tracks) a record or a track accepts."""
+MAX_POPULATION = 2000
+"""Largest target population (agents simultaneously in the scene) of :class:`Controls`."""
+MAX_POPULATION_MULTIPLIER = 10.0
+"""Largest ``Controls.population_multiplier``."""
+MIN_PACE_SCALE = 0.1
+"""Smallest ``Controls.pace_scale``."""
+MAX_PACE_SCALE = 2.0
+"""Largest ``Controls.pace_scale``: the emitter's fastest paces times this stay within :data:`MAX_PACE`."""
+MAX_AGENTS = 100_000
+"""Most explicit agents in ``Controls.agents``."""
+METERS_PER_PIXEL_RANGE = (0.001, 100.0)
+"""Accepted image scale, metres per pixel (inclusive)."""
 
 
-Point2 = Annotated[tuple[float, float], Field(description="(x, y) in world metres")]
+_finite = finite
+
+
+def _agent_type(v: Any) -> Any:
+    """An :class:`AgentType`, its int value (numpy too) or its name ('pedestrian', ...)."""
+    if isinstance(v, AgentType):
+        return v
+    if isinstance(v, str):
+        try:
+            return AgentType[v.strip().upper()]
+        except KeyError:
+            raise ValueError("agent type must be 0/'pedestrian', 1/'rider' or 2/'vehicle'") from None
+    return number(v)
+
+
+_Type = Annotated[AgentType, BeforeValidator(_agent_type)]
+_INT64 = 2**63 - 1
+
 
 
 class AgentParams(Record):
@@ -67,22 +118,29 @@ class AgentParams(Record):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    agent_type: AgentType = Field(
-        default=AgentType.PEDESTRIAN, description="Agent kind (0 pedestrian, 1 rider, 2 vehicle)."
+    agent_type: _Type = Field(
+        default=AgentType.PEDESTRIAN,
+        description="Agent kind (0 pedestrian, 1 rider, 2 vehicle; the name is accepted too).",
     )
-    pace: float = Field(gt=0.0, description="Preferred walking/riding speed in metres per second.")
-    start_time: float = Field(
-        ge=0.0, description="Appearance time in seconds from frame 0 of the scenario."
+    pace: Number = Field(
+        gt=0.0,
+        description="Preferred walking/riding speed in metres per second; > 0 and at most the type's "
+        "MAX_PACE (pedestrian 12, rider 20, vehicle 40 m/s).",
     )
-    start: Point2 = Field(description="Origin (x, y) in world metres.")
-    end: Point2 = Field(description="Destination (x, y) in world metres.")
-    agent_id: int | None = Field(
-        default=None, description="Optional id of the agent in the scenario (unitless)."
+    start_time: Number = Field(
+        ge=0.0, description="Appearance time in seconds from frame 0 of the scenario (finite, >= 0)."
     )
-    group_id: int | None = Field(
-        default=None,
-        description="Agents with the same group id walk together (unitless; the emitter's groups: "
-        "in a generated scenario the agent_id of the group's first member). None = alone.",
+    start: Point2 = Field(description="Origin (x, y) in world metres (finite, |x|, |y| <= 1e8 m).")
+    end: Point2 = Field(description="Destination (x, y) in world metres (finite, |x|, |y| <= 1e8 m).")
+    agent_id: Integer | None = Field(
+        default=None, ge=-_INT64 - 1, le=_INT64,
+        description="Optional id of the agent in the scenario (unitless, a 64-bit integer).",
+    )
+    group_id: Integer | None = Field(
+        default=None, ge=-_INT64 - 1, le=_INT64,
+        description="Agents with the same group id walk together (unitless, a 64-bit integer; the "
+        "emitter's groups: in a generated scenario the agent_id of the group's first member). "
+        "None = alone.",
     )
 
     @field_validator("pace", "start_time")
@@ -93,169 +151,17 @@ class AgentParams(Record):
     @field_validator("start", "end")
     @classmethod
     def _check_point(cls, v: tuple[float, float]) -> tuple[float, float]:
-        return (_finite(float(v[0])), _finite(float(v[1])))
-
-
-# --------------------------------------------------------------------------- controls
-
-
-def _as_mask(v: Any) -> npt.NDArray[np.bool_]:
-    """A (H, W) bool mask from an array, nested lists or a PNG path (non-zero = inside)."""
-    if isinstance(v, (str, Path)):
-        from crowdes._image import read_image
-
-        try:
-            arr = read_image(v, mode="L")
-        except DataFormatError as exc:
-            raise ValueError(f"cannot read region mask image {str(v)!r}: {exc.reason}") from None
-        return np.ascontiguousarray(arr > 0)
-    arr = np.asarray(v)
-    if arr.ndim != 2 or arr.size == 0:
-        raise ValueError(f"a region mask must be a non-empty 2-D (H, W) array, got shape {arr.shape}")
-    if arr.dtype != np.bool_:
-        if not (np.issubdtype(arr.dtype, np.number) and np.all(np.isfinite(arr))):
-            raise ValueError(f"a region mask must be boolean or numeric, got dtype {arr.dtype}")
-        arr = arr != 0
-    out = np.ascontiguousarray(arr, dtype=np.bool_)
-    out.setflags(write=False)
-    return out
-
-
-class Region(Record):
-    """An area of the scene: polygons in world metres and/or a pixel mask.
-
-    A point is inside the region when it is inside any polygon or on a
-    ``True`` pixel of the mask. Build one from a bare polygon
-    (``[(x, y), ...]``), a list of polygons, an (H, W) mask array (the scene's
-    pixel grid) or a mask PNG path (non-zero pixels are inside); a
-    :class:`Controls` field accepts any of these directly.
-
-    Example:
-        >>> r = Region.of([(0, 0), (4, 0), (4, 3)])
-        >>> len(r.polygons), r.mask is None
-        (1, True)
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
-
-    polygons: tuple[tuple[Point2, ...], ...] = Field(
-        default=(), description="Polygons, each >= 3 (x, y) vertices in world metres."
-    )
-    mask: Any = Field(
-        default=None, description="(H, W) bool mask on the scene's pixel grid (True = inside), or None."
-    )
-
-    @field_validator("polygons")
-    @classmethod
-    def _check_polygons(
-        cls, v: tuple[tuple[tuple[float, float], ...], ...]
-    ) -> tuple[tuple[tuple[float, float], ...], ...]:
-        for i, poly in enumerate(v):
-            if len(poly) < 3:
-                raise ValueError(f"polygon {i} has {len(poly)} vertices; a polygon needs at least 3")
-            for x, y in poly:
-                _finite(float(x))
-                _finite(float(y))
-        return v
-
-    @field_validator("mask", mode="before")
-    @classmethod
-    def _check_mask(cls, v: Any) -> Any:
-        return None if v is None else _as_mask(v)
-
-    @field_serializer("mask")
-    def _dump_mask(self, m: Any) -> Any:
-        return None if m is None else np.asarray(m).astype(int).tolist()
+        return (_coordinate(float(v[0])), _coordinate(float(v[1])))
 
     @model_validator(mode="after")
-    def _not_empty(self) -> Region:
-        if not self.polygons and self.mask is None:
-            raise ValueError("a region needs at least one polygon or a mask")
-        if self.mask is not None and not bool(np.any(self.mask)):
-            raise ValueError("the region mask has no pixel inside")
+    def _check_pace_max(self) -> AgentParams:
+        top = MAX_PACE[self.agent_type]
+        if self.pace > top:
+            raise ValueError(
+                f"pace {self.pace!r} m/s is above the {self.agent_type.name.lower()} maximum of {top:g} m/s "
+                "(crowdes.params.MAX_PACE)"
+            )
         return self
-
-    @classmethod
-    def of(cls, value: Any) -> Region:
-        """Coerce a polygon, a list of polygons, a mask (array or PNG path) or a Region."""
-        if isinstance(value, Region):
-            return value
-        if isinstance(value, dict):
-            return cls(**value)
-        if isinstance(value, (str, Path, np.ndarray)):
-            return cls(mask=value)
-        seq = list(value)
-        if not seq:
-            raise ValueError("a region cannot be empty")
-        try:
-            arr = np.asarray(seq)
-        except ValueError:  # ragged: several polygons of different sizes
-            return cls(polygons=tuple(tuple(tuple(pt) for pt in p) for p in seq))
-        if arr.dtype == np.bool_ or (arr.ndim == 2 and arr.shape[1] != 2):
-            return cls(mask=arr)
-        if arr.ndim == 2:  # [(x, y), ...]: one polygon
-            return cls(polygons=(tuple(tuple(pt) for pt in arr.tolist()),))
-        if arr.ndim == 3 and arr.shape[2] == 2:
-            return cls(polygons=tuple(tuple(tuple(pt) for pt in p) for p in arr.tolist()))
-        if arr.dtype == object:
-            return cls(polygons=tuple(tuple(tuple(pt) for pt in p) for p in seq))
-        raise ValueError(f"cannot read a region from an array of shape {arr.shape}")
-
-    def contains(self, points: Any, *, world_to_pixel: Any = None) -> npt.NDArray[np.bool_]:
-        """(N,) whether each (N, 2) world point is inside.
-
-        Args:
-            points: (N, 2) world metres.
-            world_to_pixel: Callable mapping (N, 2) world -> pixel ``(col, row)``;
-                needed when the region has a mask.
-        """
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        inside = np.zeros(pts.shape[0], dtype=np.bool_)
-        for poly in self.polygons:
-            inside |= _in_polygon(pts, np.asarray(poly, dtype=np.float64))
-        if self.mask is not None:
-            if world_to_pixel is None:
-                raise ValueError("a mask region needs world_to_pixel to test world points")
-            m: npt.NDArray[np.bool_] = self.mask
-            px = np.asarray(world_to_pixel(pts), dtype=np.float64)
-            col, row = np.floor(px[:, 0]), np.floor(px[:, 1])
-            ok = (col >= 0) & (row >= 0) & (col < m.shape[1]) & (row < m.shape[0])
-            hit = np.zeros(pts.shape[0], dtype=np.bool_)
-            hit[ok] = m[row[ok].astype(np.int64), col[ok].astype(np.int64)]
-            inside |= hit
-        return inside
-
-
-def _in_polygon(pts: npt.NDArray[np.float64], poly: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
-    """Even-odd rule point-in-polygon for (N, 2) points and a (V, 2) ring."""
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    x0, y0 = poly[:, 0][None], poly[:, 1][None]
-    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    crosses = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    out: npt.NDArray[np.bool_] = (np.sum(crosses & (x < xint), axis=1) % 2) == 1
-    return out
-
-
-def _region(v: Any) -> Any:
-    if v is None:
-        return None
-    try:
-        return Region.of(v)
-    except (TypeError, IndexError) as exc:
-        raise ValueError(f"not a region (polygon, list of polygons, mask or mask PNG): {exc}") from None
-
-
-def normalised_shares(v: tuple[float, ...], name: str) -> tuple[float, ...]:
-    """``v`` divided by its sum (a validator's check: finite, >= 0, positive sum).
-
-    >>> normalised_shares((1, 3), "shares")
-    (0.25, 0.75)
-    """
-    if not all(math.isfinite(x) and x >= 0 for x in v) or sum(v) <= 0:
-        raise ValueError(f"{name} must be finite shares >= 0 with a positive sum, got {v}")
-    return tuple(float(x) / sum(v) for x in v)
 
 
 class Controls(Record):
@@ -294,18 +200,20 @@ class Controls(Record):
     model_config = ConfigDict(frozen=True, extra="forbid", arbitrary_types_allowed=True)
     _error_label = "invalid controls (Controls)"
 
-    population: int | None = Field(
+    population: Integer | None = Field(
         default=None, ge=0,
-        description="Target number of agents simultaneously in the scene (agents), every window.",
+        description="Target number of agents simultaneously in the scene (agents), every window; "
+        "0 .. MAX_POPULATION (2000).",
     )
-    population_multiplier: float | None = Field(
+    population_multiplier: Number | None = Field(
         default=None, ge=0.0,
-        description="Factor (unitless) applied to the target population (learned, fixed or scheduled).",
+        description="Factor (unitless) applied to the target population (learned, fixed or scheduled); "
+        "0 .. MAX_POPULATION_MULTIPLIER (10), and the multiplied fixed/scheduled target <= MAX_POPULATION.",
     )
-    population_schedule: tuple[tuple[float, float], ...] | None = Field(
+    population_schedule: tuple[tuple[Number, Number], ...] | None = Field(
         default=None,
         description="(time s, agents) knots of a piecewise-linear target population; "
-        "constant before the first and after the last knot.",
+        "constant before the first and after the last knot; agents 0 .. MAX_POPULATION (2000).",
     )
     spawn_region: Region | None = Field(
         default=None, description="Where agents appear (polygons in world metres or a pixel mask)."
@@ -313,25 +221,30 @@ class Controls(Record):
     destination_region: Region | None = Field(
         default=None, description="Where agents go (polygons in world metres or a pixel mask)."
     )
-    type_mix: tuple[float, float, float] | None = Field(
+    type_mix: tuple[Number, Number, Number] | None = Field(
         default=None,
         description="Shares (unitless, normalised) of pedestrian, rider, vehicle; a dict by type name "
         "is accepted.",
     )
-    pace_scale: float | None = Field(
-        default=None, gt=0.0, description="Factor (unitless) applied to every generated pace."
+    pace_scale: Number | None = Field(
+        default=None,
+        description="Factor (unitless) applied to every generated pace; MIN_PACE_SCALE (0.1) .. "
+        "MAX_PACE_SCALE (2.0), so that the emitter's fastest paces stay within MAX_PACE.",
     )
-    pace_by_type: dict[AgentType, float] | None = Field(
-        default=None, description="Fixed pace in m/s per agent type (types not listed keep theirs)."
+    pace_by_type: dict[_Type, Number] | None = Field(
+        default=None,
+        description="Fixed pace in m/s per agent type (types not listed keep theirs); > 0 and at most "
+        "the type's MAX_PACE (pedestrian 12, rider 20, vehicle 40 m/s).",
     )
-    group_size_probs: tuple[float, ...] | None = Field(
+    group_size_probs: tuple[Number, ...] | None = Field(
         default=None, min_length=1, max_length=8,
         description="Law (unitless shares, normalised) of the size of the groups that walk together, "
         "for sizes 1, 2, 3, ... people; (1.0,) = everyone alone. Default: the model's, fitted on its "
         "training recordings.",
     )
     agents: tuple[AgentParams, ...] = Field(
-        default=(), description="Explicit extra agents (world metres, start_time in seconds)."
+        default=(),
+        description="Explicit extra agents (world metres, start_time in seconds); at most MAX_AGENTS (100000).",
     )
     on_emit: Callable[[list[AgentParams]], list[AgentParams]] | None = Field(
         default=None, exclude=True,
@@ -339,33 +252,76 @@ class Controls(Record):
         "returns the agents to add.",
     )
     # deprecated aliases of the call's arguments (calibration and seeds are not controls)
-    seed: int | None = Field(
+    seed: Integer | None = Field(
         default=None, ge=0,
         description="Deprecated alias of the call's seed argument (its default; unitless); >= 0.",
     )
-    emitter_seed: int | None = Field(
-        default=None, ge=0,
-        description="Deprecated alias of a call argument: seed of the emitter's randomness only; >= 0.",
+    emitter_seed: Integer | None = Field(
+        default=None, ge=0, le=2**64 - 1,
+        description="Deprecated alias of a call argument: seed of the emitter's randomness only; "
+        "0 .. 2**64 - 1.",
     )
-    simulator_seed: int | None = Field(
-        default=None, ge=0,
-        description="Deprecated alias of a call argument: seed of the simulator's randomness only; >= 0.",
+    simulator_seed: Integer | None = Field(
+        default=None, ge=0, le=2**64 - 1,
+        description="Deprecated alias of a call argument: seed of the simulator's randomness only; "
+        "0 .. 2**64 - 1.",
     )
-    meters_per_pixel: float | None = Field(
-        default=None, gt=0.0,
-        description="Deprecated alias of the call's meters_per_pixel: scale (m/px) of an uncalibrated "
-        "image/mask input.",
+    meters_per_pixel: Number | None = Field(
+        default=None,
+        description="Deprecated alias of the call's meters_per_pixel: scale (m/px, 0.001 .. 100) of an "
+        "uncalibrated image/mask input (refused for a built-in scene or a Scene).",
     )
-    homography: tuple[tuple[float, float, float], ...] | None = Field(
+    homography: tuple[tuple[Number, Number, Number], ...] | None = Field(
         default=None,
         description="Deprecated alias of the call's homography: 3x3 pixel (col, row, 1) -> world metres "
-        "of an image/mask input.",
+        "of an image/mask input (refused for a built-in scene or a Scene).",
     )
 
     @field_validator("population_multiplier", "pace_scale", "meters_per_pixel")
     @classmethod
     def _finite_opt(cls, v: float | None) -> float | None:
         return None if v is None else _finite(v)
+
+    @field_validator("population")
+    @classmethod
+    def _check_population(cls, v: int | None) -> int | None:
+        if v is not None and v > MAX_POPULATION:
+            raise ValueError(f"population {v} is above the maximum of {MAX_POPULATION} agents "
+                             "(raise crowdes.params.MAX_POPULATION for a bigger job)")
+        return v
+
+    @field_validator("population_multiplier")
+    @classmethod
+    def _check_multiplier(cls, v: float | None) -> float | None:
+        if v is not None and v > MAX_POPULATION_MULTIPLIER:
+            raise ValueError(f"population_multiplier {v!r} is above the maximum of {MAX_POPULATION_MULTIPLIER:g} "
+                             "(crowdes.params.MAX_POPULATION_MULTIPLIER)")
+        return v
+
+    @field_validator("pace_scale")
+    @classmethod
+    def _check_pace_scale(cls, v: float | None) -> float | None:
+        if v is not None and not MIN_PACE_SCALE <= v <= MAX_PACE_SCALE:
+            raise ValueError(f"pace_scale {v!r} is outside {MIN_PACE_SCALE:g} .. {MAX_PACE_SCALE:g} "
+                             "(crowdes.params.MIN_PACE_SCALE / MAX_PACE_SCALE; fix a type's pace with pace_by_type)")
+        return v
+
+    @field_validator("meters_per_pixel")
+    @classmethod
+    def _check_mpp(cls, v: float | None) -> float | None:
+        lo, hi = METERS_PER_PIXEL_RANGE
+        if v is not None and not lo <= v <= hi:
+            raise ValueError(f"meters_per_pixel {v!r} is outside {lo:g} .. {hi:g} m/px "
+                             "(crowdes.params.METERS_PER_PIXEL_RANGE)")
+        return v
+
+    @field_validator("agents")
+    @classmethod
+    def _check_n_agents(cls, v: tuple[AgentParams, ...]) -> tuple[AgentParams, ...]:
+        if len(v) > MAX_AGENTS:
+            raise ValueError(f"{len(v)} explicit agents is above the maximum of {MAX_AGENTS} "
+                             "(crowdes.params.MAX_AGENTS)")
+        return v
 
     @field_validator("group_size_probs")
     @classmethod
@@ -383,8 +339,9 @@ class Controls(Record):
             raise ValueError("population_schedule needs at least one (time s, agents) knot")
         times = [_finite(float(t)) for t, _ in v]
         for (t, n) in v:
-            if _finite(float(n)) < 0:
-                raise ValueError(f"population_schedule: agents must be >= 0, got {n!r} at t={t!r} s")
+            if not 0 <= _finite(float(n)) <= MAX_POPULATION:
+                raise ValueError(f"population_schedule: agents must be >= 0 and <= {MAX_POPULATION} "
+                                 f"(crowdes.params.MAX_POPULATION), got {n!r} at t={t!r} s")
         if any(times[i + 1] <= times[i] for i in range(len(times) - 1)):
             raise ValueError(f"population_schedule: times must be strictly increasing, got {times}")
         return tuple((float(t), float(n)) for t, n in v)
@@ -392,7 +349,7 @@ class Controls(Record):
     @field_validator("spawn_region", "destination_region", mode="before")
     @classmethod
     def _coerce_region(cls, v: Any) -> Any:
-        return _region(v)
+        return region_of(v)
 
     @field_validator("type_mix", mode="before")
     @classmethod
@@ -400,11 +357,11 @@ class Controls(Record):
         if v is None:
             return None
         if isinstance(v, dict):
-            shares = [0.0, 0.0, 0.0]
+            shares: list[Any] = [0.0, 0.0, 0.0]
             for k, s in v.items():
                 try:
-                    t = AgentType[k.upper()] if isinstance(k, str) else AgentType(int(k))
-                except (KeyError, ValueError):
+                    t = AgentType(_agent_type(k))
+                except ValueError:
                     raise ValueError(f"type_mix: unknown agent type {k!r} (pedestrian, rider, vehicle)") from None
                 shares[int(t)] = s
             v = shares
@@ -427,8 +384,8 @@ class Controls(Record):
             out = {}
             for k, p in v.items():
                 try:
-                    t = AgentType[k.upper()] if isinstance(k, str) and not k.isdigit() else AgentType(int(k))
-                except (KeyError, ValueError):
+                    t = AgentType(int(k)) if isinstance(k, str) and k.strip().isdigit() else AgentType(_agent_type(k))
+                except ValueError:
                     raise ValueError(f"pace_by_type: unknown agent type {k!r} (pedestrian, rider, vehicle)") from None
                 out[t] = p
             return out
@@ -440,8 +397,9 @@ class Controls(Record):
         if v is None:
             return None
         for t, p in v.items():
-            if not (math.isfinite(p) and p > 0):
-                raise ValueError(f"pace_by_type[{t.name.lower()}] must be a positive speed in m/s, got {p!r}")
+            if not (math.isfinite(p) and 0 < p <= MAX_PACE[t]):
+                raise ValueError(f"pace_by_type[{t.name.lower()}] must be a positive speed in m/s, at most {MAX_PACE[t]:g} "
+                                 f"(crowdes.params.MAX_PACE), got {p!r}")
         return v
 
     @field_validator("homography")
@@ -460,6 +418,12 @@ class Controls(Record):
             raise ValueError("give population or population_schedule, not both")
         if self.meters_per_pixel is not None and self.homography is not None:
             raise ValueError("give meters_per_pixel or homography, not both")
+        peak = self.population if self.population is not None else (
+            max(n for _, n in self.population_schedule) if self.population_schedule else None)
+        if peak is not None and self.population_multiplier is not None \
+                and peak * self.population_multiplier > MAX_POPULATION:
+            raise ValueError(f"population {peak:g} x population_multiplier {self.population_multiplier:g} is above "
+                             f"the maximum of {MAX_POPULATION} agents (crowdes.params.MAX_POPULATION)")
         return self
 
     # ---------------------------------------------------------------- helpers
