@@ -19,11 +19,11 @@ Point2 = Annotated[tuple[Number, Number], Field(description="(x, y) in world met
 
 
 def coordinate(v: float) -> float:
-    from crowdes import params  # the limit is read when validating (users may raise it)
+    from crowdes.params import MAX_COORDINATE  # read when validating (users may raise it)
 
     finite(v)
-    if abs(v) > params.MAX_COORDINATE:
-        raise ValueError(f"coordinate {v!r} is beyond +-{params.MAX_COORDINATE:g} m (crowdes.params.MAX_COORDINATE)")
+    if abs(v) > MAX_COORDINATE:
+        raise ValueError(f"coordinate {v!r} is beyond +-{MAX_COORDINATE:g} m (crowdes.params.MAX_COORDINATE)")
     return v
 
 

@@ -7,11 +7,18 @@
   output tracks at least a minimum distance apart at every frame.
 """
 
-from crowdes.scenario._scenario import REQUIRED_COLUMNS, AgentTrack, Coords, CrowdScenario
+from crowdes.scenario._scenario import (
+    MAX_RESAMPLE_ROWS,
+    REQUIRED_COLUMNS,
+    AgentTrack,
+    Coords,
+    CrowdScenario,
+)
 from crowdes.scenario._separation import separate_tracks
 from crowdes.scenario._stats import agent_params_from_tracks, smooth_tracks, track_pace
 
 __all__ = [
+    "MAX_RESAMPLE_ROWS",
     "REQUIRED_COLUMNS",
     "AgentTrack",
     "Coords",

@@ -23,10 +23,10 @@ import numpy as np
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import DataFormatError, ScenarioError
 from crowdes.params import AgentParams, AgentType
-from crowdes.scenario._columns import gather_columns, parse_columns
+from crowdes.scenario._columns import as_column, check_fps, gather_columns, parse_columns
 from crowdes.scene import Scene, apply_homography
 
-__all__ = ["REQUIRED_COLUMNS", "AgentTrack", "Coords", "CrowdScenario"]
+__all__ = ["MAX_RESAMPLE_ROWS", "REQUIRED_COLUMNS", "AgentTrack", "Coords", "CrowdScenario"]
 
 Coords = Literal["world", "pixel"]
 REQUIRED_COLUMNS = ("agent_id", "agent_type", "frame", "x", "y")
@@ -49,6 +49,41 @@ class AgentTrack:
     frames: IntArray
     xy: FloatArray
     params: AgentParams | None = None
+
+
+def _check_coords(coords: Any) -> None:
+    if coords not in ("world", "pixel"):
+        raise ScenarioError(f"coords must be 'world' or 'pixel', got {coords!r}")
+
+
+def _check_complete(text: str, path: Path) -> None:
+    """A file that does not end with a line break was cut in the middle of its last line."""
+    if text and text[-1] not in "\r\n":
+        line = text.count("\n") + 1
+        raise DataFormatError(
+            "the file ends in the middle of a line (no line break after the last line): truncated? "
+            "(end the file with a newline if it is complete)", path=path, line=line,
+        )
+
+
+MAX_RESAMPLE_ROWS = 50_000_000
+"""Default most rows :meth:`CrowdScenario.resample` builds (about 2 GB); its ``max_rows`` overrides it."""
+
+
+def _check_resample_size(sc: CrowdScenario, ratio: float, fps: float, limit: int) -> None:
+    """Refuse, before allocating, a resampling to more than :data:`MAX_RESAMPLE_ROWS` rows."""
+    starts, ends = sc.agent_bounds
+    if not starts.size:
+        return
+    span = (sc.frame[ends - 1].astype(np.float64) - sc.frame[starts].astype(np.float64)) * ratio
+    total = float(np.sum(np.floor(span) + 2.0))
+    if total > limit:
+        worst = int(np.argmax(span))
+        raise ScenarioError(
+            f"resampling to {fps:g} fps would build about {total:.3g} rows, above the limit of {limit} "
+            f"(resample's max_rows); the longest track is agent {int(sc.agent_id[starts[worst]])} "
+            f"(frames {int(sc.frame[starts[worst]])} .. {int(sc.frame[ends[worst] - 1])})"
+        )
 
 
 def _readonly(a: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
@@ -95,9 +130,7 @@ class CrowdScenario:
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         if self.coords not in ("world", "pixel"):
             raise ScenarioError(f"coords must be 'world' or 'pixel', got {self.coords!r}")
-        if not (math.isfinite(self.fps) and self.fps > 0):
-            raise ScenarioError(f"fps must be a positive number of frames per second, got {self.fps!r}")
-        object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "fps", check_fps(self.fps))
         for name in ("agent_id", "agent_type", "frame", "x", "y"):
             _readonly(getattr(self, name))
         ids = self.agent_id
@@ -106,7 +139,7 @@ class CrowdScenario:
             starts = np.concatenate([[0], cut]).astype(np.int64)
         else:
             starts = np.zeros(0, dtype=np.int64)
-        ends = np.concatenate([starts[1:], [ids.size]]).astype(np.int64)
+        ends = np.concatenate([starts[1:], [ids.size]]).astype(np.int64) if ids.size else starts.copy()
         object.__setattr__(self, "_starts", _readonly(starts))
         object.__setattr__(self, "_ends", _readonly(ends))
 
@@ -143,6 +176,8 @@ class CrowdScenario:
         Raises:
             ScenarioError / DataFormatError: naming the row and value that is wrong.
         """
+        fps = check_fps(fps)
+        _check_coords(coords)
         out = parse_columns(gather_columns(agent_id, frame, x, y, agent_type), source)
         line_of = (lambda i: i + 2) if source is not None else (lambda i: None)
         row_word = "line" if source is not None else "row"
@@ -189,6 +224,12 @@ class CrowdScenario:
         Needs ``agent_id, frame, x, y``; ``agent_type`` (default pedestrian) and
         ``scene`` are optional; other columns are ignored.
         """
+        if not isinstance(columns, Mapping) and not (hasattr(columns, "keys") and hasattr(columns, "__getitem__")):
+            raise ScenarioError(
+                "columns must be a mapping of column name -> values (a dict of arrays or a pandas "
+                f"DataFrame), got {type(columns).__name__}"
+            )
+        fps = check_fps(fps)
         keys = list(columns.keys())
         for name in ("agent_id", "frame", "x", "y"):
             if name not in keys:
@@ -199,7 +240,7 @@ class CrowdScenario:
                 )
         scene = None
         if "scene" in keys:
-            sc = np.asarray(columns["scene"])
+            sc = as_column(columns["scene"], "scene")
             uniq = np.unique(sc.astype(str)) if sc.size else np.zeros(0, dtype=str)
             if uniq.size == 1:
                 scene = str(uniq[0])
@@ -234,6 +275,8 @@ class CrowdScenario:
             fps: Frame rate of the tracks, frames per second.
             coords: Whether ``x, y`` are world metres or pixel ``(col, row)``.
         """
+        fps = check_fps(fps)
+        _check_coords(coords)
         p = Path(path)
         try:
             raw = p.read_bytes()
@@ -248,7 +291,12 @@ class CrowdScenario:
             text = raw.decode("utf-8-sig")
         except UnicodeDecodeError as exc:
             raise DataFormatError(f"not UTF-8 text (byte {exc.start})", path=p) from None
-        rows = list(csv.reader(io.StringIO(text)))
+        _check_complete(text, p)
+        reader = csv.reader(io.StringIO(text))
+        try:
+            rows = list(reader)
+        except csv.Error as exc:
+            raise DataFormatError(f"malformed CSV: {exc}", path=p, line=reader.line_num + 1) from None
         while rows and not any(c.strip() for c in rows[-1]):
             rows.pop()
         if not rows:
@@ -400,25 +448,30 @@ class CrowdScenario:
             params={k: v for k, v in self.params.items() if k in left},
         )
 
-    def resample(self, fps: float) -> CrowdScenario:
+    def resample(self, fps: float, *, max_rows: int | None = None) -> CrowdScenario:
         """Linear resampling to another frame rate.
 
         Each agent keeps its time span ``[first, last] / fps``; new frames are
         the integers ``k`` with ``k / new_fps`` inside that span (an agent seen
         for less than one new frame period keeps its nearest frame).
 
+        Args:
+            fps: The new frame rate (frames per second, > 0).
+            max_rows: Refuse (ScenarioError, before allocating) a result of more rows
+                than this; default :data:`MAX_RESAMPLE_ROWS` (50 million, about 2 GB).
+
         >>> s = CrowdScenario.from_arrays([0, 0], [0, 5], [0.0, 5.0], [0.0, 0.0], fps=25)
         >>> r = s.resample(5)
         >>> r.frame.tolist(), r.x.tolist()
         ([0, 1], [0.0, 5.0])
         """
-        if not (math.isfinite(fps) and fps > 0):
-            raise ScenarioError(f"fps must be positive, got {fps!r}")
+        fps = check_fps(fps)
         if fps == self.fps:
             return self
         ratio = fps / self.fps
         ids, types, frames, xs, ys = [], [], [], [], []
         starts, ends = self.agent_bounds
+        _check_resample_size(self, ratio, fps, MAX_RESAMPLE_ROWS if max_rows is None else max_rows)
         for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
             f = self.frame[s:e].astype(np.float64) * ratio
             lo, hi = math.ceil(f[0] - 1e-9), math.floor(f[-1] + 1e-9)

@@ -13,7 +13,7 @@ import numpy as np
 
 from crowdes._types import FloatArray
 from crowdes.errors import ValidationError
-from crowdes.params import AgentParams
+from crowdes.params import MAX_PACE, AgentParams
 from crowdes.scenario._scenario import CrowdScenario
 
 __all__ = ["agent_params_from_tracks", "smooth_tracks", "track_pace"]
@@ -45,7 +45,8 @@ def track_pace(xy: FloatArray, fps: float, *, min_speed: float = 0.1) -> float:
 def agent_params_from_tracks(tracks: CrowdScenario) -> dict[int, AgentParams]:
     """Ground-truth :class:`AgentParams` of every track (world metres).
 
-    type from the track, pace = :func:`track_pace`, start_time = first frame / fps,
+    type from the track, pace = :func:`track_pace` (capped at the type's
+    :data:`crowdes.params.MAX_PACE`: noisy real tracks can be faster), start_time = first frame / fps,
     start = first position, end = last position.
 
     Args:
@@ -62,7 +63,7 @@ def agent_params_from_tracks(tracks: CrowdScenario) -> dict[int, AgentParams]:
     out: dict[int, AgentParams] = {}
     for tr in tracks.agents():
         out[tr.agent_id] = AgentParams(
-            agent_type=tr.agent_type, pace=track_pace(tr.xy, tracks.fps),
+            agent_type=tr.agent_type, pace=min(track_pace(tr.xy, tracks.fps), MAX_PACE[tr.agent_type]),
             start_time=float(tr.frames[0]) / tracks.fps,
             start=(float(tr.xy[0, 0]), float(tr.xy[0, 1])), end=(float(tr.xy[-1, 0]), float(tr.xy[-1, 1])),
             agent_id=tr.agent_id,
