@@ -10,18 +10,19 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from crowdes.emitter import Emitter
 from crowdes.errors import CheckpointError, CrowdESError, ValidationError
 from crowdes.navmesh import NavMesh
-from crowdes.params import Controls
+from crowdes.params import METERS_PER_PIXEL_RANGE, Controls
 from crowdes.pipeline._rollout import Rollout
 from crowdes.pipeline._run import GenerationRun, TrackRows
 from crowdes.pipeline._stream import CrowdStream
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
-from crowdes.scenes import resolve_scene
+from crowdes.scenes import available, resolve_scene
 from crowdes.simulator import RolloutRules, Simulator
 
 __all__ = ["PIPELINE_VERSION", "CrowdES"]
@@ -58,6 +59,13 @@ class CrowdES:
         self._navmeshes: weakref.WeakKeyDictionary[Scene, NavMesh] = weakref.WeakKeyDictionary()
         self.align_segments = True
         """Replan all agents together every T_f frames (``RolloutRules.phase_align`` for this model's runs): ~2x faster."""
+
+    max_duration_s: float = 86400.0
+    """Longest ``generate``/``rollout`` duration (s, 24 h); ``stream`` has no end. Raise it on the instance."""
+    max_output_frames: int = 2_160_000
+    """Most output frames (``duration x fps``) of one ``generate``/``rollout`` (24 h at 25 fps)."""
+    max_min_distance: float = 2.0
+    """Largest ``generate(min_distance=)`` in metres (a wider spacing is not feasible in a crowd)."""
 
     def navmesh(self, scene: Scene) -> NavMesh:
         """The walkable navmesh of ``scene`` (built once per scene object, then cached)."""
@@ -165,8 +173,7 @@ class CrowdES:
             ``params`` (agents present at frame 0 since the warm-up get
             ``start_time = 0`` and their frame-0 position as ``start``).
         """
-        if not (isinstance(min_distance, (int, float)) and math.isfinite(min_distance) and min_distance >= 0):
-            raise ValidationError(f"min_distance must be a non-negative number of metres, got {min_distance!r}")
+        min_distance = _number_arg("min_distance", min_distance, "metres", lo=0.0, hi=self.max_min_distance)
         smoothing = None
         if annotation is not None:
             warnings.warn("generate(annotation=...) is deprecated: use rollout(...).to_scenario(smoothing_s="
@@ -195,10 +202,14 @@ class CrowdES:
         as often as wanted: the benchmark smooths one rollout two ways.
         """
         c = as_controls(controls)
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-            raise ValidationError(f"duration must be a positive number of seconds, got {duration!r}")
-        if not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
-            raise ValidationError(f"fps must be a positive number of frames per second, got {fps!r}")
+        duration = _number_arg("duration", duration, "seconds", lo=0.0, hi=self.max_duration_s, lo_open=True)
+        fps = _number_arg("fps", fps, "frames per second", lo=0.0, hi=math.inf, lo_open=True)
+        if duration * fps > self.max_output_frames:
+            raise ValidationError(
+                f"duration {duration:g} s x fps {fps:g} = {duration * fps:.4g} output frames is above the limit of "
+                f"{self.max_output_frames} (CrowdES.max_output_frames; use stream() for longer runs)"
+            )
+        seed = _seed_arg(seed)
         run = self._run(self._scene(image, c, meters_per_pixel, homography), c, seed, keep_params=True)
         n_out = math.ceil(duration * fps - 1e-9)  # output frames 0 .. n_out-1
         _warn_late_agents(c, n_out / fps)
@@ -240,6 +251,7 @@ class CrowdES:
         :meth:`CrowdStream.add_agents` and :meth:`CrowdStream.remove_agents`.
         """
         c = as_controls(controls)
+        seed = _seed_arg(seed)
         scene = self._scene(image, c, meters_per_pixel, homography)
         return CrowdStream(self._run(scene, c, seed, keep_params=False), chunk_frames)
 
@@ -256,11 +268,49 @@ class CrowdES:
                              keep_params=keep_params, rules=self._rules())
 
     def _scene(self, image: Any, controls: Controls, meters_per_pixel: float | None, homography: Any) -> Scene:
+        if meters_per_pixel is not None:
+            meters_per_pixel = _number_arg("meters_per_pixel", meters_per_pixel, "m/px",
+                                           lo=METERS_PER_PIXEL_RANGE[0], hi=METERS_PER_PIXEL_RANGE[1])
+        given = {"meters_per_pixel": meters_per_pixel, "homography": homography}
+        alias = [k for k, v in given.items() if v is None and getattr(controls, k) is not None]
+        if alias and _is_calibrated(image):
+            raise ValidationError(
+                f"Controls.{alias[0]} (deprecated) would rescale the calibrated scene "
+                f"{image.name if isinstance(image, Scene) else image!r}; it only calibrates an image or "
+                f"mask input (to rescale this scene on purpose, pass {alias[0]}= to the call)"
+            )
         mpp = meters_per_pixel if meters_per_pixel is not None else controls.meters_per_pixel
         h = homography if homography is not None else controls.homography
         if mpp is not None and h is not None:
             raise ValidationError("give meters_per_pixel or homography, not both")
         return resolve_scene(image, meters_per_pixel=mpp, homography=h, fps=self.fps)
+
+
+def _is_calibrated(image: Any) -> bool:
+    """A :class:`Scene` (it has its homography) or a built-in scene name (not a file)."""
+    if isinstance(image, Scene):
+        return True
+    return isinstance(image, str) and image in available() and not Path(image).exists()
+
+
+def _number_arg(name: str, v: Any, unit: str, *, lo: float, hi: float, lo_open: bool = False) -> float:
+    """A call argument as a float: numbers and numpy scalars accepted, bool and strings refused, in range."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValidationError(f"{name} must be a number of {unit}, got {v!r} ({type(v).__name__})")
+    f = float(v)
+    if not math.isfinite(f) or f < lo or (lo_open and f <= lo) or f > hi:
+        rng = f"{'>' if lo_open else '>='} {lo:g}" + (f" and <= {hi:g}" if math.isfinite(hi) else "")
+        raise ValidationError(f"{name} must be a finite number of {unit} {rng}, got {v!r}")
+    return f
+
+
+def _seed_arg(seed: Any) -> int | None:
+    """``None`` or an int >= 0 (numpy integers accepted; bool, floats and strings refused)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValidationError(f"seed must be an integer >= 0 or None, got {seed!r} ({type(seed).__name__})")
+    return int(seed)
 
 
 def as_controls(c: Controls | dict[str, Any] | None) -> Controls:
