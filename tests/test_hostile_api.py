@@ -210,9 +210,9 @@ def test_controls_accepts(kw: dict[str, Any], field: str, want: Any) -> None:
 
 
 def test_controls_json_strings_refused() -> None:
-    with pytest.raises(FieldValidationError, match="'population'.*string"):
+    with pytest.raises(FieldValidationError, match=r"'population'.*string"):
         Controls.model_validate_json('{"population": "3"}')
-    with pytest.raises(FieldValidationError, match="'population'.*boolean"):
+    with pytest.raises(FieldValidationError, match=r"'population'.*boolean"):
         Controls.model_validate_json('{"population": true}')
     assert Controls.model_validate_json('{"population": 3}').population == 3
 
@@ -366,7 +366,7 @@ def test_from_csv_refuses(tmp_path: Path, text: str, line: int | None, msg: str)
 
 @pytest.mark.parametrize(("fps", "coords"), [("5", "world"), (True, "world"), (-1, "world"), (5, "pixels")])
 def test_from_csv_bad_arguments_before_reading(fps: Any, coords: Any) -> None:
-    with pytest.raises(ScenarioError, match="fps|coords"):
+    with pytest.raises(ScenarioError, match=r"fps|coords"):
         CrowdScenario.from_csv("/nonexistent/file.csv", fps=fps, coords=coords)
 
 
@@ -396,7 +396,7 @@ def test_from_csv_valid_round_trip(tmp_path: Path) -> None:
 
 def test_resample_refuses_a_huge_result_before_allocating() -> None:
     s = CrowdScenario.from_arrays([0, 0], [0, 10**12], [0.0, 1.0], [0.0, 1.0], fps=5)
-    with pytest.raises(ScenarioError, match="above the limit.*agent 0"):
+    with pytest.raises(ScenarioError, match=r"above the limit.*agent 0"):
         s.resample(25)
     with pytest.raises(ScenarioError, match="fps"):
         s.resample("25")  # type: ignore[arg-type]
@@ -524,7 +524,7 @@ def test_controls_calibration_refused_on_a_scene_object(model: Any) -> None:
     from crowdes.scenes import resolve_scene
 
     scene = resolve_scene("campus")
-    with pytest.raises(ValidationError, match="Controls.meters_per_pixel"):
+    with pytest.raises(ValidationError, match=r"Controls.meters_per_pixel"):
         model.stream(scene, {"meters_per_pixel": 0.5}, seed=0)
     with pytest.raises(ValidationError, match="seed"):
         model.stream(scene, seed=np.float64(1.0))
