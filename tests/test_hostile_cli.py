@@ -253,7 +253,8 @@ def test_evaluate_far_frame_accepted_with_max_memory(files: dict[str, Path], cap
 def test_evaluate_huge_coordinates(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     rc, _, err = _run(["evaluate", str(files["huge_xy"]), str(files["ref"]), "--scene", str(files["scene"]),
                        "--coords", "world"], capsys)
-    _assert_error(rc, err, "generated", "agent 1", "1e+300", "1e+07 m")
+    # refused where it is read: the file, line, column and value named
+    _assert_error(rc, err, "huge", "line", "'x'", "1e+300")
 
 
 def test_evaluate_outside_scene_warns_with_count(files: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
@@ -388,7 +389,7 @@ GEN_BAD: list[tuple[str, list[str], tuple[str, ...]]] = [
     ("scene_out_txt", ["--scene-out", "{d}/s.txt"], ("--scene-out", ".json")),
     ("out_folder", ["--out", "{d}"], ("is a folder",)),
     ("maxmem_neg", ["--max-memory", "-1"], ("--max-memory",)),
-    ("ctl_pop", ["--controls", "{ctl_pop}"], ("ctl_pop.json", "'population'", "1,000")),
+    ("ctl_pop", ["--controls", "{ctl_pop}"], ("ctl_pop.json", "'population'", "maximum")),
     ("ctl_bad", ["--controls", "{ctl_bad}"], ("ctl_bad.json", "invalid JSON")),
     ("ctl_missing", ["--controls", "{d}/none.json"], ("cannot read controls file",)),
     ("bomb_png", ["--scene", "{bomb}", "--meters-per-pixel", "0.1"], ("bomb.png", "too large")),

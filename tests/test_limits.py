@@ -178,10 +178,11 @@ def test_evaluate_resample_over_the_budget_is_refused() -> None:
 
 
 def test_absurd_coordinates_are_refused_not_garbage() -> None:
-    bad = _walks(scale=1e299)
-    with pytest.raises(MetricError, match=r"generated: agent 0 at frame \d+ is at .* beyond the 1e\+07 m"):
+    # records refuse |coordinate| > 1e8 m (crowdes.params.MAX_COORDINATE); the metrics refuse > 1e7 m
+    bad = _walks(scale=5e6)
+    with pytest.raises(MetricError, match=r"generated: agent \d+ at frame \d+ is at .* beyond the 1e\+07 m"):
         evaluate(bad, _walks(), extent=(0, 10, 0, 10))
-    with pytest.raises(MetricError, match=r"generated: agent 0 at frame"):
+    with pytest.raises(MetricError, match=r"generated: agent \d+ at frame"):
         dtw_distance(bad, _walks())
     with pytest.raises(MetricError, match="scenario: agent"):
         collision_rate(bad)

@@ -44,6 +44,7 @@ __all__ = [
     "Scene",
     "SemanticClass",
     "apply_homography",
+    "check_meters_per_pixel",
     "read_image",
     "read_image_size",
 ]

@@ -23,7 +23,7 @@ from pydantic import ConfigDict, Field
 from crowdes._model import Record
 from crowdes._types import as_generator
 from crowdes.errors import CrowdESError, ValidationError
-from crowdes.params import AgentParams, AgentType
+from crowdes.params import MAX_PACE, AgentParams, AgentType
 from crowdes.scenario import CrowdScenario, track_pace
 from crowdes.scene import Scene
 
@@ -336,7 +336,7 @@ class SurfaceEmitter:
             pool = self.paces.get(int(types[i]))
             if pool is None:
                 pool = np.concatenate(list(self.paces.values()))
-            pace = max(float(rng.choice(pool)), 0.1)
+            pace = min(max(float(rng.choice(pool)), 0.1), float(MAX_PACE[AgentType(int(types[i]))]))
             out.append(AgentParams(agent_type=AgentType(int(types[i])), pace=pace, start_time=float(t0[i]),
                                    start=(float(o[i, 0]), float(o[i, 1])), end=(float(g[i, 0]), float(g[i, 1]))))
         return out

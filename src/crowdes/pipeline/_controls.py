@@ -9,6 +9,7 @@ reads the controls' fields.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from crowdes._types import BoolArray, FloatArray
 from crowdes.emitter import Layout, snap_beside
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
-from crowdes.params import AgentParams, AgentType, Controls, Region
+from crowdes.params import MAX_PACE, AgentParams, AgentType, Controls, Region
 from crowdes.scene import Scene
 
 __all__ = ["FALLBACK_PACE", "ControlPolicy", "group_members"]
@@ -107,12 +108,7 @@ class ControlPolicy:
         if c.type_mix is not None:
             agents = self._mix_types(agents, groups)
         if c.pace_scale is not None or c.pace_by_type:
-            fixed = c.pace_by_type or {}
-            agents = [
-                a.model_copy(update={"pace": fixed[a.agent_type]}) if a.agent_type in fixed else
-                a.model_copy(update={"pace": a.pace * (c.pace_scale or 1.0)})
-                for a in agents
-            ]
+            agents = self._scale_paces(agents)
         if self._regions["spawn"] is not None or self._regions["destination"] is not None:
             agents = self._move_to_regions(agents, groups)
         if c.on_emit is not None:
@@ -121,6 +117,26 @@ class ControlPolicy:
                 raise ValidationError("Controls.on_emit must return a list of AgentParams")
             agents = out
         return agents
+
+    def _scale_paces(self, agents: list[AgentParams]) -> list[AgentParams]:
+        """``pace_by_type`` / ``pace_scale`` applied; a scaled pace never exceeds its type's
+        ``MAX_PACE`` (a checkpoint with wide pace ranges could otherwise produce one)."""
+        c = self.controls
+        fixed = c.pace_by_type or {}
+        out, capped = [], 0
+        for a in agents:
+            if a.agent_type in fixed:
+                out.append(a.model_copy(update={"pace": fixed[a.agent_type]}))
+                continue
+            pace = a.pace * (c.pace_scale or 1.0)
+            top = float(MAX_PACE[a.agent_type])
+            if pace > top:
+                pace, capped = top, capped + 1
+            out.append(a.model_copy(update={"pace": pace}))
+        if capped:
+            warnings.warn(f"Controls.pace_scale: {capped} scaled pace(s) above the type's maximum were capped "
+                          "(crowdes.params.MAX_PACE)", stacklevel=2)
+        return out
 
     def _mix_types(self, agents: list[AgentParams], groups: list[list[int]]) -> list[AgentParams]:
         assert self.controls.type_mix is not None

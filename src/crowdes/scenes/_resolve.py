@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from crowdes.errors import SceneError, ValidationError
-from crowdes.scene import Scene, read_image
+from crowdes.scene import Scene, check_meters_per_pixel, read_image
 from crowdes.scenes._registry import available, load
 
 __all__ = ["resolve_scene"]
@@ -53,7 +53,9 @@ def resolve_scene(
             raise SceneError("the scene has no walkable/semantic map; build it with Scene.from_semantic, "
                              "from_walkable or from_image")
         if calib:
-            h = homography if homography is not None else np.diag([meters_per_pixel, meters_per_pixel, 1.0])
+            if homography is None:
+                mpp = check_meters_per_pixel(meters_per_pixel)
+            h = homography if homography is not None else np.diag([mpp, mpp, 1.0])
             image = image.replace(homography=np.asarray(h, dtype=np.float64))
         scene = image
     elif isinstance(image, str) and image in available() and not Path(image).exists():
