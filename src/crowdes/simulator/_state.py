@@ -188,6 +188,7 @@ class SimulationState:
             start[~inside] = np.asarray(navmesh.nearest_walkable(start[~inside]), np.float64)
         fps = self.fps
         entry = np.maximum(np.rint(np.array([p.start_time for p in agents]) * fps).astype(np.int64), self._frame)
+        entry = self._stagger_entries(start, entry, pace, r.min_separation)
         cnav = None
         if r.warm_start:  # one routing: the control points of the entry history and the path lengths
             cnav, plen = navmesh.control_points(start, goal, pace * self.nav_horizon_s, return_length=True)
@@ -209,6 +210,39 @@ class SimulationState:
             "_external": np.zeros(n, bool), "_ext_vel": np.zeros((n, 2)),
         })
         return ids
+
+    def _stagger_entries(
+        self, start: np.ndarray[Any, Any], entry: np.ndarray[Any, Any], pace: np.ndarray[Any, Any], sep: float
+    ) -> np.ndarray[Any, Any]:
+        """Entry frames of new agents, queued two abreast at a shared entry point (a door, not a burst).
+
+        The separation rule pushes ``n`` agents entering at one point at the same frame up
+        to ``(n - 1) x sep / 2`` metres apart in their first frame (100 agents: a 30 m line,
+        then steps of 25 m/s). So an agent starting within ``sep`` (``min_separation``) of
+        two or more earlier agents (already waiting, or added before it in this call) that
+        enter within ``gap`` frames of it waits until at most one of them does, ``gap =
+        ceil(sep x fps / pace)`` frames (the time to walk ``sep`` at its pace: 2 frames =
+        0.4 s at 1.3 m/s and 5 fps). One pair at a point is split by the separation rule as
+        before; spread-out agents (the emitter's; groups walk side by side) keep their frames.
+        """
+        wait = np.flatnonzero((self._status == PENDING) & ~self._external)
+        if sep <= 0 or wait.size + entry.size < 3:
+            return entry
+        xy = np.concatenate([self._start[wait], start])  # the earlier agents first
+        ent = np.concatenate([self._entry[wait], entry])
+        gap = np.maximum(np.ceil(sep * self.fps / np.maximum(pace, 1e-9)), 1).astype(np.int64)
+        k0 = wait.size
+        for i in range(entry.size):
+            j = k0 + i
+            near = np.sort(ent[:j][((xy[:j] - xy[j]) ** 2).sum(axis=1) < sep * sep])
+            if near.size < 2:
+                continue
+            e, g = ent[j], gap[i]
+            cand = np.concatenate([[e], near[near + g > e] + g])  # the count drops only at these frames
+            busy = np.searchsorted(near, cand + g, "left") - np.searchsorted(near, cand - g, "right")
+            ent[j] = cand[np.flatnonzero(busy <= 1)[0]]  # the last candidate is always free
+        out: np.ndarray[Any, Any] = ent[k0:]
+        return out
 
     def _claim_ids(self, agents: Sequence[AgentParams]) -> list[int]:
         """The ids of new ``agents`` (fresh ones for those without); records their params."""
