@@ -104,10 +104,15 @@ class GenerationRun:
 
     def _fresh_id(self) -> int:
         while self._next_id in self.reserved:
+            self.reserved.discard(self._next_id)  # passed: never handed out again (bounded set)
             self._next_id += 1
         i = self._next_id
         self._next_id += 1
         return i
+
+    def reserve(self, ids: list[int]) -> None:
+        """Ids given by the caller (``CrowdStream.add_agents``): fresh ids skip them from now on."""
+        self.reserved.update(int(i) for i in ids if int(i) >= self._next_id)
 
     def to_internal(self, a: AgentParams) -> AgentParams:
         """``a`` in internal time, with an id (a fresh one if it has none)."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +17,11 @@ from crowdes.pipeline._run import GenerationRun, TrackRows
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
 
-__all__ = ["CrowdStream", "CrowdWindow", "concat_rows"]
+__all__ = ["MAX_STREAM_AGENTS", "CrowdStream", "CrowdWindow", "concat_rows"]
+
+MAX_STREAM_AGENTS = 10_000
+"""Default :attr:`CrowdStream.max_agents`: slots :meth:`CrowdStream.add_agents` may fill."""
+_MAX_ID = np.iinfo(np.int64).max
 
 
 def concat_rows(rows: list[TrackRows]) -> TrackRows:
@@ -69,11 +73,17 @@ class CrowdStream(Iterator[CrowdWindow]):
         chunk_frames: Frames per chunk; a positive divisor of T_w (default T_w).
     """
 
+    max_agents: int = MAX_STREAM_AGENTS
+    """Most agent slots (waiting, walking) :meth:`add_agents` may bring the rollout to; raise it
+    on the instance for a legitimately bigger crowd (memory and time grow with it)."""
+
     def __init__(self, run: GenerationRun, chunk_frames: int | None) -> None:
         w = run.w
         cf = w if chunk_frames is None else chunk_frames
-        if isinstance(cf, bool) or int(cf) != cf or cf < 1 or w % int(cf):
-            raise ValidationError(f"chunk_frames must be a positive divisor of T_w = {w}, got {chunk_frames!r}")
+        if isinstance(cf, (bool, np.bool_)) or not isinstance(cf, (int, np.integer)) or cf < 1 or w % int(cf):
+            divs = ", ".join(str(d) for d in range(1, w + 1) if w % d == 0)
+            raise ValidationError(f"chunk_frames must be a positive integer divisor of T_w = {w} "
+                                  f"({divs}), got {chunk_frames!r}")
         self._run = run
         self.chunk_frames = int(cf)
         self._index = 0
@@ -151,42 +161,93 @@ class CrowdStream(Iterator[CrowdWindow]):
     def add_agents(self, agents: Sequence[AgentParams]) -> list[int]:
         """Add crowd agents (output time: ``start_time`` >= the current time; earlier = now).
 
+        They walk exactly like the same agents given to :meth:`CrowdES.generate` in
+        ``Controls.agents``: same entry history, same planning; agents sharing a start
+        point (within ``min_separation``) and entering together queue there two abreast
+        (see ``docs/pipeline.md``, Streaming). Ids given here are never reused by the
+        emitter.
+
+        Args:
+            agents: A list or tuple of :class:`AgentParams` (ids optional, unique, >= 0).
+
         Returns:
             The agent ids given to them.
 
         Raises:
-            ValidationError: an agent whose start/end is not walkable or not connected.
+            ValidationError: not a list/tuple of AgentParams, a duplicate or used id, an
+                id past int64, a start/end not walkable or not connected, or more than
+                :attr:`max_agents` slots in all.
         """
         run = self._run
-        if not agents:
+        items = _agent_list(agents)
+        if not items:
             return []
-        if isinstance(agents, AgentParams) or not all(isinstance(a, AgentParams) for a in agents):
-            raise ValidationError("add_agents takes a list of AgentParams")
-        Controls(agents=tuple(agents)).validate_agents(run.nav, label="add_agents")
-        now = self.frame / run.fps
+        ids = [a.agent_id for a in items if a.agent_id is not None]
         used = set(run.state.slot_ids().tolist())
-        out = []
-        for a in agents:
-            if a.agent_id is not None and (a.agent_id in used or a.agent_id < 0):
-                raise ValidationError(f"agent id {a.agent_id} is already in the stream (or negative)")
-            b = a.model_copy(update={"start_time": max(a.start_time, now)})
-            out.append(run.to_internal(b))
+        seen: set[int] = set()
+        for k, a in enumerate(items):
+            i = a.agent_id
+            if i is None:
+                continue
+            if not 0 <= i <= _MAX_ID:
+                raise ValidationError(f"add_agents[{k}].agent_id must be an integer in 0 .. 2**63 - 1, got {i!r}")
+            if i in used or i in seen:
+                raise ValidationError(f"add_agents[{k}].agent_id {i} is already in the stream"
+                                      + (" (twice in this call)" if i in seen else ""))
+            seen.add(i)
+        total = len(used) + len(items)
+        if total > self.max_agents:
+            raise ValidationError(f"add_agents: {len(items)} agents would make {total} slots, over "
+                                  f"max_agents = {self.max_agents} (raise stream.max_agents to allow more)")
+        Controls(agents=tuple(items)).validate_agents(run.nav, label="add_agents")
+        now = self.frame / run.fps
+        run.reserve(ids)  # the emitter's fresh ids skip them, now and later
+        out = [run.to_internal(a.model_copy(update={"start_time": max(a.start_time, now)})) for a in items]
         run.add(out)
         return [int(a.agent_id) for a in out if a.agent_id is not None]
 
     def remove_agents(self, agent_ids: Sequence[int]) -> list[int]:
         """Remove crowd agents now (they appear in the next chunk's ``departures``).
 
+        Args:
+            agent_ids: Agent ids (integers >= 0, numpy integers included), or one id.
+
         Returns:
             The ids removed; ids not in the stream (already departed, or never
             there) are left out, so a caller can tell.
 
         Raises:
-            ValidationError: ``agent_ids`` is not a sequence of integers >= 0.
+            ValidationError: ``agent_ids`` is not an integer or a sequence of
+                integers in 0 .. 2**63 - 1.
         """
-        raw = [agent_ids] if isinstance(agent_ids, (int, np.integer)) else list(agent_ids)
-        if any(isinstance(i, bool) or not isinstance(i, (int, np.integer)) or i < 0 for i in raw):
-            raise ValidationError(f"remove_agents takes agent ids (integers >= 0), got {raw[:5]!r}")
-        gone = self._run.state.remove_agents([int(i) for i in raw])
+        gone = self._run.state.remove_agents(_id_list(agent_ids))
         self._removed.extend(gone)
         return gone
+
+
+def _agent_list(agents: Any) -> list[AgentParams]:
+    """``add_agents``' argument as a list of :class:`AgentParams`, or a ValidationError naming it."""
+    if agents is None or isinstance(agents, AgentParams) or not isinstance(agents, (list, tuple)):
+        what = "a single AgentParams" if isinstance(agents, AgentParams) else type(agents).__name__
+        raise ValidationError(f"add_agents takes a list or tuple of AgentParams, got {what}"
+                              + (" (pass list(...) of it)" if isinstance(agents, Iterator) else ""))
+    for k, a in enumerate(agents):
+        if not isinstance(a, AgentParams):
+            raise ValidationError(f"add_agents[{k}] must be an AgentParams, got {type(a).__name__}")
+    return list(agents)
+
+
+def _id_list(agent_ids: Any) -> list[int]:
+    """``remove_agents``' argument as a list of ints, or a ValidationError naming it."""
+    if isinstance(agent_ids, (int, np.integer)) and not isinstance(agent_ids, (bool, np.bool_)):
+        raw: list[Any] = [agent_ids]
+    elif isinstance(agent_ids, (str, bytes, dict)) or agent_ids is None or not isinstance(agent_ids, Iterable):
+        raise ValidationError(f"remove_agents takes agent ids (integers >= 0), got {type(agent_ids).__name__} "
+                              f"{agent_ids!r:.40}")
+    else:
+        raw = list(np.asarray(agent_ids).ravel()) if isinstance(agent_ids, np.ndarray) else list(agent_ids)
+    bad = [i for i in raw if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer))
+           or not 0 <= int(i) <= _MAX_ID]
+    if bad:
+        raise ValidationError(f"remove_agents takes agent ids (integers in 0 .. 2**63 - 1), got {bad[:5]!r}")
+    return [int(i) for i in raw]

@@ -9,7 +9,7 @@ methods: :meth:`SimulationState.add_agents`, :meth:`~SimulationState.remove_agen
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -305,10 +305,14 @@ class SimulationState:
         Raises:
             ValidationError: an id is not an integer >= 0 (booleans included).
         """
+        if isinstance(agent_ids, (str, bytes)) or not isinstance(agent_ids, (int, np.integer, Iterable)):
+            raise ValidationError(f"remove_agents takes agent ids (integers >= 0), got {type(agent_ids).__name__}")
         raw = [agent_ids] if isinstance(agent_ids, (int, np.integer)) else list(agent_ids)
-        bad = [i for i in raw if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or i < 0]
+        top = np.iinfo(np.int64).max
+        bad = [i for i in raw if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer))
+               or not 0 <= int(i) <= top]
         if bad:
-            raise ValidationError(f"remove_agents takes agent ids (integers >= 0), got {bad[:5]!r}")
+            raise ValidationError(f"remove_agents takes agent ids (integers in 0 .. 2**63 - 1), got {bad[:5]!r}")
         ids = np.asarray(raw, dtype=np.int64)
         sel = np.isin(self._ids, ids) & (self._ids >= 0) & (self._status != DONE)
         gone: list[int] = self._ids[sel].tolist()
@@ -336,9 +340,12 @@ class SimulationState:
             (M,) the external agents' ids.
 
         Raises:
-            ValidationError: not finite (M, 2) arrays of the same shape.
+            ValidationError: not finite (M, 2) arrays of the same shape, more than
+                :data:`MAX_EXTERNAL` agents, a speed over :data:`MAX_EXTERNAL_SPEED`
+                m/s, or a position more than one scene size outside the scene image.
         """
         p, v = _external_arrays(positions, velocities)
+        self._check_extent(p)
         m = p.shape[0]
         slots = np.flatnonzero(self._external & (self._status != DONE))
         if slots.size == m:
@@ -354,6 +361,18 @@ class SimulationState:
         if not m:
             return np.zeros(0, np.int64)
         return self._new_externals(p, v)
+
+    def _check_extent(self, p: np.ndarray[Any, Any]) -> None:
+        """External positions must lie within one image size of the scene image (else a unit error)."""
+        if not p.size:
+            return
+        px = np.asarray(self.scene.world_to_pixels(p), np.float64)
+        w, h = float(self.scene.width), float(self.scene.height)
+        far = ~((px[:, 0] >= -w) & (px[:, 0] <= 2 * w) & (px[:, 1] >= -h) & (px[:, 1] <= 2 * h))
+        if far.any():
+            k = int(np.flatnonzero(far)[0])
+            raise ValidationError(f"external positions: {int(far.sum())} of {p.shape[0]} are more than one scene "
+                                  f"size outside the scene (first: row {k}, {p[k].tolist()} m)")
 
     def _new_externals(self, p: np.ndarray[Any, Any], v: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
         """Append ``M`` external agents at ``p`` (M, 2) m moving at ``v`` (M, 2) m/s; returns their ids."""
@@ -445,22 +464,44 @@ class SimulationState:
         return sc if fps is None else sc.resample(fps)
 
 
+MAX_EXTERNAL = 10_000
+"""Most external agents one :meth:`SimulationState.set_external` call may place."""
+MAX_EXTERNAL_SPEED = 100.0
+"""Fastest external agent (m/s): a car on a campus is ~15 m/s; faster is a unit error."""
+
+
+def _xy_array(value: Any, name: str) -> np.ndarray[Any, Any]:
+    """A finite (M, 2) float64 array from ``value`` (``name`` in the errors)."""
+    if value is None or isinstance(value, (str, bytes, dict)):
+        raise ValidationError(f"external {name} must be an (M, 2) array of numbers, got {type(value).__name__}")
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise ValidationError(f"external {name} must be numeric (M, 2) arrays in m, m/s "
+                              f"(ragged or non-numeric rows), got {value!r:.60}") from None
+    if a.size == 0:
+        return np.zeros((0, 2))
+    if a.ndim != 2 or a.shape[1] != 2:
+        unit = "m/s" if name == "velocities" else "m"
+        raise ValidationError(f"external {name} must be an (M, 2) array in {unit}, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValidationError(f"external {name} must be finite (M, 2) arrays in m, m/s: "
+                              f"{int((~np.isfinite(a)).any(axis=1).sum())} rows hold NaN or inf")
+    return a
+
+
 def _external_arrays(positions: Any, velocities: Any) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
     """Validated (M, 2) positions and velocities of :meth:`SimulationState.set_external`."""
-    try:
-        p = np.asarray(positions, dtype=np.float64)
-        v = None if velocities is None else np.asarray(velocities, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValidationError("external positions and velocities must be numeric (M, 2) arrays "
-                              "in m, m/s") from None
-    if p.size and (p.ndim > 2 or p.shape[-1] != 2):
-        raise ValidationError(f"external positions must be an (M, 2) array in m, got shape {p.shape}")
-    p = p.reshape(-1, 2) if p.size else np.zeros((0, 2))
-    v = np.zeros_like(p) if v is None else v
-    if v.size == 0 and p.shape[0] == 0:
-        v = np.zeros((0, 2))
-    if v.shape != p.shape or not (np.isfinite(p).all() and np.isfinite(v).all()):
+    p = _xy_array(positions, "positions")
+    if p.shape[0] > MAX_EXTERNAL:
+        raise ValidationError(f"external positions: {p.shape[0]} agents, over the limit of {MAX_EXTERNAL}")
+    v = np.zeros_like(p) if velocities is None else _xy_array(velocities, "velocities")
+    if v.shape != p.shape:
         raise ValidationError(
             f"external positions {p.shape} and velocities {v.shape} must be finite (M, 2) arrays in m, m/s"
         )
+    speed = np.linalg.norm(v, axis=1)
+    if (speed > MAX_EXTERNAL_SPEED).any():
+        raise ValidationError(f"external velocities: {speed.max():.4g} m/s is over the limit of "
+                              f"{MAX_EXTERNAL_SPEED:g} m/s")
     return p, v
