@@ -199,7 +199,7 @@ def test_add_an_id_already_walking(model: CrowdES) -> None:
 def test_add_over_max_agents(model: CrowdES) -> None:
     s = model.stream("campus", Controls(population=0), seed=0, chunk_frames=10)
     s.max_agents = 5
-    with pytest.raises(ValidationError, match="over max_agents = 5 .*raise stream.max_agents"):
+    with pytest.raises(ValidationError, match=r"over max_agents = 5 .*raise stream\.max_agents"):
         s.add_agents([_agent() for _ in range(6)])
     s.max_agents = 6
     assert len(s.add_agents([_agent() for _ in range(6)])) == 6
