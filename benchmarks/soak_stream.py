@@ -13,7 +13,9 @@ built-in campus with a small fixed population (``Controls(population=--populatio
 It prints a table and a verdict, in the style of the other benchmarks (a ratio against a
 reference measured in the same run): the RSS slope over the last half of the run in MB per
 simulated hour, against the slope over the first half (where caches fill). ``plateau`` when the
-last-half slope is under ``--tolerance`` MB/h (default 0.25: < 6 MB a day), else ``grows``.
+last-half slope is under ``--tolerance`` MB/h (default 0.25: < 6 MB a day), else ``grows``; the
+same verdict is given for RSS net of the route cache's tables (bounded by its cap, ~32 MB, which a
+3-agent campus fills in ~90 simulated hours: until then it grows RSS in a straight line).
 
     python benchmarks/soak_stream.py [--hours 24] [--population 3] [--every 360] [--seed 0]
 """
@@ -42,10 +44,13 @@ def rss_mb() -> float:
         return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
 
 
-def cache_fill(nav: Any) -> tuple[int, int]:
-    """(entries, cap) of the navmesh's goal-table LRU (no public accessor yet: read, never written)."""
+def cache_fill(nav: Any) -> tuple[int, int, float]:
+    """(entries, cap, MB of tables) of the navmesh's goal-table LRU (no public accessor yet: read only)."""
     cache = getattr(nav, "_goal_cache", None)
-    return (len(cache) if cache is not None else -1), int(getattr(nav, "_goal_cache_max", -1))
+    if cache is None:
+        return -1, -1, 0.0
+    mb = sum(a.nbytes for v in cache.values() for a in v) / 2**20
+    return len(cache), int(getattr(nav, "_goal_cache_max", -1)), mb
 
 
 def slope(h: np.ndarray, y: np.ndarray) -> float:
@@ -76,30 +81,34 @@ def main() -> None:
     for k in range(n_chunks + 1):
         if k % args.every == 0:
             gc.collect()
-            fill, cap = cache_fill(s.navmesh)
-            rows.append((k * chunk_h, rss_mb(), len(gc.get_objects()), s.n_slots, fill, cap,
+            fill, cap, cmb = cache_fill(s.navmesh)
+            rows.append((k * chunk_h, rss_mb(), len(gc.get_objects()), s.n_slots, fill, cap, cmb,
                          time.perf_counter() - t0))
         if k == n_chunks:
             break
         w = next(s)
         n_rows += w.tracks.n_rows
         n_agents += len(w.arrivals)
-    a = np.array([r[:2] for r in rows])
+    a = np.array([(r[0], r[1], r[1] - r[6]) for r in rows])
     print(f"soak: campus, population {args.population}, {n_chunks} chunks of 50 frames = "
           f"{n_chunks * chunk_h:.1f} simulated h, {n_agents} agents, {n_rows:,} rows, "
-          f"{rows[-1][6]:.0f} s wall")
-    print(f"{'sim h':>6} {'RSS MB':>8} {'objects':>9} {'slots':>6} {'route cache':>13} {'wall s':>7}")
-    for h, mb, objs, slots, fill, cap, wall in rows:
-        print(f"{h:6.1f} {mb:8.1f} {objs:9d} {slots:6d} {fill:6d}/{cap:<6d} {wall:7.0f}")
+          f"{rows[-1][7]:.0f} s wall")
+    print(f"{'sim h':>6} {'RSS MB':>8} {'objects':>9} {'slots':>6} {'route cache':>13} {'cache MB':>9} {'wall s':>7}")
+    for h, mb, objs, slots, fill, cap, cmb, wall in rows:
+        print(f"{h:6.1f} {mb:8.1f} {objs:9d} {slots:6d} {fill:6d}/{cap:<6d} {cmb:9.2f} {wall:7.0f}")
     half = a[:, 0] >= a[-1, 0] / 2
     first, last = slope(a[~half, 0], a[~half, 1]), slope(a[half, 0], a[half, 1])
     objs = np.array([r[2] for r in rows], np.float64)
     print(f"RSS slope: first half {first:+.3f} MB/h, last half {last:+.3f} MB/h "
           f"(ratio last / first {last / first if first else float('nan'):.2f}); "
           f"live objects {int(objs[0])} -> {int(objs[-1])} ({objs[-1] / objs[0]:.3f}x)")
+    net = slope(a[half, 0], a[half, 2])  # what is not the (capped) route cache
+    cap_mb = rows[-1][6] / max(rows[-1][4], 1) * rows[-1][5]
+    print(f"RSS net of the route cache: last-half slope {net:+.3f} MB/h; the cache is capped at {rows[-1][5]} "
+          f"entries = ~{cap_mb:.0f} MB ({100 * rows[-1][4] / max(rows[-1][5], 1):.0f} % full now)")
     verdict = "plateau" if last < args.tolerance else "grows"
     print(f"verdict: {verdict} (last-half RSS slope {last:+.3f} MB/h vs tolerance {args.tolerance} MB/h; "
-          f"peak RSS {a[:, 1].max():.1f} MB)")
+          f"net of the route cache: {'plateau' if net < args.tolerance else 'grows'}; peak RSS {a[:, 1].max():.1f} MB)")
 
 
 if __name__ == "__main__":

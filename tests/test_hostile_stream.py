@@ -72,9 +72,10 @@ BAD_EXTERNAL: list[tuple[Any, Any, str]] = [
     ([[np.nan, 20.0]], None, "1 rows hold NaN or inf"),
     ([[np.inf, 20.0]], None, "NaN or inf"),
     ([[20.0, -np.inf], [np.nan, np.nan]], None, "2 rows hold NaN or inf"),
-    ([[1e300, 20.0]], None, "more than one scene size outside the scene"),
+    ([[1e300, 20.0]], None, "more than 10 scene sizes outside the scene"),
     ([[-1e6, 20.0]], None, "outside the scene"),
     ([[20.0, 1e5]], None, "outside the scene"),
+    ([[2000.0, 20.0]], None, "outside the scene"),
     ([[20.0, 20.0]], [[1.0, 2.0, 3.0]], r"velocities must be an \(M, 2\) array in m/s, got shape \(1, 3\)"),
     ([[20.0, 20.0]], [[1.0, 1.0], [0.0, 0.0]], r"positions \(1, 2\) and velocities \(2, 2\)"),
     ([[20.0, 20.0]], "fast", "velocities must be an .* got str"),
@@ -98,7 +99,8 @@ GOOD_EXTERNAL: list[tuple[Any, Any, int]] = [
     ([[20, 20]], [[1, 0]], 1),  # ints are numbers
     (np.zeros((0, 2)), None, 0),
     ([], None, 0),
-    ([[-30.0, 20.0]], None, 1),  # off the image but within one scene size: allowed
+    ([[-30.0, 20.0]], None, 1),  # off the image but within 10 scene sizes: allowed
+    ([[-500.0, 400.0]], None, 1),
     ([[20.0, 20.0]], [[99.0, 0.0]], 1),
     (np.array([[20.0, 20.0]], np.float32), np.array([[0.0, 1.0]], np.float32), 1),
 ]
@@ -116,26 +118,26 @@ def test_good_set_external(model: CrowdES, pos: Any, vel: Any, m: int) -> None:
 
 # ---------------------------------------------------------------- remove_agents
 BAD_REMOVE: list[tuple[Any, str]] = [
-    ([2**70], r"integers in 0 \.\. 2\*\*63 - 1\), got \[1180591620717411303424\]"),
-    ([2**63], "integers in 0"),
-    (2**64, "integers in 0"),
-    ([-1], "integers in 0"),
-    (-5, "integers in 0"),
+    ([2**70], r"integers >= 0, up to 2\*\*63 - 1\), got \[1180591620717411303424\]"),
+    ([2**63], "integers >= 0, up to"),
+    (2**64, "integers >= 0, up to"),
+    ([-1], "integers >= 0, up to"),
+    (-5, "integers >= 0, up to"),
     ("3", "got str '3'"),
     (b"3", "got bytes"),
     (None, "got NoneType"),
     (3.0, "got float"),
     ([3.0], r"got \[3.0\]"),
-    ([np.float64(1)], "integers in 0"),
-    ([True], "integers in 0"),
+    ([np.float64(1)], "integers >= 0, up to"),
+    ([True], "integers >= 0, up to"),
     (True, "got bool True"),
-    ([np.bool_(True)], "integers in 0"),
-    (["x"], "integers in 0"),
-    ([None], "integers in 0"),
+    ([np.bool_(True)], "integers >= 0, up to"),
+    (["x"], "integers >= 0, up to"),
+    ([None], "integers >= 0, up to"),
     ({"a": 1}, "got dict"),
-    ([[1, 2]], "integers in 0"),
+    ([[1, 2]], "integers >= 0, up to"),
     (object(), "got object"),
-    (np.array([1.5, 2.0]), "integers in 0"),
+    (np.array([1.5, 2.0]), "integers >= 0, up to"),
 ]
 
 

@@ -249,5 +249,5 @@ def _id_list(agent_ids: Any) -> list[int]:
     bad = [i for i in raw if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer))
            or not 0 <= int(i) <= _MAX_ID]
     if bad:
-        raise ValidationError(f"remove_agents takes agent ids (integers in 0 .. 2**63 - 1), got {bad[:5]!r}")
+        raise ValidationError(f"remove_agents takes agent ids (integers >= 0, up to 2**63 - 1), got {bad[:5]!r}")
     return [int(i) for i in raw]

@@ -312,7 +312,7 @@ class SimulationState:
         bad = [i for i in raw if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer))
                or not 0 <= int(i) <= top]
         if bad:
-            raise ValidationError(f"remove_agents takes agent ids (integers in 0 .. 2**63 - 1), got {bad[:5]!r}")
+            raise ValidationError(f"remove_agents takes agent ids (integers >= 0, up to 2**63 - 1), got {bad[:5]!r}")
         ids = np.asarray(raw, dtype=np.int64)
         sel = np.isin(self._ids, ids) & (self._ids >= 0) & (self._status != DONE)
         gone: list[int] = self._ids[sel].tolist()
@@ -342,7 +342,7 @@ class SimulationState:
         Raises:
             ValidationError: not finite (M, 2) arrays of the same shape, more than
                 :data:`MAX_EXTERNAL` agents, a speed over :data:`MAX_EXTERNAL_SPEED`
-                m/s, or a position more than one scene size outside the scene image.
+                m/s, or a position more than 10 scene sizes outside the scene image.
         """
         p, v = _external_arrays(positions, velocities)
         self._check_extent(p)
@@ -363,16 +363,17 @@ class SimulationState:
         return self._new_externals(p, v)
 
     def _check_extent(self, p: np.ndarray[Any, Any]) -> None:
-        """External positions must lie within one image size of the scene image (else a unit error)."""
+        """External positions must lie within 10 scene sizes of the scene image (else a unit error)."""
         if not p.size:
             return
         px = np.asarray(self.scene.world_to_pixels(p), np.float64)
-        w, h = float(self.scene.width), float(self.scene.height)
-        far = ~((px[:, 0] >= -w) & (px[:, 0] <= 2 * w) & (px[:, 1] >= -h) & (px[:, 1] <= 2 * h))
+        m = 10.0 * max(float(self.scene.width), float(self.scene.height))
+        hi = np.array([self.scene.width, self.scene.height], np.float64) + m
+        far = ~((px >= -m) & (px <= hi)).all(axis=1)
         if far.any():
             k = int(np.flatnonzero(far)[0])
-            raise ValidationError(f"external positions: {int(far.sum())} of {p.shape[0]} are more than one scene "
-                                  f"size outside the scene (first: row {k}, {p[k].tolist()} m)")
+            raise ValidationError(f"external positions: {int(far.sum())} of {p.shape[0]} are more than 10 scene "
+                                  f"sizes outside the scene (first: row {k}, {p[k].tolist()} m)")
 
     def _new_externals(self, p: np.ndarray[Any, Any], v: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
         """Append ``M`` external agents at ``p`` (M, 2) m moving at ``v`` (M, 2) m/s; returns their ids."""
