@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crowdes import AgentParams, Controls, CrowdES
-from crowdes.errors import ValidationError
+from crowdes.errors import FieldValidationError, ValidationError
 from crowdes.pipeline import CrowdStream
 
 
@@ -163,10 +163,14 @@ def test_remove_numpy_ids(model: CrowdES) -> None:
 
 
 # ---------------------------------------------------------------- add_agents
+@pytest.mark.parametrize("aid", [2**63, 2**70])
+def test_agent_ids_past_int64_are_refused_by_the_record(aid: int) -> None:
+    with pytest.raises(FieldValidationError, match="agent_id"):
+        _agent(agent_id=aid)
+
+
 BAD_ADD: list[tuple[Any, str]] = [
     ([_agent(agent_id=7), _agent(agent_id=7)], r"add_agents\[1\]\.agent_id 7 is already in the stream \(twice"),
-    ((_agent(agent_id=2**70),), r"add_agents\[0\]\.agent_id must be an integer in 0 \.\. 2\*\*63 - 1"),
-    ([_agent(), _agent(agent_id=2**63)], r"add_agents\[1\]\.agent_id must be"),
     ([{"pace": 1.3}], r"add_agents\[0\] must be an AgentParams, got dict"),
     ([_agent(), "agent"], r"add_agents\[1\] must be an AgentParams, got str"),
     ([_agent(), None], r"add_agents\[1\] must be an AgentParams, got NoneType"),

@@ -198,15 +198,6 @@ def test_user_ids_are_never_reused_by_the_emitter(model: CrowdES) -> None:
 
 
 # ---------------------------------------------------------------- issue 20: empty windows
-def _agents_of_empty_scenarios_work() -> bool:
-    from crowdes.scenario import CrowdScenario
-
-    try:
-        return list(CrowdScenario.from_arrays([], [], [], [], fps=5.0).agents()) == []
-    except ValueError:
-        return False
-
-
 def test_empty_windows_are_consistent(model: CrowdES) -> None:
     s = model.stream("campus", seed=1, chunk_frames=5)
     n_empty = 0
@@ -218,10 +209,7 @@ def test_empty_windows_are_consistent(model: CrowdES) -> None:
         if w.tracks.n_rows == 0:
             n_empty += 1
             assert w.tracks.agent_ids.shape == (0,) and w.tracks.xy.shape == (0, 2)
-            if _agents_of_empty_scenarios_work():
-                assert list(w.tracks.agents()) == []
+            assert list(w.tracks.agents()) == []
         else:
             assert len(list(w.tracks.agents())) == w.tracks.agent_ids.size
     assert n_empty >= 1  # the 740-frame gap of the issue (frames 740..744) is in range
-    if not _agents_of_empty_scenarios_work():
-        pytest.xfail("CrowdScenario.agents() on an empty scenario: fixed in crowdes.scenario (another branch)")
