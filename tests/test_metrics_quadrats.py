@@ -29,7 +29,7 @@ def _published_series(s: CrowdScenario, *, width: int, height: int, length: int,
     n_t = math.ceil(length / step)
     cells: list[set[tuple[int, int]]] = [set() for _ in range(n_t)]
     typed: list[set[tuple[int, int, int]]] = [set() for _ in range(n_t)]
-    for f, x, y, t in zip(s.frame.tolist(), s.x.tolist(), s.y.tolist(), s.agent_type.tolist()):
+    for f, x, y, t in zip(s.frame.tolist(), s.x.tolist(), s.y.tolist(), s.agent_type.tolist(), strict=True):
         if f < 0 or f >= length or f % step:
             continue
         qx = min(max(int(x // cw), 0), Q - 1)
