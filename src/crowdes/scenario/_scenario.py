@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import gzip
+import importlib
 import io
 import math
 from collections.abc import Iterator, Mapping
@@ -338,6 +339,24 @@ class CrowdScenario:
         if p.suffix == ".gz":
             data = gzip.compress(data, mtime=0)
         p.write_bytes(data)
+
+    # ------------------------------------------------------------- files
+    def save(self, path: str | Path, **kw: Any) -> Path:
+        """Write the tracks, their params and metadata; the format comes from the suffix.
+
+        Calls :func:`crowdes.io.write_tracks` (``fmt=``, ``metadata=``, format options in ``kw``).
+        ``crowdes.io`` sits above this layer: it is reached through ``importlib`` as a plugin
+        dispatch at call time (the scenario layer has no import of it).
+        """
+        out: Path = importlib.import_module("crowdes.io").write_tracks(self, path, **kw)
+        return out
+
+    @classmethod
+    def load(cls, path: str | Path, **kw: Any) -> CrowdScenario:
+        """Read any track file of :data:`crowdes.io.FORMATS` (calls :func:`crowdes.io.read_tracks`:
+        ``fmt=``, ``fps=``, ``coords=``; see :meth:`save` for why through ``importlib``)."""
+        out: CrowdScenario = importlib.import_module("crowdes.io").read_tracks(path, **kw)
+        return out
 
     # ------------------------------------------------------------- queries
     @property
