@@ -8,7 +8,6 @@ frame, x, y``. Coordinates are world metres (``coords="world"``) or pixel
 
 from __future__ import annotations
 
-import csv
 import gzip
 import importlib
 import io
@@ -25,6 +24,7 @@ from crowdes._types import FloatArray, IntArray
 from crowdes.errors import DataFormatError, ScenarioError
 from crowdes.params import AgentParams, AgentType
 from crowdes.scenario._columns import as_column, check_fps, gather_columns, parse_columns
+from crowdes.scenario._csv import fast_or_none, read_bytes, strict_columns
 from crowdes.scene import Scene, apply_homography
 
 __all__ = ["MAX_RESAMPLE_ROWS", "REQUIRED_COLUMNS", "AgentTrack", "Coords", "CrowdScenario"]
@@ -57,16 +57,6 @@ def _check_coords(coords: Any) -> None:
         raise ScenarioError(f"coords must be 'world' or 'pixel', got {coords!r}")
 
 
-def _check_complete(text: str, path: Path) -> None:
-    """A file that does not end with a line break was cut in the middle of its last line."""
-    if text and text[-1] not in "\r\n":
-        line = text.count("\n") + 1
-        raise DataFormatError(
-            "the file ends in the middle of a line (no line break after the last line): truncated? "
-            "(end the file with a newline if it is complete)", path=path, line=line,
-        )
-
-
 MAX_RESAMPLE_ROWS = 50_000_000
 """Default most rows :meth:`CrowdScenario.resample` builds (about 2 GB); its ``max_rows`` overrides it."""
 
@@ -85,6 +75,16 @@ def _check_resample_size(sc: CrowdScenario, ratio: float, fps: float, limit: int
             f"(resample's max_rows); the longest track is agent {int(sc.agent_id[starts[worst]])} "
             f"(frames {int(sc.frame[starts[worst]])} .. {int(sc.frame[ends[worst] - 1])})"
         )
+
+
+def _sort_order(aid: IntArray, fr: IntArray) -> IntArray | None:
+    """The (agent, frame) sort order, None when the rows are sorted already (a file crowdes wrote)."""
+    if aid.size > 1:
+        up = aid[1:] > aid[:-1]  # comparisons, not np.diff: ids span the whole int64 range
+        if np.all(up | (aid[1:] == aid[:-1])) and np.all(up | (fr[1:] >= fr[:-1])):
+            return None
+        return np.lexsort((fr, aid))
+    return None
 
 
 def _readonly(a: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
@@ -182,13 +182,13 @@ class CrowdScenario:
         out = parse_columns(gather_columns(agent_id, frame, x, y, agent_type), source)
         line_of = (lambda i: i + 2) if source is not None else (lambda i: None)
         row_word = "line" if source is not None else "row"
-        order = np.lexsort((out["frame"], out["agent_id"]))
-        aid = out["agent_id"][order]
-        fr = out["frame"][order]
+        order = _sort_order(out["agent_id"], out["frame"])
+        aid = out["agent_id"] if order is None else out["agent_id"][order]
+        fr = out["frame"] if order is None else out["frame"][order]
         dup = np.flatnonzero((aid[1:] == aid[:-1]) & (fr[1:] == fr[:-1]))
         if dup.size:
             j = int(dup[0])
-            i0, i1 = sorted((int(order[j]), int(order[j + 1])))
+            i0, i1 = (j, j + 1) if order is None else sorted((int(order[j]), int(order[j + 1])))
             raise ScenarioError(
                 f"{source + ': ' if source else ''}duplicate (agent_id, frame) = "
                 f"({aid[j]}, {fr[j]}) at {row_word}s {line_of(i0) if source else i0} and "
@@ -200,10 +200,10 @@ class CrowdScenario:
             raise ScenarioError(f"params given for agent ids with no track rows: {sorted(unknown)[:10]}")
         return cls(
             agent_id=aid,
-            agent_type=out["agent_type"][order],
+            agent_type=out["agent_type"] if order is None else out["agent_type"][order],
             frame=fr,
-            x=out["x"][order],
-            y=out["y"][order],
+            x=out["x"] if order is None else out["x"][order],
+            y=out["y"] if order is None else out["y"][order],
             fps=fps,
             scene=scene,
             coords=coords,
@@ -279,47 +279,11 @@ class CrowdScenario:
         fps = check_fps(fps)
         _check_coords(coords)
         p = Path(path)
-        try:
-            raw = p.read_bytes()
-        except OSError as exc:
-            raise DataFormatError(f"cannot read file: {exc.strerror}", path=p) from None
-        if p.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
-            try:
-                raw = gzip.decompress(raw)
-            except (OSError, EOFError) as exc:
-                raise DataFormatError(f"not a valid gzip file: {exc}", path=p) from None
-        try:
-            text = raw.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            raise DataFormatError(f"not UTF-8 text (byte {exc.start})", path=p) from None
-        _check_complete(text, p)
-        reader = csv.reader(io.StringIO(text))
-        try:
-            rows = list(reader)
-        except csv.Error as exc:
-            raise DataFormatError(f"malformed CSV: {exc}", path=p, line=reader.line_num + 1) from None
-        while rows and not any(c.strip() for c in rows[-1]):
-            rows.pop()
-        if not rows:
-            raise DataFormatError("empty file (no header, no rows)", path=p)
-        header = [h.strip() for h in rows[0]]
-        body = rows[1:]
-        if not body:
-            raise DataFormatError("file has a header but no data rows", path=p, line=1)
-        width = len(header)
-        for i, r in enumerate(body):
-            if len(r) != width:
-                raise DataFormatError(
-                    f"expected {width} fields like the header, found {len(r)}", path=p, line=i + 2
-                )
-        for name in ("agent_id", "frame", "x", "y"):
-            if name not in header:
-                raise DataFormatError(
-                    f"missing required column (header: {','.join(header)})", path=p, line=1, column=name
-                )
-        wanted = ("scene", *REQUIRED_COLUMNS)
-        cols = {h: np.array([r[j].strip() for r in body]) for j, h in enumerate(header) if h in wanted}
-        return cls.from_columns(cols, fps=fps, coords=coords, source=str(p))
+        raw = read_bytes(p)
+        fast = fast_or_none(cls, raw, p, fps, coords)
+        if fast is not None:
+            return fast  # type: ignore[no-any-return]
+        return cls.from_columns(strict_columns(raw, p), fps=fps, coords=coords, source=str(p))
 
     def to_csv(self, path: str | Path, *, scene: str | None = None) -> None:
         """Write the benchmark CSV (gzip-compressed if the name ends in ``.gz``).
