@@ -33,6 +33,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes.datasets._cli",
     "crowdes._scenes_cli",
     "crowdes._generate_cli",
+    "crowdes.io._cli",
 )
 
 # top-level command -> the module in _SUBCOMMAND_MODULES that registers it
@@ -44,6 +45,7 @@ _COMMANDS: dict[str, str] = {
     "scenes": "crowdes._scenes_cli",
     "generate": "crowdes._generate_cli",
     "render": "crowdes._generate_cli",
+    "convert": "crowdes.io._cli",
 }
 
 

@@ -48,6 +48,12 @@ class Format:
 FORMATS: dict[str, Format] = {f.name: f for f in (
     Format("csv", (".csv", ".csv.gz"), "crowdes.io._csv",
            "benchmark CSV (scene, agent_id, agent_type, frame, x, y) + sidecar PATH.meta.json"),
+    Format("parquet", (".parquet", ".pq"), "crowdes.io._parquet",
+           "Parquet (pyarrow): tracks + param_* columns + metadata in the schema"),
+    Format("jupedsim", (".sqlite", ".sqlite3", ".db"), "crowdes.io._jupedsim",
+           "JuPedSim SQLite trajectory database, version 2 (PedPy reads it)"),
+    Format("pedpy", (".txt",), "crowdes.io._text", "PedPy text: id frame x y, '#' framerate and unit lines"),
+    Format("ethucy", (".ethucy.txt",), "crowdes.io._text", "ETH/UCY (Social-GAN) text: frame id x y, tab separated"),
 )}
 
 

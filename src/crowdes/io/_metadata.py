@@ -79,7 +79,7 @@ class TrackMetadata(Record):
         if ver != 1:
             raise DataFormatError(f"unsupported metadata version {ver!r} (this crowdes reads version 1)",
                                   path=path, field="version")
-        body = {k: v for k, v in obj.items() if k not in ("format", "version", "agents")}
+        body = {k: v for k, v in obj.items() if k not in ("format", "version", "agents", "agent_types")}
         try:
             return cls.model_validate(body)
         except FieldValidationError as exc:

@@ -14,6 +14,7 @@ import csv
 import gzip
 import io
 import warnings
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,7 @@ def read_bytes(p: Path) -> bytes:
     if p.suffix == ".gz" or raw[:2] == b"\x1f\x8b":
         try:
             raw = gzip.decompress(raw)
-        except (OSError, EOFError) as exc:
+        except (OSError, EOFError, zlib.error) as exc:
             raise DataFormatError(f"not a valid gzip file: {exc}", path=p) from None
     return raw
 

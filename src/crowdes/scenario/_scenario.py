@@ -25,6 +25,7 @@ from crowdes.errors import DataFormatError, ScenarioError
 from crowdes.params import AgentParams, AgentType
 from crowdes.scenario._columns import as_column, check_fps, gather_columns, parse_columns
 from crowdes.scenario._csv import fast_or_none, read_bytes, strict_columns
+from crowdes.scenario._frames import from_pandas, to_pandas
 from crowdes.scene import Scene, apply_homography
 
 __all__ = ["MAX_RESAMPLE_ROWS", "REQUIRED_COLUMNS", "AgentTrack", "Coords", "CrowdScenario"]
@@ -320,6 +321,23 @@ class CrowdScenario:
         """Read any track file of :data:`crowdes.io.FORMATS` (calls :func:`crowdes.io.read_tracks`:
         ``fmt=``, ``fps=``, ``coords=``; see :meth:`save` for why through ``importlib``)."""
         out: CrowdScenario = importlib.import_module("crowdes.io").read_tracks(path, **kw)
+        return out
+
+    def to_pandas(self) -> Any:
+        """A pandas DataFrame of the CSV's columns (pandas needed: the ``io`` extra); see
+        ``crowdes.scenario._frames.to_pandas``."""
+        return to_pandas(self)
+
+    @classmethod
+    def from_pandas(cls, df: Any, *, fps: float | None = None, coords: Coords | None = None,
+                    params: Mapping[int, AgentParams] | None = None) -> CrowdScenario:
+        """Build from a DataFrame with ``agent_id, frame, x, y`` (``agent_type``, ``scene`` optional).
+
+        ``fps`` / ``coords`` default to what :meth:`to_pandas` recorded in ``df.attrs["crowdes"]``
+        (a contradicting argument is a ScenarioError); without it ``fps`` is required and coords
+        default to ``"world"``.
+        """
+        out: CrowdScenario = from_pandas(cls, df, fps, coords, params)
         return out
 
     # ------------------------------------------------------------- queries
