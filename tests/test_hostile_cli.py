@@ -62,7 +62,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "gen": _csv(d / "gen.csv", _walk(0, 5, 5) + _walk(1, 10, 20) + _walk(2, 3, 30)),
         "ref": _csv(d / "ref.csv", _walk(0, 6, 6) + _walk(1, 12, 18) + _walk(2, 2, 28, dx=1.2)),
         "far": _csv(d / "far.csv", [(0, 0, 5.0, 5.0), (0, 1, 6.0, 5.0), (0, 10_000_000, 7.0, 5.0)]),
-        "ref_far": _csv(d / "ref_far.csv", [*_walk(0, 6, 6), (0, 1_000_000_000, 9.0, 9.0)]),
+        "ref_far": _csv(d / "ref_far.csv", [*_walk(0, 6, 6), (9, 1_000_000_000, 9.0, 9.0)]),  # agent 9: no gap
         "huge_xy": _csv(d / "huge.csv", [*_walk(0, 5, 5), (1, 0, 1e300, 5.0), (1, 1, 2e300, 5.0)]),
         "outside": _csv(d / "outside.csv", _walk(0, 5000, 5000) + _walk(1, 6000, 5000)),
         "bomb": _png_header(d / "bomb.png", 20000, 20000),
@@ -240,7 +240,7 @@ def test_evaluate_reference_far_frame_without_length(files: dict[str, Path], cap
 def test_evaluate_far_frame_accepted_with_max_memory(files: dict[str, Path], capsys: pytest.CaptureFixture[str],
                                                      tmp_path: Path) -> None:
     """The override: a long comparison is a legitimate job when the user gives the memory."""
-    far = _csv(tmp_path / "ref.csv", _walk(0, 6, 6) + _walk(1, 12, 18) + [(0, 2_000_000, 9.0, 9.0)])
+    far = _csv(tmp_path / "ref.csv", _walk(0, 6, 6) + _walk(1, 12, 18) + [(9, 2_000_000, 9.0, 9.0)])
     rc, _, err = _run(["evaluate", str(files["gen"]), str(far), "--scene", str(files["nolen"]),
                        "--max-memory", "0.01"], capsys)
     _assert_error(rc, err, "length 2000001", "memory limit 10 MB")
@@ -360,7 +360,7 @@ def test_render_heatmap_format_follows_suffix(files: dict[str, Path], capsys: py
     rc, text, err = _run(["render", str(files["gen"]), "--heatmap", str(out), "--scale", "0.5"], capsys)
     assert rc == 0, err
     with Image.open(out) as im:
-        assert im.format == fmt and im.size == (200, 140)
+        assert im.format == fmt and im.size[0] == 200 and im.size[1] > 140  # the map + its colour bar
     assert f"heatmap written to {out}" in text
 
 
@@ -512,7 +512,8 @@ def test_worst_cases_refused_small_and_fast(files: dict[str, Path], tmp_path: Pa
     r = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, env=env, timeout=120)
     dt = time.perf_counter() - t0
     assert r.returncode == 2, r.stderr
-    assert r.stderr.startswith("crowdes: error: ") and "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if not ln.startswith("crowdes: warning: ")]  # plain CSVs warn
+    assert lines[0].startswith("crowdes: error: ") and "Traceback" not in r.stderr
     rss_mb = int(r.stderr.split("maxrss_kb")[1].split()[0]) / 1024
     assert rss_mb < 400, f"peak RSS {rss_mb:.0f} MB"  # the imports: ~110 MB
     assert dt < 30  # interpreter start and imports included; the refusal itself is immediate

@@ -85,7 +85,8 @@ def test_cli_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert gif.stat().st_size > 0 and png.stat().st_size > 0
     from PIL import Image
 
-    assert Image.open(png).size == (200, 140)
+    w, h = Image.open(png).size
+    assert w == 200 and h > 140  # the map, then its colour bar
     assert main(["render", str(csv), "--scene", "campus"]) == 2
     assert "--out" in capsys.readouterr().err
     save_heatmap(_tracks(), scenes.load("campus"), tmp_path / "h2.png")

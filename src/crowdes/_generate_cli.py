@@ -32,11 +32,19 @@ def register(sub: Any) -> None:
     p.add_argument("--population", type=int, default=None,
                    help="fixed number of agents in the scene (0..1000, $CROWDES_MAX_POPULATION)")
     p.add_argument("--controls", default=None, help="controls.json (fields of crowdes.Controls)")
+    p.add_argument("--agents", default=None, metavar="AGENTS.json",
+                   help="simulate exactly these agents (a --params-out file, .json or .parquet) and no "
+                   "emitter: Controls(population=0, agents=...) in Python")
+    p.add_argument("--params-out", default=None, metavar="AGENTS.json",
+                   help="also write the generated agents' parameters (type, pace, start time, start, end, "
+                   "group; .json or .parquet) to edit and re-simulate with --agents")
     p.add_argument("--coords", choices=("world", "pixel"), default="world",
-                   help="coordinates of the CSV: world metres or pixel (col, row)")
+                   help="coordinates of the CSV: world metres or pixel (col, row); recorded in its metadata")
     p.add_argument("--min-distance", type=float, default=0.2,
                    help="no two agents closer than this at any output frame (m, 0..2; 0 = off; default 0.2)")
-    p.add_argument("--out", required=True, help="output CSV (benchmark columns; .csv.gz compresses)")
+    p.add_argument("--out", required=True,
+                   help="output tracks (.csv: benchmark columns + metadata sidecar OUT.meta.json; .csv.gz "
+                   "compresses; any format of crowdes.io by its suffix)")
     p.add_argument("--scene-out", default=None, help="also write the scene's calibration (scene.json)")
     p.add_argument("--model", default="default", help="checkpoint directory (default: the shipped model)")
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
@@ -50,13 +58,18 @@ def register(sub: Any) -> None:
     r: argparse.ArgumentParser = sub.add_parser(
         "render", help="render tracks over the scene map (GIF/MP4) and an occupancy heatmap",
     )
-    r.add_argument("tracks", help="tracks CSV (benchmark columns)")
+    r.add_argument("tracks", help="tracks file (benchmark CSV or any format of crowdes.io); its metadata gives "
+                   "the coordinates and the frame rate")
     r.add_argument("--scene", default="campus",
                    help="built-in scene name, a semantic/walkable PNG, or a scene.json (calibration only)")
     r.add_argument("--meters-per-pixel", type=float, default=None, help="scale of a PNG scene (m/px)")
     r.add_argument("--scene-json", default=None, help="scene.json whose homography calibrates a PNG scene")
-    r.add_argument("--coords", choices=("world", "pixel"), default="world", help="coordinates of the CSV")
-    r.add_argument("--fps", type=float, default=5.0, help="frame rate of the CSV (default 5)")
+    r.add_argument("--coords", choices=("world", "pixel"), default=None,
+                   help="coordinates of a file without metadata (default world); an error if it contradicts "
+                   "the file's metadata")
+    r.add_argument("--fps", type=float, default=None,
+                   help="frame rate of a file without metadata (default 5); an error if it contradicts the "
+                   "file's metadata")
     r.add_argument("--out", default=None, help="animation to write: .gif or .mp4")
     r.add_argument("--heatmap", default=None,
                    help="occupancy-density image to write (.png, .jpg, .bmp, .tif: the format follows the suffix)")
@@ -82,7 +95,8 @@ def _check_scene_flags(args: argparse.Namespace) -> None:
 
     if args.meters_per_pixel is not None:
         check_range(args.meters_per_pixel, "--meters-per-pixel", *METERS_PER_PIXEL_RANGE, unit="m/px")
-    check_range(args.fps, "--fps", *FPS_RANGE, unit="frames per second")
+    if args.fps is not None:
+        check_range(args.fps, "--fps", *FPS_RANGE, unit="frames per second")
 
 
 def _load_scene(args: argparse.Namespace) -> Any:
@@ -122,15 +136,18 @@ _GEN_TYPICAL_POPULATION = 100
 
 def _check_generate_flags(args: argparse.Namespace) -> None:
     """Every generate option checked before the controls, the scene and the model are loaded."""
-    from crowdes._cli_io import check_output_paths
+    from crowdes._cli_io import check_output_paths, check_tracks_name
     from crowdes._limits import MAX_MIN_DISTANCE_M, check_count, check_memory, check_range
 
-    check_output_paths(out=args.out, scene_out=args.scene_out)
-    out = args.out.lower()
-    if not (out.endswith(".csv") or out.endswith(".csv.gz")):
-        raise ValidationError(f"--out {args.out}: expected a .csv or .csv.gz file name")
+    check_output_paths(out=args.out, scene_out=args.scene_out, params_out=args.params_out)
+    check_tracks_name("--out", args.out)
     if args.scene_out and not args.scene_out.lower().endswith(".json"):
         raise ValidationError(f"--scene-out {args.scene_out}: expected a .json file name")
+    for flag, v in (("--params-out", args.params_out), ("--agents", args.agents)):
+        if v and Path(v).suffix.lower() not in (".json", ".parquet"):
+            raise ValidationError(f"{flag} {v}: expected a .json or .parquet file name")
+    if args.agents and (args.population is not None):
+        raise ValidationError("give --agents (exactly those agents, no emitter) or --population, not both")
     _check_scene_flags(args)
     duration = check_range(args.duration, "--duration", 0.0, None, unit="seconds", lo_open=True)
     check_range(args.min_distance, "--min-distance", 0.0, MAX_MIN_DISTANCE_M, unit="m")
@@ -166,6 +183,8 @@ def _read_controls(args: argparse.Namespace) -> Any:
     if args.population is not None:
         fields.pop("population_schedule", None)
         fields["population"] = args.population
+    if args.agents:
+        fields = _with_agent_file(fields, args)
     try:
         controls = Controls(**fields)
     except Exception as exc:  # pydantic: name the field and why, one line
@@ -190,6 +209,34 @@ def _read_controls(args: argparse.Namespace) -> Any:
     return controls
 
 
+def _with_agent_file(fields: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """Controls fields simulating exactly the agents of ``--agents`` (population 0: no emitter)."""
+    from crowdes.io import load_params
+
+    clash = [k for k in ("agents", "population", "population_schedule") if fields.get(k) is not None]
+    if clash:
+        raise ValidationError(f"--agents {args.agents} simulates exactly its agents: drop {clash[0]!r} from "
+                              f"--controls {args.controls}")
+    agents = load_params(args.agents)
+    if not agents:
+        raise DataFormatError("no agents to simulate (the file lists none)", path=args.agents, field="agents")
+    return {**fields, "population": 0, "agents": tuple(agents)}
+
+
+def _write_outputs(args: argparse.Namespace, crowd: Any, scene: Any) -> Any:
+    """The tracks (with their metadata), the scene.json and the agents' parameters asked for."""
+    from crowdes.io import TrackMetadata, save_params, write_tracks
+
+    out = crowd.to_pixels(scene) if args.coords == "pixel" else crowd
+    meta = TrackMetadata(coords=out.coords, fps=out.fps, scene=out.scene, source="crowdes generate")
+    write_tracks(out, args.out, metadata=meta)
+    if args.scene_out:
+        scene.replace(fps=args.fps, length=out.n_frames).to_json(args.scene_out)
+    if args.params_out:
+        save_params(crowd.params, args.params_out)
+    return out
+
+
 def _generate_checked(args: argparse.Namespace) -> int:
     _check_generate_flags(args)
     controls = _read_controls(args)
@@ -205,12 +252,10 @@ def _generate_checked(args: argparse.Namespace) -> int:
     crowd = model.generate(scene, args.duration, controls, seed=args.seed, fps=args.fps, progress=not args.quiet,
                            min_distance=args.min_distance)
     dt = time.perf_counter() - t0
-    out = crowd.to_pixels(scene) if args.coords == "pixel" else crowd
-    out.to_csv(args.out)
-    if args.scene_out:
-        scene.replace(fps=args.fps, length=out.n_frames).to_json(args.scene_out)
+    _write_outputs(args, crowd, scene)
     print(f"{crowd.n_agents} agents, {crowd.n_rows} rows, {crowd.n_frames} frames at {args.fps:g} fps "
-          f"({args.duration:g} s) -> {args.out} in {dt:.1f} s")
+          f"({args.duration:g} s) -> {args.out} in {dt:.1f} s"
+          + (f"; agents -> {args.params_out}" if args.params_out else ""))
     return 0
 
 
@@ -222,14 +267,13 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _render_checked(args: argparse.Namespace) -> int:
-    from crowdes._cli_io import check_output_paths
+    from crowdes._cli_io import check_output_paths, read_cli_tracks
     from crowdes.render import (
         check_animation_options,
         check_heatmap_options,
         save_animation,
         save_heatmap,
     )
-    from crowdes.scenario import CrowdScenario
 
     if not args.out and not args.heatmap:
         raise ValidationError("give --out crowd.gif|crowd.mp4 and/or --heatmap out.png")
@@ -244,7 +288,8 @@ def _render_checked(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         raise ValidationError(_flag_names(str(exc))) from None
     scene = _load_scene(args)
-    tracks = CrowdScenario.from_csv(args.tracks, fps=args.fps, coords=args.coords)
+    tracks = read_cli_tracks(args.tracks, fps=args.fps, coords=args.coords, default_fps=5.0,
+                             default_fps_from="the default", default_coords="world")
     if args.out:
         save_animation(tracks, scene, args.out, trail_s=args.trail, speed=args.speed, max_frames=args.max_frames,
                        scale=args.scale, progress=not args.quiet)

@@ -6,7 +6,11 @@ colour map comes from ``matplotlib``: ``pip install 'crowdes[viz]'``.
 
 Agents are discs coloured by type (pedestrian, rider, vehicle) with fading
 trails; the background is the scene's semantic map in soft colours (or a
-binary walkable map, or plain grey without maps).
+binary walkable map, or plain grey without maps). Every frame carries a legend
+of the agent types present (bottom right), a clock ``mm:ss`` from frame 0 (top
+right) and a scale bar in metres (bottom left); ``annotate=False`` draws none.
+The heatmap has a colour bar under the map, in agent-seconds per m^2 over the
+tracks' duration (log scale), and the same scale bar.
 """
 
 from __future__ import annotations
@@ -29,8 +33,10 @@ __all__ = [
     "HEATMAP_FORMATS",
     "TYPE_COLOURS",
     "VizDependencyError",
+    "TYPE_NAMES",
     "background",
     "check_animation_options",
+    "clock",
     "check_heatmap_options",
     "heatmap",
     "render_frames",
@@ -161,6 +167,95 @@ def background(scene: Scene, *, scale: float = 1.0) -> np.ndarray[Any, np.dtype[
     return np.ascontiguousarray(img)
 
 
+TYPE_NAMES = {0: "pedestrian", 1: "rider", 2: "vehicle"}
+"""Legend label per agent type."""
+
+_INK = (25, 25, 25, 255)
+_PAPER = (255, 255, 255, 200)
+
+
+def _font(size: int) -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except (TypeError, OSError):  # pragma: no cover - Pillow without FreeType: the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _font_size(width: int) -> int:
+    return int(min(28, max(10, round(width / 55))))
+
+
+def _metres_per_pixel(scene: Scene) -> float:
+    """Metres per scene pixel at the image's scale (nadir approximation of the homography)."""
+    return float(np.sqrt(abs(np.linalg.det(scene.homography[:2, :2])))) or 1.0
+
+
+def _bar_metres(max_m: float) -> float:
+    """The largest 1-2-5 x 10^k metres not over ``max_m``."""
+    if not max_m > 0:
+        return 0.0
+    k = math.floor(math.log10(max_m))
+    for m in (5, 2, 1):
+        if m * 10**k <= max_m:
+            return float(m * 10**k)
+    return float(10**k)  # pragma: no cover
+
+
+def clock(frame: int, fps: float) -> str:
+    """``mm:ss`` (``h:mm:ss`` past an hour) of ``frame`` at ``fps``, from frame 0."""
+    t = int(math.floor(frame / fps + 1e-9))
+    h, rest = divmod(t, 3600)
+    return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60:02d}:{rest % 60:02d}"
+
+
+def _draw_scale_bar(dr: Any, size: tuple[int, int], m_per_px: float, font: Any) -> None:
+    """A scale bar (1-2-5 metres, at most a quarter of the width) at the bottom left."""
+    w, h = size
+    metres = _bar_metres(0.25 * w * m_per_px)
+    if metres <= 0:
+        return
+    length = metres / m_per_px
+    pad = max(4, font.size // 2) if hasattr(font, "size") else 6
+    label = f"{metres:g} m"
+    tw = dr.textlength(label, font=font)
+    x0, y1 = pad, h - pad
+    thick = max(2, round(pad / 2))
+    top = y1 - thick - pad - (font.size if hasattr(font, "size") else 11)
+    dr.rectangle([x0 - pad / 2, top - pad / 2, x0 + max(length, tw) + pad / 2, y1 + pad / 2 - 1], fill=_PAPER)
+    dr.rectangle([x0, y1 - thick, x0 + length, y1], fill=_INK)
+    dr.text((x0, top), label, fill=_INK, font=font)
+
+
+def _draw_legend(dr: Any, size: tuple[int, int], types: list[int], font: Any) -> None:
+    """A legend of ``types`` (disc + name) at the bottom right."""
+    if not types:
+        return
+    w, h = size
+    fs = font.size if hasattr(font, "size") else 11
+    pad, line = max(4, fs // 2), round(fs * 1.3)
+    tw = max(dr.textlength(TYPE_NAMES.get(t, f"type {t}"), font=font) for t in types)
+    bw, bh = tw + fs + 3 * pad, line * len(types) + pad
+    x0, y0 = w - bw - pad, h - bh - pad
+    dr.rectangle([x0, y0, x0 + bw, y0 + bh], fill=_PAPER)
+    for i, t in enumerate(types):
+        cy = y0 + pad / 2 + line * i + line / 2
+        r = fs / 2.6
+        dr.ellipse([x0 + pad, cy - r, x0 + pad + 2 * r, cy + r], fill=(*TYPE_COLOURS.get(t, (0, 0, 0)), 255),
+                   outline=(30, 30, 30, 255))
+        dr.text((x0 + 2 * pad + fs, cy), TYPE_NAMES.get(t, f"type {t}"), fill=_INK, font=font, anchor="lm")
+
+
+def _draw_clock(dr: Any, size: tuple[int, int], text: str, font: Any) -> None:
+    w, _ = size
+    fs = font.size if hasattr(font, "size") else 11
+    pad = max(4, fs // 2)
+    tw = dr.textlength(text, font=font)
+    dr.rectangle([w - tw - 2 * pad - pad, pad / 2, w - pad, pad / 2 + fs + pad], fill=_PAPER)
+    dr.text((w - tw - 2 * pad, pad), text, fill=_INK, font=font)
+
+
 def _default_scale(scene: Scene) -> float:
     return float(min(2.0, max(1.0, 800.0 / scene.width)))
 
@@ -177,6 +272,7 @@ def render_frames(
     scale: float | None = None,
     radius_m: float = 0.35,
     frames: range | None = None,
+    annotate: bool = True,
 ) -> Iterator[np.ndarray[Any, np.dtype[np.uint8]]]:
     """Yield one (H', W', 3) uint8 image per frame of ``tracks``.
 
@@ -187,6 +283,8 @@ def render_frames(
         scale: Output pixels per scene pixel (default: about 800 px wide at most 2x).
         radius_m: Agent disc radius in metres (at least 2 output pixels).
         frames: Frames to draw (default ``range(tracks.n_frames)``).
+        annotate: Draw the legend (agent types present), the clock (``mm:ss``
+            from frame 0 at ``tracks.fps``) and the scale bar (metres).
     """
     from PIL import Image, ImageDraw
 
@@ -195,7 +293,15 @@ def render_frames(
     oh, ow = _out_size(scene, scale)
     check_memory(float(oh) * ow * _FRAME_BYTES_PER_PIXEL, f"drawing {ow} x {oh} frames")
     bg = background(scene, scale=scale)
-    mpp = float(np.sqrt(abs(np.linalg.det(scene.homography[:2, :2])))) or 1.0
+    mpp = _metres_per_pixel(scene)
+    font = _font(_font_size(ow))
+    if annotate:  # the static parts once, into the background
+        base = Image.fromarray(bg).convert("RGBA")
+        layer = Image.new("RGBA", base.size, (0, 0, 0, 0))
+        ld = ImageDraw.Draw(layer, "RGBA")
+        _draw_scale_bar(ld, (ow, oh), mpp / scale, font)
+        _draw_legend(ld, (ow, oh), sorted(int(t) for t in np.unique(px.agent_type)), font)
+        bg = np.asarray(Image.alpha_composite(base, layer).convert("RGB"))
     rad = max(2.0, radius_m / mpp * scale)
     trail = max(0, round(trail_s * tracks.fps))
     order = np.argsort(px.frame, kind="stable")
@@ -224,6 +330,8 @@ def render_frames(
         for (x, y), t in zip(xy[a:b].tolist(), types[a:b].tolist(), strict=True):
             dr.ellipse([x - rad, y - rad, x + rad, y + rad], fill=(*TYPE_COLOURS.get(int(t), (0, 0, 0)), 255),
                        outline=(30, 30, 30, 255))
+        if annotate:
+            _draw_clock(dr, (ow, oh), clock(f, tracks.fps), font)
         yield np.asarray(im.convert("RGB"))
 
 
@@ -237,6 +345,7 @@ def save_animation(
     max_frames: int | None = None,
     scale: float | None = None,
     progress: bool = False,
+    annotate: bool = True,
 ) -> Path:
     """Write an animated GIF or an MP4 (by the file suffix) of ``tracks`` over the scene.
 
@@ -249,6 +358,7 @@ def save_animation(
         max_frames: Draw at most this many frames from frame 0 (>= 1).
         scale: Output pixels per scene pixel (> 0).
         progress: Show a progress bar.
+        annotate: Legend, clock and scale bar on every frame (see :func:`render_frames`).
 
     Raises:
         VizDependencyError: imageio (or imageio-ffmpeg for MP4) missing.
@@ -271,7 +381,7 @@ def save_animation(
     if suffix == ".gif":  # the GIF writer holds every frame until it closes the file
         check_memory(float(n) * oh * ow * 3, f"a GIF of {n} frames of {ow} x {oh} px")
     iio = _need("imageio.v2")
-    frames = render_frames(tracks, scene, trail_s=trail_s, scale=scale, frames=range(n))
+    frames = render_frames(tracks, scene, trail_s=trail_s, scale=scale, frames=range(n), annotate=annotate)
     from tqdm import tqdm
 
     it = tqdm(frames, total=n, desc="render", unit="frame", disable=not progress, mininterval=0.5)
@@ -320,11 +430,42 @@ def heatmap(tracks: CrowdScenario, scene: Scene, *, sigma_m: float = 0.5) -> np.
     return out
 
 
+def _tick(v: float) -> str:
+    return "0" if v == 0 else f"{v:.2g}" if v < 1000 else f"{v:.3g}"
+
+
+def _colour_bar(width: int, cmap: Any, to_value: Any, title: str, font: Any) -> Any:
+    """A strip ``width`` px wide: the colour map left to right, 5 ticks labelled by ``to_value(v)``, a title."""
+    from PIL import Image, ImageDraw
+
+    fs = font.size if hasattr(font, "size") else 11
+    pad = max(4, fs // 2)
+    bar_h = max(6, fs)
+    strip = Image.new("RGB", (width, 3 * pad + bar_h + 2 * fs + pad), (255, 255, 255))
+    x0, x1 = 2 * pad, width - 2 * pad
+    n = max(1, x1 - x0)
+    ramp = (np.asarray(cmap(np.linspace(0.0, 1.0, n)))[:, :3] * 255).astype(np.uint8)
+    strip.paste(Image.fromarray(np.repeat(ramp[None], bar_h, axis=0)), (x0, pad))
+    dr = ImageDraw.Draw(strip)
+    dr.rectangle([x0, pad, x0 + n, pad + bar_h], outline=(25, 25, 25))
+    y = pad + bar_h
+    for k, v in enumerate((0.0, 0.25, 0.5, 0.75, 1.0)):
+        x = x0 + v * n
+        dr.line([(x, y), (x, y + pad // 2 + 1)], fill=(25, 25, 25))
+        anchor = "la" if k == 0 else "ra" if k == 4 else "ma"
+        dr.text((x, y + pad // 2 + 2), _tick(float(to_value(v))), fill=(25, 25, 25), font=font, anchor=anchor)
+    dr.text((width / 2, y + pad + fs + 2), title, fill=(25, 25, 25), font=font, anchor="ma")
+    return strip
+
+
 def save_heatmap(tracks: CrowdScenario, scene: Scene, path: str | Path, *, sigma_m: float = 0.5,
-                 scale: float | None = None) -> Path:
+                 scale: float | None = None, annotate: bool = True) -> Path:
     """Write an image of the occupancy density (``magma`` colour map, log scale) over the map.
 
-    The format follows the suffix (:data:`HEATMAP_FORMATS`: .png, .jpg, .bmp, .tif).
+    The format follows the suffix (:data:`HEATMAP_FORMATS`: .png, .jpg, .bmp, .tif). With
+    ``annotate`` (default) the map has a scale bar (metres) and a colour bar under it whose ticks are
+    the density of :func:`heatmap`: agent-seconds spent per m^2 over the tracks' duration (the time
+    the agents spent there; divided by the duration it is the mean number of agents per m^2).
 
     Raises:
         ValidationError: an unknown suffix or a non-positive ``scale`` (before any work).
@@ -334,17 +475,31 @@ def save_heatmap(tracks: CrowdScenario, scene: Scene, path: str | Path, *, sigma
     scale = _default_scale(scene) if scale is None else float(scale)
     oh, ow = _out_size(scene, scale)
     mpl = _need("matplotlib")
-    from PIL import Image
+    from PIL import Image, ImageDraw
 
     d = heatmap(tracks, scene, sigma_m=sigma_m)
-    v = np.log1p(d / max(float(np.percentile(d[d > 0], 50)) if (d > 0).any() else 1.0, 1e-12))
-    v = v / max(float(v.max()), 1e-12)
-    rgba = mpl.colormaps["magma"](v)
+    ref = max(float(np.percentile(d[d > 0], 50)) if (d > 0).any() else 1.0, 1e-12)
+    v = np.log1p(d / ref)
+    top = max(float(v.max()), 1e-12)
+    v = v / top
+    cmap = mpl.colormaps["magma"]
+    rgba = cmap(v)
     bg = background(scene).astype(np.float64) / 255.0
     alpha = np.clip(v * 1.5, 0.0, 0.85)[..., None]
     img = (1 - alpha) * bg + alpha * rgba[..., :3]
     out = Image.fromarray((img * 255).astype(np.uint8))
     if scale != 1.0:
         out = out.resize((ow, oh), Image.Resampling.NEAREST)
+    if annotate:
+        font = _font(_font_size(ow))
+        dr = ImageDraw.Draw(out, "RGBA")
+        _draw_scale_bar(dr, (ow, oh), _metres_per_pixel(scene) / scale, font)
+        secs = tracks.n_frames / tracks.fps if tracks.n_rows else 0.0
+        title = f"occupancy: agent-seconds per m^2 over {secs:.4g} s (log scale)"
+        bar = _colour_bar(ow, cmap, lambda x: ref * math.expm1(x * top) if top > 1e-12 else 0.0, title, font)
+        full = Image.new("RGB", (ow, oh + bar.height), (255, 255, 255))
+        full.paste(out, (0, 0))
+        full.paste(bar, (0, oh))
+        out = full
     out.save(p, format=HEATMAP_FORMATS[p.suffix.lower()])
     return p

@@ -36,7 +36,8 @@ def register(sub: Any) -> None:
     ex.add_argument("name", metavar="NAME", help="recording name, e.g. crowds_zara01 or hyang_8")
     ex.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
     ex.add_argument("--out", required=True, metavar="GT.csv",
-                    help="benchmark CSV in pixel coordinates (.gz compresses)")
+                    help="tracks in pixel coordinates: benchmark CSV (.gz compresses) + its metadata sidecar "
+                    "GT.csv.meta.json (coords, fps, scene), or any format of crowdes.io by its suffix")
     ex.add_argument("--scene-out", required=True, metavar="SCENE.json", help="scene.json path")
     ex.add_argument("--fps", type=float, default=None,
                     help="resample to this rate first (default: native)")
@@ -62,6 +63,18 @@ def _check_out(flag: str, path: str | None, suffixes: tuple[str, ...]) -> None:
         raise ValidationError(f"{flag} {p}: is a folder, expected a file name")
     if not p.parent.is_dir():
         raise ValidationError(f"{flag} {p}: the folder {p.parent} does not exist")
+
+
+def _check_tracks_out(path: str) -> None:
+    """``--out``: a track format of crowdes.io by its suffix, in an existing folder."""
+    from crowdes.io import FORMATS, format_of
+
+    try:
+        format_of(path)
+    except ValidationError:
+        known = tuple(s for f in FORMATS.values() for s in f.suffixes)
+        _check_out("--out", path, known)  # raises, naming the suffixes
+    _check_out("--out", path, (Path(path).name.lower(),))
 
 
 def _strict(value: Any) -> Any:
@@ -102,14 +115,18 @@ def _run_info(args: argparse.Namespace) -> int:
 
 
 def _run_export(args: argparse.Namespace) -> int:
+    from crowdes.io import TrackMetadata, write_tracks
+
     _check_fps(args.fps)
-    _check_out("--out", args.out, (".csv", ".csv.gz"))
+    _check_tracks_out(args.out)
     _check_out("--scene-out", args.scene_out, (".json",))
     _check_out("--map-out", args.map_out, (".png",))
     rec = load(args.name, args.data_dir)
     if args.fps is not None:
         rec = rec.at_fps(args.fps)
-    rec.tracks_to_pixels().to_csv(args.out, scene=rec.name)
+    px = rec.tracks_to_pixels()
+    write_tracks(px, args.out, metadata=TrackMetadata(coords=px.coords, fps=px.fps, scene=rec.name,
+                                                      source="crowdes data export"))
     rec.scene.to_json(args.scene_out)
     if args.map_out:
         rec.scene.save_semantic_image(args.map_out)
