@@ -47,3 +47,10 @@ def test_render(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.
     out = _run("render.py", "--duration", "4", "--out-dir", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
     assert "crowd.gif" in out and (tmp_path / "crowd.gif").stat().st_size > 0
     assert (tmp_path / "heatmap.png").stat().st_size > 0
+
+
+def test_edit_agents(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    out = _run("edit_agents.py", "--duration", "8", "--out-dir", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    assert "(ids kept: True)" in out and (tmp_path / "agents.json").stat().st_size > 0
+    fast, slow = (float(v) for v in out.split("mean pace ")[1].split(" m/s")[0].split(" -> "))
+    assert slow == pytest.approx(fast / 2, abs=0.006)  # printed to 2 decimals

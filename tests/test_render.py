@@ -90,3 +90,48 @@ def test_cli_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["render", str(csv), "--scene", "campus"]) == 2
     assert "--out" in capsys.readouterr().err
     save_heatmap(_tracks(), scenes.load("campus"), tmp_path / "h2.png")
+
+
+def test_clock_and_scale_bar_lengths() -> None:
+    from crowdes.render import _bar_metres, clock
+
+    assert (clock(0, 5), clock(149, 5), clock(300, 5), clock(5 * 3600 + 5 * 61, 5)) == (
+        "00:00", "00:29", "01:00", "1:01:01")
+    assert clock(25, 25) == "00:01"
+    assert (_bar_metres(16.0), _bar_metres(3.0), _bar_metres(0.7), _bar_metres(100.0)) == (10.0, 2.0, 0.5, 100.0)
+
+
+def test_frames_carry_a_legend_a_clock_and_a_scale_bar() -> None:
+    s = scenes.load("campus")
+    on = next(iter(render_frames(_tracks(), s, scale=1.0, frames=range(2, 3))))
+    off = next(iter(render_frames(_tracks(), s, scale=1.0, frames=range(2, 3), annotate=False)))
+    h, w = on.shape[:2]
+    diff = (on != off).any(axis=2)
+    assert diff.any()
+    assert not diff[h // 4: 3 * h // 4, w // 4: 3 * w // 4].any()  # the middle of the map is untouched
+    ink = (on < 90).all(axis=2) & ~(off < 90).all(axis=2)  # dark text and bars drawn over the map
+    assert ink[h - h // 5:, : w // 3].any()  # the scale bar (and its label), bottom left
+    assert ink[: h // 5, w - w // 3:].any()  # the clock, top right
+    legend = on[h - h // 4:, w - w // 3:].reshape(-1, 3)
+    colours = {tuple(int(v) for v in c) for c in legend}
+    assert TYPE_COLOURS[0] in colours and TYPE_COLOURS[2] in colours  # the types present ...
+    assert TYPE_COLOURS[1] not in colours  # ... only
+
+
+def test_heatmap_has_a_colour_bar_under_the_map(tmp_path: Path) -> None:
+    import matplotlib
+    from PIL import Image
+
+    s = scenes.load("campus")
+    p = save_heatmap(_tracks(), s, tmp_path / "h.png", scale=1.0)
+    plain = save_heatmap(_tracks(), s, tmp_path / "p.png", scale=1.0, annotate=False)
+    im = np.asarray(Image.open(p).convert("RGB"))
+    assert np.asarray(Image.open(plain)).shape[:2] == (s.height, s.width)
+    assert im.shape[1] == s.width and im.shape[0] > s.height + 20
+    strip = im[s.height:]
+    cmap = matplotlib.colormaps["magma"]
+    lo = tuple(int(v) for v in (np.asarray(cmap(0.0))[:3] * 255).astype(np.uint8))
+    hi = tuple(int(v) for v in (np.asarray(cmap(1.0))[:3] * 255).astype(np.uint8))
+    row = strip[strip.shape[0] // 6 + 2]  # a row through the ramp
+    found = {tuple(int(v) for v in c) for c in row}
+    assert lo in found and hi in found

@@ -32,12 +32,12 @@ __all__ = [
     "DISPLAY_PALETTE",
     "HEATMAP_FORMATS",
     "TYPE_COLOURS",
-    "VizDependencyError",
     "TYPE_NAMES",
+    "VizDependencyError",
     "background",
     "check_animation_options",
-    "clock",
     "check_heatmap_options",
+    "clock",
     "heatmap",
     "render_frames",
     "save_animation",
@@ -205,7 +205,7 @@ def _bar_metres(max_m: float) -> float:
 
 def clock(frame: int, fps: float) -> str:
     """``mm:ss`` (``h:mm:ss`` past an hour) of ``frame`` at ``fps``, from frame 0."""
-    t = int(math.floor(frame / fps + 1e-9))
+    t = math.floor(frame / fps + 1e-9)
     h, rest = divmod(t, 3600)
     return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60:02d}:{rest % 60:02d}"
 
