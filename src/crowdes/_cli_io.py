@@ -108,12 +108,13 @@ def read_cli_tracks(
         guessed.append(f"x, y as {_COORDS_WORDS[use_coords]}")
     if fps is None:
         guessed.append(f"{use_fps:g} fps" + (f" ({default_fps_from})" if default_fps_from else ""))
+    sc = read_tracks(p, fps=use_fps, coords=use_coords)  # a malformed file: its error alone, no warning
     if guessed:
         other = "pixel" if use_coords == "world" else "world"
         hint = f"{coords_flag} {other}" if coords is None else f"{fps_flag} N"
         warnings.warn(f"{label}: no metadata (a plain CSV); reading {' at '.join(guessed)} (give {hint} "
                       "if not)", UserWarning, stacklevel=2)
-    return read_tracks(p, fps=use_fps, coords=use_coords)
+    return sc
 
 
 def _named(exc: DataFormatError, path: Path, key: str, value: object) -> DataFormatError:

@@ -123,7 +123,17 @@ def _scene_file(args: argparse.Namespace) -> Any:
 
 
 def _read_pair(args: argparse.Namespace, scene_file: Any) -> tuple[Any, Any]:
-    """(generated at the reference's rate, reference), each read as its metadata says."""
+    """(generated at the reference's rate, reference), each read as its metadata says; the warnings of
+    the reading only once both files are read (a bad file: its one error line alone)."""
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        pair = _read_both(args, scene_file)
+    for w in seen:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return pair
+
+
+def _read_both(args: argparse.Namespace, scene_file: Any) -> tuple[Any, Any]:
     from crowdes._cli_io import check_gaps, read_cli_tracks
     from crowdes.errors import DataFormatError
     from crowdes.metrics._api import check_resample
