@@ -297,7 +297,7 @@ def test_data_export_writes_metadata_and_the_same_columns(data_dir: Path, tmp_pa
         "pixel", 5.0, "crowds_zara01", "crowdes data export")
 
 
-@pytest.mark.parametrize("name", ["gt.txt", "gt.json", "gt", "gt.csv.bz2"])
+@pytest.mark.parametrize("name", ["gt.xyz", "gt.json", "gt", "gt.csv.bz2"])
 def test_data_export_refuses_unknown_suffixes(data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                               name: str) -> None:
     rc, _, err = _run(["data", "export", "crowds_zara01", "--data-dir", str(data_dir), "--out", str(tmp_path / name),
@@ -368,7 +368,7 @@ def test_generate_params_out_then_agents_resimulates_those_agents(
     (["--params-out", "{dir}/a.txt"], "--params-out"),
     (["--params-out", "{dir}/nowhere/a.json"], "does not exist"),
     (["--agents", "{agents_bad}", "--population", "3"], "not both"),
-    (["--out", "{dir}/c.txt"], "--out"),
+    (["--out", "{dir}/c.xyz"], "--out"),
 ])
 def test_generate_agent_file_flags_refused(synth: dict[str, Path], capsys: pytest.CaptureFixture[str],
                                            extra: list[str], needle: str) -> None:
