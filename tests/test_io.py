@@ -429,7 +429,8 @@ def test_pedpy_reads_our_sqlite_and_text(tmp_path: Path) -> None:
 
 
 def test_a_jupedsim_simulation_reads_back(tmp_path: Path) -> None:
-    jps = _need("jupedsim")
+    # jupedsim pulls PySide6 and vtk (~1.2 GB): not in CI's extras; this runs where it is installed
+    jps = pytest.importorskip("jupedsim")
     shapely = importlib.import_module("shapely")
     out = tmp_path / "jps.sqlite"
     writer = jps.SqliteTrajectoryWriter(output_file=out, every_nth_frame=5)  # type: ignore[attr-defined]
