@@ -173,3 +173,133 @@ def test_python_m_crowdes_runs_the_cli() -> None:
 
     r = subprocess.run([sys.executable, "-m", "crowdes", "--version"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == f"crowdes {crowdes.__version__}"
+
+
+# ------------------------------------------------------------------ install profile (no torch)
+_NO_TORCH = "import sys\nsys.modules['torch'] = None  # as if torch were not installed\n"
+_MODEL_HINT = 'pip install torch==2.13.0 && pip install "crowdes[model]"'
+
+
+def _run_without_torch(code: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", _NO_TORCH + code], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("argv", [
+    ["generate", "--out", "never.csv"],
+    ["generate", "--duration", "5", "--seed", "1", "--out", "never.csv"],
+    ["train", "all", "--data-dir", "nowhere", "--out", "never"],
+    ["benchmark", "--split", "zara1"],
+])
+def test_torch_commands_without_torch_say_the_extra_in_one_line(argv: list[str], tmp_path: Path) -> None:
+    code = (f"from crowdes.cli import main\nrc = main({argv!r})\n"
+            "print(rc, sys.modules.get('torch') is None)")
+    out = subprocess.run([sys.executable, "-c", _NO_TORCH + code], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.stdout.split() == ["2", "True"], out.stderr
+    assert out.stderr == f"crowdes: error: 'crowdes {argv[0]}' needs the model extra: {_MODEL_HINT}\n"
+    assert not (tmp_path / "never.csv").exists()
+
+
+def test_torch_command_help_works_without_torch() -> None:
+    out = _run_without_torch(
+        "from crowdes.cli import main\ntry:\n    main(['generate', '--help'])\nexcept SystemExit as e:\n"
+        "    print('rc', e.code)\n")
+    assert out.returncode == 0, out.stderr
+    assert "--duration" in out.stdout and out.stdout.split()[-2:] == ["rc", "0"]
+
+
+def test_evaluate_and_render_work_without_torch(golden_dir: Path, tmp_path: Path) -> None:
+    case = golden_dir / "synthetic_types_5fps"
+    res = tmp_path / "m.json"
+    csv = tmp_path / "t.csv"
+    code = (
+        "from crowdes.cli import main\n"
+        f"rc = main(['evaluate', {str(case / 'generated.csv.gz')!r}, {str(case / 'reference.csv.gz')!r}, "
+        f"'--scene', {str(case / 'scene.json')!r}, '--json', {str(res)!r}])\n"
+        "import numpy as np\nfrom crowdes import CrowdScenario\n"
+        "CrowdScenario.from_columns({'agent_id': [0] * 5 + [1] * 5, 'frame': list(range(5)) * 2,\n"
+        "    'x': np.linspace(10, 20, 10), 'y': np.full(10, 20.0)}, fps=5).to_csv("
+        f"{str(csv)!r})\n"
+        f"rc2 = main(['render', {str(csv)!r}, '--scene', 'campus', '--heatmap', "
+        f"{str(tmp_path / 'h.png')!r}, '--quiet'])\n"
+        "print(rc, rc2, sys.modules.get('torch') is None)"
+    )
+    out = _run_without_torch(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-3:] == ["0", "0", "True"], out.stdout + out.stderr
+    want = json.loads((case / "expected.json").read_text())["metrics"]
+    assert json.loads(res.read_text())["dtw"] == pytest.approx(want["DTW"], rel=1e-9)
+    assert (tmp_path / "h.png").stat().st_size > 0
+
+
+def test_torch_backed_names_raise_an_import_error_naming_the_extra() -> None:
+    code = (
+        "import crowdes\nfrom crowdes import Controls, CrowdScenario, NavMesh, Scene  # no torch needed\n"
+        "for name in ('CrowdES', 'Emitter', 'Simulator'):\n"
+        "    try:\n        getattr(crowdes, name)\n    except ImportError as exc:\n"
+        "        print(type(exc).__name__, exc.name, str(exc).count(chr(10)), '[model]' in str(exc))\n"
+        "try:\n    from crowdes import CrowdES\nexcept ImportError as exc:\n    print('from-import', exc.name)\n"
+    )
+    out = _run_without_torch(code)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines() == [
+        "ImportError CrowdES 0 True", "ImportError Emitter 0 True", "ImportError Simulator 0 True",
+        "from-import CrowdES",
+    ]
+
+
+def test_version_is_fast_and_imports_nothing_heavy() -> None:
+    import time
+
+    code = ("import sys\nfrom crowdes.cli import main\ntry:\n    main(['--version'])\nexcept SystemExit:\n"
+            "    pass\nprint(sorted(m for m in ('numpy', 'pydantic', 'torch', 'scipy') if m in sys.modules))")
+    assert _run_python(code) == "[]"
+    best = float("inf")
+    for _ in range(3):  # best of 3: about 0.1 s here; the bound leaves room for a loaded machine
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "crowdes", "--version"], capture_output=True, check=True)
+        best = min(best, time.perf_counter() - t0)
+    assert best < 0.5, f"crowdes --version took {best:.2f} s"
+
+
+def _requirements() -> tuple[list[str], dict[str, list[str]]]:
+    import tomllib
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    return project["dependencies"], project["optional-dependencies"]
+
+
+def test_core_install_has_no_torch_and_the_model_extra_keeps_the_cpu_build() -> None:
+    from packaging.requirements import Requirement
+
+    core, extras = _requirements()
+    names = {Requirement(r).name.lower() for r in core}
+    assert not names & {"torch", "pot"}, "the core install must not pull torch or POT"
+    assert {Requirement(r).name.lower() for r in extras["model"]} >= {"torch", "pot"}
+    assert {Requirement(r).name.lower() for r in extras["io"]} >= {"pyarrow", "pandas"}
+    for group in [core, *extras.values()]:
+        for r in map(Requirement, group):
+            if r.name.lower() == "torch":  # never make pip replace the CPU build of the README
+                assert r.specifier.contains("2.13.0"), r
+
+
+def _readme_command(title: str) -> str:
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    block = text.split(f"**{title}**", 1)[1].split("```bash\n", 1)[1].split("\n```", 1)[0]
+    assert "\n" not in block.strip(), f"README {title!r}: one command line"
+    return block.strip()
+
+
+def test_readme_commands_and_ci_run() -> None:
+    run_job = _readme_command("Run the main job")
+    assert run_job.startswith("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 && ")
+    assert 'pip install -e ".[model]"' in run_job and "crowdes generate" in run_job
+    tests = _readme_command("Run the tests")
+    assert tests.startswith("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 && ")
+    _, extras = _requirements()
+    listed = tests.split('pip install -e ".[', 1)[1].split("]", 1)[0].split(",")
+    assert set(listed) == set(extras), "the test command installs every extra"
+    ci = (REPO / ".ci" / "run").read_text(encoding="utf-8").splitlines()
+    marker = next(i for i, line in enumerate(ci) if "README test command" in line)
+    assert ci[marker + 1] == tests, ".ci/run must run exactly the README's test command"

@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 import warnings
 from collections.abc import Sequence
 from typing import NoReturn
 
 from crowdes._version import __version__
-from crowdes.errors import CrowdESError
 
 __all__ = ["main"]
 
@@ -45,6 +45,25 @@ _COMMANDS: dict[str, str] = {
     "generate": "crowdes._generate_cli",
     "render": "crowdes._generate_cli",
 }
+
+
+# commands that run the learned networks: they need torch (the ``model`` extra)
+_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark"})
+_MODEL_EXTRA_HINT = 'pip install torch==2.13.0 && pip install "crowdes[model]"'
+
+
+def _missing_model_extra(argv: Sequence[str]) -> str | None:
+    """The one-line error for a torch command when torch is not installed (``None`` = fine)."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command not in _NEEDS_TORCH or any(a in ("-h", "--help") for a in argv):
+        return None
+    try:
+        found = importlib.util.find_spec("torch") is not None
+    except (ImportError, ValueError):  # a broken or blocked torch (sys.modules['torch'] = None)
+        found = False
+    if found:
+        return None
+    return f"'crowdes {command}' needs the model extra: {_MODEL_EXTRA_HINT}"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -87,11 +106,17 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``crowdes`` console script; returns the exit code."""
     args_in = list(sys.argv[1:] if argv is None else argv)
+    missing = _missing_model_extra(args_in)
+    if missing:
+        print(f"crowdes: error: {missing}", file=sys.stderr)
+        return 2
     parser = build_parser(_modules_for(args_in))
     args = parser.parse_args(args_in)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    from crowdes.errors import CrowdESError  # here: ``crowdes --version`` imports no pydantic
+
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning  # restored on exit

@@ -17,7 +17,7 @@ import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,6 +37,11 @@ from crowdes._semantics import (
 )
 from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError, ValidationError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from collections.abc import Sequence
+
+    import numpy.typing as npt
 
 __all__ = [
     "DEFAULT_WALKABLE_CLASSES",
@@ -86,6 +91,13 @@ class Scene:
     walkable: BoolArray | None = None
     semantics_known: bool | None = None
     walkable_classes: tuple[SemanticClass, ...] = DEFAULT_WALKABLE_CLASSES
+
+    if TYPE_CHECKING:  # the forms users pass: numpy scalars, nested lists, arrays (normalised below)
+        def __init__(self, height: int | np.integer[Any], width: int | np.integer[Any],
+                     homography: npt.ArrayLike = ..., fps: float | np.floating[Any] | np.integer[Any] = ...,
+                     length: int | np.integer[Any] | None = ..., name: str | None = ...,
+                     semantic: npt.ArrayLike | None = ..., walkable: npt.ArrayLike | None = ...,
+                     semantics_known: bool | None = ..., walkable_classes: Sequence[int] = ...) -> None: ...
 
     def __post_init__(self) -> None:
         try:

@@ -10,9 +10,9 @@ naming the record, the field and the value.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from enum import IntEnum
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 from pydantic import (
@@ -26,6 +26,19 @@ from pydantic import (
 from crowdes._model import Integer, Number, Record, finite, number
 from crowdes.params._region import Point2, Region, normalised_shares, region_of
 from crowdes.params._region import coordinate as _coordinate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from crowdes.params._typing import (
+        AgentLike,
+        AgentTypeLike,
+        FloatLike,
+        IntLike,
+        MatrixLike,
+        PerTypeLike,
+        PointLike,
+        RegionLike,
+        SharesLike,
+    )
 
 __all__ = [
     "MAX_AGENTS",
@@ -142,6 +155,11 @@ class AgentParams(Record):
         "emitter's groups: in a generated scenario the agent_id of the group's first member). "
         "None = alone.",
     )
+
+    if TYPE_CHECKING:  # the forms users pass (crowdes.params._typing); the validators normalise them
+        def __init__(self, *, agent_type: AgentTypeLike = ..., pace: FloatLike, start_time: FloatLike,
+                     start: PointLike, end: PointLike, agent_id: IntLike | None = ...,
+                     group_id: IntLike | None = ...) -> None: ...
 
     @field_validator("pace", "start_time")
     @classmethod
@@ -276,6 +294,19 @@ class Controls(Record):
         description="Deprecated alias of the call's homography: 3x3 pixel (col, row, 1) -> world metres "
         "of an image/mask input (refused for a built-in scene or a Scene).",
     )
+
+    if TYPE_CHECKING:  # the forms users pass (crowdes.params._typing); the validators normalise them
+        def __init__(
+            self, *, population: IntLike | None = ..., population_multiplier: FloatLike | None = ...,
+            population_schedule: MatrixLike | None = ..., spawn_region: RegionLike | None = ...,
+            destination_region: RegionLike | None = ..., type_mix: PerTypeLike | SharesLike | None = ...,
+            pace_scale: FloatLike | None = ..., pace_by_type: PerTypeLike | None = ...,
+            group_size_probs: SharesLike | None = ..., agents: Sequence[AgentLike] = ...,
+            on_emit: Callable[[list[AgentParams]], list[AgentParams]] | None = ...,
+            seed: IntLike | None = ..., emitter_seed: IntLike | None = ...,
+            simulator_seed: IntLike | None = ..., meters_per_pixel: FloatLike | None = ...,
+            homography: MatrixLike | None = ...,
+        ) -> None: ...
 
     @field_validator("population_multiplier", "pace_scale", "meters_per_pixel")
     @classmethod

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -12,6 +12,12 @@ from pydantic import ConfigDict, Field, field_serializer, field_validator, model
 
 from crowdes._model import Number, Record, finite
 from crowdes.errors import DataFormatError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import os
+    from collections.abc import Sequence
+
+    from crowdes.params._typing import PolygonLike
 
 __all__ = ["Point2", "Region", "coordinate", "normalised_shares", "region_of"]
 
@@ -72,6 +78,10 @@ class Region(Record):
     mask: Any = Field(
         default=None, description="(H, W) bool mask on the scene's pixel grid (True = inside), or None."
     )
+
+    if TYPE_CHECKING:  # the forms users pass (crowdes.params._typing); the validators normalise them
+        def __init__(self, *, polygons: Sequence[PolygonLike] = ...,
+                     mask: npt.ArrayLike | str | os.PathLike[str] | None = ...) -> None: ...
 
     @field_validator("polygons")
     @classmethod
