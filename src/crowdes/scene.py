@@ -94,7 +94,8 @@ class Scene:
 
     if TYPE_CHECKING:  # the forms users pass: numpy scalars, nested lists, arrays (normalised below)
         def __init__(self, height: int | np.integer[Any], width: int | np.integer[Any],
-                     homography: npt.ArrayLike = ..., fps: float | np.floating[Any] | np.integer[Any] = ...,
+                     homography: Sequence[Sequence[float]] | npt.NDArray[Any] = ...,
+                     fps: float | np.floating[Any] | np.integer[Any] = ...,
                      length: int | np.integer[Any] | None = ..., name: str | None = ...,
                      semantic: npt.ArrayLike | None = ..., walkable: npt.ArrayLike | None = ...,
                      semantics_known: bool | None = ..., walkable_classes: Sequence[int] = ...) -> None: ...

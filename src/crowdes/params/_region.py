@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import os
     from collections.abc import Sequence
 
-    from crowdes.params._typing import PolygonLike
+    from crowdes.params._typing import MatrixLike, PolygonLike
 
 __all__ = ["Point2", "Region", "coordinate", "normalised_shares", "region_of"]
 
@@ -81,7 +81,7 @@ class Region(Record):
 
     if TYPE_CHECKING:  # the forms users pass (crowdes.params._typing); the validators normalise them
         def __init__(self, *, polygons: Sequence[PolygonLike] = ...,
-                     mask: npt.ArrayLike | str | os.PathLike[str] | None = ...) -> None: ...
+                     mask: MatrixLike | str | os.PathLike[str] | None = ...) -> None: ...
 
     @field_validator("polygons")
     @classmethod

@@ -54,11 +54,16 @@ SharesLike: TypeAlias = "Sequence[FloatLike] | npt.NDArray[Any]"
 """Shares or values in order: a list, a tuple or a 1-D array."""
 # Mapping is invariant in its key: one member per key type a user's dict may have
 PerTypeLike: TypeAlias = (
-    "Mapping[str, FloatLike] | Mapping[int, FloatLike] | Mapping[AgentType, FloatLike]"
-    " | Mapping[str | int, FloatLike] | Mapping[AgentTypeLike, FloatLike]"
+    "Mapping[AgentTypeLike, FloatLike] | Mapping[str, FloatLike] | Mapping[int, FloatLike]"
+    " | Mapping[AgentType, FloatLike] | Mapping[str | int, FloatLike]"
 )
 """A value per agent type: a dict keyed by type name, number or ``AgentType``."""
-RegionLike: TypeAlias = "Region | npt.ArrayLike | str | os.PathLike[str]"
+# one Sequence member with a union element (a point, a polygon or a mask row), not npt.ArrayLike or
+# several Sequence members: with those, mypy infers a mixed int/float literal as list[object]
+RegionLike: TypeAlias = (
+    "Region | Sequence[Sequence[FloatLike] | Sequence[PointLike] | npt.NDArray[Any]] | npt.NDArray[Any]"
+    " | str | os.PathLike[str]"
+)
 """A region: a ``Region``, a polygon ``[(x, y), ...]``, a list of polygons, an (H, W) mask array or a
 mask PNG path."""
 AgentLike: TypeAlias = "AgentParams | Mapping[str, Any]"
