@@ -39,10 +39,11 @@ def main(argv: list[str] | None = None) -> None:
     again = model.generate("campus", args.duration, Controls(population=0, agents=tuple(edited)), seed=0,
                            progress=False)
 
+    ids = [a.agent_id for a in edited if a.agent_id is not None]  # the file keeps every agent's id
     print(f"generated {crowd.n_agents} agents; re-simulated {again.n_agents} edited agents "
-          f"(ids kept: {sorted(again.params) == sorted(a.agent_id for a in edited)})")
-    slow = sum(again.params[a.agent_id].pace for a in edited) / len(edited)
-    fast = sum(crowd.params[a.agent_id].pace for a in agents) / len(agents)
+          f"(ids kept: {sorted(again.params) == sorted(ids)})")
+    slow = sum(again.params[i].pace for i in ids) / len(ids)
+    fast = sum(crowd.params[i].pace for i in ids) / len(ids)
     print(f"mean pace {fast:.2f} -> {slow:.2f} m/s")
     print(f"agent {first.agent_id} now ends at ({edited[0].end[0]:.1f}, {edited[0].end[1]:.1f}) m")
 

@@ -209,7 +209,7 @@ def test_torch_command_help_works_without_torch() -> None:
     assert "--duration" in out.stdout and out.stdout.split()[-2:] == ["rc", "0"]
 
 
-def test_evaluate_and_render_work_without_torch(golden_dir: Path, tmp_path: Path) -> None:
+def test_evaluate_render_convert_work_without_torch(golden_dir: Path, tmp_path: Path) -> None:
     case = golden_dir / "synthetic_types_5fps"
     res = tmp_path / "m.json"
     csv = tmp_path / "t.csv"
@@ -223,11 +223,13 @@ def test_evaluate_and_render_work_without_torch(golden_dir: Path, tmp_path: Path
         f"{str(csv)!r})\n"
         f"rc2 = main(['render', {str(csv)!r}, '--scene', 'campus', '--heatmap', "
         f"{str(tmp_path / 'h.png')!r}, '--quiet'])\n"
-        "print(rc, rc2, sys.modules.get('torch') is None)"
+        f"rc3 = main(['convert', {str(csv)!r}, {str(tmp_path / 't.sqlite')!r}, '--fps', '5'])\n"
+        "print(rc, rc2, rc3, sys.modules.get('torch') is None)"
     )
     out = _run_without_torch(code)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split()[-3:] == ["0", "0", "True"], out.stdout + out.stderr
+    assert out.stdout.split()[-4:] == ["0", "0", "0", "True"], out.stdout + out.stderr
+    assert (tmp_path / "t.sqlite").stat().st_size > 0
     want = json.loads((case / "expected.json").read_text())["metrics"]
     assert json.loads(res.read_text())["dtw"] == pytest.approx(want["DTW"], rel=1e-9)
     assert (tmp_path / "h.png").stat().st_size > 0
