@@ -301,7 +301,8 @@ def test_readme_commands_and_ci_run() -> None:
     assert tests.startswith("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0 && ")
     _, extras = _requirements()
     listed = tests.split('pip install -e ".[', 1)[1].split("]", 1)[0].split(",")
-    assert set(listed) == set(extras), "the test command installs every extra"
+    # every extra but jupedsim (~1.2 GB of PySide6 + VTK for one round-trip test, skipped without it)
+    assert set(listed) == set(extras) - {"jupedsim"}, "the test command installs every extra the tests need"
     ci = (REPO / ".ci" / "run").read_text(encoding="utf-8").splitlines()
     marker = next(i for i, line in enumerate(ci) if "README test command" in line)
     assert ci[marker + 1] == tests, ".ci/run must run exactly the README's test command"
