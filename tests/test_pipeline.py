@@ -177,3 +177,15 @@ def test_cli_bad_output_path_fails_before_the_work(tmp_path: Path, capsys: pytes
     assert main(["scenes", "export", "campus", "--png", str(tmp_path / "x" / "y.png")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("crowdes: error: ") and "y.png" in err and err.count("\n") == 1  # an OSError, one line
+
+
+def test_a_loaded_model_pickles_and_generates_the_same(model: CrowdES) -> None:
+    import pickle
+
+    model.generate("campus", duration=10, seed=3, progress=False)  # fill the caches first
+    copy = pickle.loads(pickle.dumps(model))
+    a = model.generate("campus", duration=20, seed=4, progress=False)
+    b = copy.generate("campus", duration=20, seed=4, progress=False)
+    assert a.n_rows > 0
+    for k in ("agent_id", "agent_type", "frame", "x", "y"):
+        assert np.array_equal(getattr(a, k), getattr(b, k)), k

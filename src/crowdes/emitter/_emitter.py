@@ -133,6 +133,18 @@ class Emitter:
             weakref.WeakKeyDictionary()
         )
 
+    def __getstate__(self) -> dict[str, Any]:
+        # the per-scene / per-generator caches are weak references (not picklable): a copy starts empty
+        state = self.__dict__.copy()
+        state["_layouts"] = None
+        state["_pop_states"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._layouts = weakref.WeakKeyDictionary()
+        self._pop_states = weakref.WeakKeyDictionary()
+
     @property
     def pipeline(self) -> AgentDiffusionPipeline:
         """The sampling loop: the injected ``sampler``'s, else that of ``config.sampler``."""

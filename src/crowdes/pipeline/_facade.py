@@ -67,6 +67,16 @@ class CrowdES:
     max_min_distance: float = 2.0
     """Largest ``generate(min_distance=)`` in metres (a wider spacing is not feasible in a crowd)."""
 
+    def __getstate__(self) -> dict[str, Any]:
+        # picklable (to send a loaded model to worker processes): the navmesh cache is weak, a copy starts empty
+        state = self.__dict__.copy()
+        state["_navmeshes"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._navmeshes = weakref.WeakKeyDictionary()
+
     def navmesh(self, scene: Scene) -> NavMesh:
         """The walkable navmesh of ``scene`` (built once per scene object, then cached)."""
         nav = self._navmeshes.get(scene)
