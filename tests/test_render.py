@@ -93,7 +93,7 @@ def test_cli_render(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_clock_and_scale_bar_lengths() -> None:
-    from crowdes.render import _bar_metres, clock
+    from crowdes._overlay import _bar_metres, clock
 
     assert (clock(0, 5), clock(149, 5), clock(300, 5), clock(5 * 3600 + 5 * 61, 5)) == (
         "00:00", "00:29", "01:00", "1:01:01")

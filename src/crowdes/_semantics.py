@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from crowdes._image import decode_colours
 from crowdes._limits import (
     FPS_RANGE,
     METERS_PER_PIXEL_RANGE,
@@ -15,7 +16,7 @@ from crowdes._limits import (
     check_count,
     check_range,
 )
-from crowdes._types import FloatArray
+from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError, ValidationError
 
 __all__ = [
@@ -25,6 +26,7 @@ __all__ = [
     "apply_homography",
     "check_homography",
     "check_meters_per_pixel",
+    "decode_palette",
     "homography_from",
     "parse_scene_fields",
 ]
@@ -199,3 +201,10 @@ def json_repr(value: Any, n: int = 40) -> str:
     except (TypeError, ValueError):
         text = repr(value)
     return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def decode_palette(
+    rgb: np.ndarray[Any, np.dtype[np.uint8]],
+) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], BoolArray]:
+    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour"."""
+    return decode_colours(rgb, {int(k): v for k, v in SEMANTIC_PALETTE.items()})

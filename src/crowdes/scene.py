@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from crowdes._image import decode_colours, read_image, read_image_size
+from crowdes._image import read_image, read_image_size
 from crowdes._limits import FPS_RANGE, as_int, check_count, check_range
 from crowdes._semantics import (
     COLOUR_MODES,
@@ -32,6 +32,7 @@ from crowdes._semantics import (
     apply_homography,
     check_homography,
     check_meters_per_pixel,
+    decode_palette,
     homography_from,
     parse_scene_fields,
 )
@@ -309,7 +310,7 @@ class Scene:
         """
         p = Path(path)
         rgb = read_image(p, modes=COLOUR_MODES)
-        sem, ok = _decode_palette(rgb)
+        sem, ok = decode_palette(rgb)
         if not ok.all():
             r, c = (int(v) for v in np.argwhere(~ok)[0])
             colour = tuple(int(v) for v in rgb[r, c])
@@ -363,7 +364,7 @@ class Scene:
         if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
             raise SceneError(f"an RGB scene image must be (H, W, 3) uint8, got {arr.shape} {arr.dtype}")
         kw: dict[str, Any] = {"meters_per_pixel": meters_per_pixel, "homography": homography, "fps": fps}
-        sem, ok = _decode_palette(arr)
+        sem, ok = decode_palette(arr)
         if ok.all():
             return cls.from_semantic(sem, name=name, **kw)
         grey = (arr[..., 0] == arr[..., 1]) & (arr[..., 1] == arr[..., 2])
@@ -496,10 +497,3 @@ class Scene:
     def to_json(self, path: str | Path) -> None:
         """Write ``scene.json`` (readable by :meth:`from_json`)."""
         Path(path).write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
-
-
-def _decode_palette(
-    rgb: np.ndarray[Any, np.dtype[np.uint8]],
-) -> tuple[np.ndarray[Any, np.dtype[np.uint8]], BoolArray]:
-    """The palette decoder: (H, W, 3) colours -> (H, W) class ids and (H, W) "is a palette colour"."""
-    return decode_colours(rgb, {int(k): v for k, v in SEMANTIC_PALETTE.items()})

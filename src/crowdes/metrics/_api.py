@@ -21,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from crowdes._limits import FPS_RANGE, MAX_COORDINATE_M, as_int, check_memory, check_range
+from crowdes._limits import FPS_RANGE, MAX_COORDINATE_M, as_int, check_range
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import MetricError, ValidationError
 from crowdes.metrics._collision import colliding_rows
+from crowdes.metrics._costs import check_length, check_resample, sample_step
 from crowdes.metrics._dtw import MinDTW, min_pairwise_dtw
 from crowdes.metrics._emd import emd_1d
 from crowdes.metrics._kinematics import AgentKinematics, agent_kinematics
@@ -111,48 +112,6 @@ def _as_metric(parse: Callable[[Any, str], Any], value: Any, name: str) -> Any:
         raise MetricError(str(exc)) from None
 
 
-# bytes per sampled second of the scene-level series (both scenarios: counts, the three
-# series, bincounts and the sorted copies of the EMDs)
-_BYTES_PER_SAMPLE = 256
-# bytes per row of a resampled scenario (five columns and the per-agent pieces)
-_BYTES_PER_ROW = 96
-
-
-def check_length(length: int, fps: float) -> None:
-    """Raise before the scene-level series of ``length`` frames are allocated if they are over the memory limit.
-
-    Raises:
-        LimitError: naming ``length`` and the limit (``--max-memory`` / ``CROWDES_MAX_MEMORY``).
-    """
-    n = (length + _step(fps) - 1) // _step(fps)
-    check_memory(float(n) * _BYTES_PER_SAMPLE,
-                 f"comparing length {length} frames ({n} sampled seconds at {fps:g} fps)")
-
-
-def resampled_rows(s: CrowdScenario, fps: float) -> float:
-    """Rows :meth:`CrowdScenario.resample` to ``fps`` would make (computed from the agents' spans, no allocation)."""
-    if s.n_rows == 0:
-        return 0.0
-    starts, ends = s.agent_bounds
-    ratio = fps / s.fps
-    f0 = s.frame[starts].astype(np.float64) * ratio
-    f1 = s.frame[ends - 1].astype(np.float64) * ratio
-    n = np.floor(f1 + 1e-9) - np.ceil(f0 - 1e-9) + 1
-    return float(np.maximum(n, 1.0).sum())
-
-
-def check_resample(s: CrowdScenario, fps: float, what: str) -> None:
-    """Raise if resampling ``s`` to ``fps`` would be over the memory limit (names the rates and the rows).
-
-    Raises:
-        LimitError: naming ``what``, both frame rates, the rows and the limit.
-    """
-    if fps == s.fps:
-        return
-    n = resampled_rows(s, fps)
-    check_memory(n * _BYTES_PER_ROW, f"resampling {what} from {s.fps:g} to {fps:g} fps ({n:.4g} rows)")
-
-
 def _frames_below(s: CrowdScenario, length: int) -> CrowdScenario:
     # frames are >= 0 by construction; skip the copy when nothing is cut
     if s.n_rows and int(s.frame.max()) < length:
@@ -203,10 +162,6 @@ def _warn_outside(s: CrowdScenario, bounds: tuple[float, float, float, float], w
         )
 
 
-def _step(fps: float) -> int:
-    return max(1, round(fps))
-
-
 def _series(
     p: _Pair, scene: Scene | None, extent: Extent | None, grid: int, outside: OutsideRule
 ) -> tuple[QuadratSeries, QuadratSeries]:
@@ -223,7 +178,7 @@ def _series(
         raise MetricError("scene-level metrics need a scene (image quadrats) or an extent (world rectangle)")
     if isinstance(grid, (bool, np.bool_)) or not isinstance(grid, (int, np.integer)) or not 1 <= grid <= MAX_GRID:
         raise MetricError(f"grid must be a whole number of quadrats per side in 1..{MAX_GRID}, got {grid!r}")
-    step = _step(p.fps)
+    step = sample_step(p.fps)
     out = []
     unit = "px" if extent is None else "m"
     for s, what in ((gen, "generated"), (ref, "reference")):

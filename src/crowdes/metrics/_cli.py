@@ -104,7 +104,7 @@ def _scene_file(args: argparse.Namespace) -> Any:
     from crowdes import scenes
     from crowdes._limits import LimitError
     from crowdes.errors import DataFormatError
-    from crowdes.metrics._api import check_length
+    from crowdes.metrics._costs import check_length
     from crowdes.scene import Scene
 
     name = args.scene
@@ -136,7 +136,7 @@ def _read_pair(args: argparse.Namespace, scene_file: Any) -> tuple[Any, Any]:
 def _read_both(args: argparse.Namespace, scene_file: Any) -> tuple[Any, Any]:
     from crowdes._cli_io import check_gaps, read_cli_tracks
     from crowdes.errors import DataFormatError
-    from crowdes.metrics._api import check_resample
+    from crowdes.metrics._costs import check_resample
 
     coords = "pixel" if scene_file is not None else "world"
     ref_fps, fps_from = (scene_file.fps, "the scene.json's") if scene_file is not None else (None, "")
@@ -174,7 +174,7 @@ def _check_scene_names(args: argparse.Namespace, name: str) -> None:
 
 def _length(args: argparse.Namespace, scene_file: Any, gen: Any, ref: Any) -> int:
     """Frames compared, with a warning when GENERATED is implicitly cut (or shorter)."""
-    from crowdes.metrics._api import check_length
+    from crowdes.metrics._costs import check_length
 
     fps = ref.fps
     if args.length is not None:

@@ -32,6 +32,14 @@ from pydantic import ConfigDict, Field
 from torch import nn
 
 from crowdes._model import Record
+from crowdes.models._layers import Affine
+from crowdes.models._layers import affine as _affine
+from crowdes.models._layers import fourier as _fourier
+from crowdes.models._layers import heads as _heads
+from crowdes.models._layers import linear as _linear
+from crowdes.models._layers import merge as _merge
+from crowdes.models._layers import mlp as _mlp
+from crowdes.models._layers import norm as _norm
 
 __all__ = ["AgentDenoiser", "ConditionEncoding", "DenoiserConfig", "Prepared", "TimeTerms", "timestep_embedding"]
 
@@ -157,49 +165,6 @@ def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.T
         f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
         a = pts[..., None] * f
         return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
-
-
-def _heads(x: torch.Tensor, n_heads: int) -> torch.Tensor:
-    """(B, N, d) -> (B, heads, N, d / heads)."""
-    b, n, d = x.shape
-    return x.view(b, n, n_heads, d // n_heads).transpose(1, 2)
-
-
-def _merge(x: torch.Tensor) -> torch.Tensor:
-    """(B, heads, N, d / heads) -> (B, N, d)."""
-    b, h, n, e = x.shape
-    return x.transpose(1, 2).reshape(b, n, h * e)
-
-
-Affine = tuple[torch.Tensor, torch.Tensor]
-"""(weight, bias) of a linear or layer-norm layer, bound as plain tensors."""
-
-
-def _affine(m: nn.Module) -> Affine:
-    return m.weight, m.bias  # type: ignore[return-value]
-
-
-def _linear(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """``m(x)`` for an ``nn.Linear`` without the module-call overhead (tiny tensors)."""
-    return F.linear(x, m.weight, m.bias)  # type: ignore[arg-type]
-
-
-def _mlp(m: nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """``m(x)`` for an ``nn.Sequential(Linear, GELU, Linear)``."""
-    return _linear(m[2], F.gelu(_linear(m[0], x)))  # type: ignore[index]
-
-
-def _norm(m: nn.LayerNorm, x: torch.Tensor) -> torch.Tensor:
-    """``m(x)`` without the module-call overhead."""
-    return F.layer_norm(x, m.normalized_shape, m.weight, m.bias, m.eps)
-
-
-def _fourier(x: torch.Tensor, freqs: torch.Tensor) -> torch.Tensor:
-    """(..., D) -> (..., D (1 + 2 n)): x, then sin and cos of x times each of the n frequencies."""
-    if freqs.numel() == 0:
-        return x
-    a = x[..., None] * freqs
-    return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
 
 
 class _BlockWeights(NamedTuple):

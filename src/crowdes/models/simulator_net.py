@@ -34,7 +34,8 @@ from torch import nn
 
 from crowdes._model import Record
 from crowdes.errors import CheckpointError, FieldValidationError
-from crowdes.models.denoiser import _linear, _mlp
+from crowdes.models._layers import linear as _linear
+from crowdes.models._layers import mlp as _mlp
 
 __all__ = [
     "AGENT_DIM",

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from enum import IntEnum
 from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
@@ -23,7 +22,8 @@ from pydantic import (
     model_validator,
 )
 
-from crowdes._model import Integer, Number, Record, finite, number
+from crowdes._model import Integer, Number, Record, finite
+from crowdes.params._agent_type import AgentType, parse_agent_type
 from crowdes.params._region import Point2, Region, normalised_shares, region_of
 from crowdes.params._region import coordinate as _coordinate
 
@@ -60,21 +60,6 @@ __all__ = [
 ]
 
 
-class AgentType(IntEnum):
-    """Kind of moving agent (the integer is the ``agent_type`` CSV column).
-
-    >>> AgentType(1).name
-    'RIDER'
-    """
-
-    PEDESTRIAN = 0
-    """A person on foot."""
-    RIDER = 1
-    """Bicycle, skateboard or similar."""
-    VEHICLE = 2
-    """Cart, car or bus."""
-
-
 # ---------------------------------------------------------------- limits (module constants)
 # Each is read when a record is validated: assign a new value (e.g.
 # ``crowdes.params.MAX_POPULATION = 5000``) before building the record for a legitimately big job.
@@ -102,19 +87,7 @@ METERS_PER_PIXEL_RANGE = (0.001, 100.0)
 _finite = finite
 
 
-def _agent_type(v: Any) -> Any:
-    """An :class:`AgentType`, its int value (numpy too) or its name ('pedestrian', ...)."""
-    if isinstance(v, AgentType):
-        return v
-    if isinstance(v, str):
-        try:
-            return AgentType[v.strip().upper()]
-        except KeyError:
-            raise ValueError("agent type must be 0/'pedestrian', 1/'rider' or 2/'vehicle'") from None
-    return number(v)
-
-
-_Type = Annotated[AgentType, BeforeValidator(_agent_type)]
+_Type = Annotated[AgentType, BeforeValidator(parse_agent_type)]
 _INT64 = 2**63 - 1
 
 
@@ -391,7 +364,7 @@ class Controls(Record):
             shares: list[Any] = [0.0, 0.0, 0.0]
             for k, s in v.items():
                 try:
-                    t = AgentType(_agent_type(k))
+                    t = AgentType(parse_agent_type(k))
                 except ValueError:
                     raise ValueError(f"type_mix: unknown agent type {k!r} (pedestrian, rider, vehicle)") from None
                 shares[int(t)] = s
@@ -415,7 +388,7 @@ class Controls(Record):
             out = {}
             for k, p in v.items():
                 try:
-                    t = AgentType(int(k)) if isinstance(k, str) and k.strip().isdigit() else AgentType(_agent_type(k))
+                    t = AgentType(int(k)) if isinstance(k, str) and k.strip().isdigit() else AgentType(parse_agent_type(k))
                 except ValueError:
                     raise ValueError(f"pace_by_type: unknown agent type {k!r} (pedestrian, rider, vehicle)") from None
                 out[t] = p

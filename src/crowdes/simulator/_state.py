@@ -19,6 +19,7 @@ from crowdes.errors import ValidationError
 from crowdes.params import AgentParams
 from crowdes.scenario import CrowdScenario, smooth_tracks
 from crowdes.scene import Scene
+from crowdes.simulator._external import external_arrays
 from crowdes.simulator._features import SceneMaps
 from crowdes.simulator._kernels import ACTIVE, DONE, PENDING
 from crowdes.simulator._rules import NavMeshLike, RolloutRules
@@ -344,7 +345,7 @@ class SimulationState:
                 :data:`MAX_EXTERNAL` agents, a speed over :data:`MAX_EXTERNAL_SPEED`
                 m/s, or a position more than 10 scene sizes outside the scene image.
         """
-        p, v = _external_arrays(positions, velocities)
+        p, v = external_arrays(positions, velocities)
         self._check_extent(p)
         m = p.shape[0]
         slots = np.flatnonzero(self._external & (self._status != DONE))
@@ -463,46 +464,3 @@ class SimulationState:
         )
         sc = smooth_tracks(sc, smoothing_s, navmesh=navmesh)
         return sc if fps is None else sc.resample(fps)
-
-
-MAX_EXTERNAL = 10_000
-"""Most external agents one :meth:`SimulationState.set_external` call may place."""
-MAX_EXTERNAL_SPEED = 100.0
-"""Fastest external agent (m/s): a car on a campus is ~15 m/s; faster is a unit error."""
-
-
-def _xy_array(value: Any, name: str) -> np.ndarray[Any, Any]:
-    """A finite (M, 2) float64 array from ``value`` (``name`` in the errors)."""
-    if value is None or isinstance(value, (str, bytes, dict)):
-        raise ValidationError(f"external {name} must be an (M, 2) array of numbers, got {type(value).__name__}")
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise ValidationError(f"external {name} must be numeric (M, 2) arrays in m, m/s "
-                              f"(ragged or non-numeric rows), got {value!r:.60}") from None
-    if a.size == 0:
-        return np.zeros((0, 2))
-    if a.ndim != 2 or a.shape[1] != 2:
-        unit = "m/s" if name == "velocities" else "m"
-        raise ValidationError(f"external {name} must be an (M, 2) array in {unit}, got shape {a.shape}")
-    if not np.isfinite(a).all():
-        raise ValidationError(f"external {name} must be finite (M, 2) arrays in m, m/s: "
-                              f"{int((~np.isfinite(a)).any(axis=1).sum())} rows hold NaN or inf")
-    return a
-
-
-def _external_arrays(positions: Any, velocities: Any) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
-    """Validated (M, 2) positions and velocities of :meth:`SimulationState.set_external`."""
-    p = _xy_array(positions, "positions")
-    if p.shape[0] > MAX_EXTERNAL:
-        raise ValidationError(f"external positions: {p.shape[0]} agents, over the limit of {MAX_EXTERNAL}")
-    v = np.zeros_like(p) if velocities is None else _xy_array(velocities, "velocities")
-    if v.shape != p.shape:
-        raise ValidationError(
-            f"external positions {p.shape} and velocities {v.shape} must be finite (M, 2) arrays in m, m/s"
-        )
-    speed = np.linalg.norm(v, axis=1)
-    if (speed > MAX_EXTERNAL_SPEED).any():
-        raise ValidationError(f"external velocities: {speed.max():.4g} m/s is over the limit of "
-                              f"{MAX_EXTERNAL_SPEED:g} m/s")
-    return p, v
