@@ -23,6 +23,7 @@ import numpy as np
 
 from crowdes._image import read_image, read_image_size
 from crowdes._limits import FPS_RANGE, as_int, check_count, check_range
+from crowdes._openings import OPENING_RADIUS_M, Openings, find_openings
 from crowdes._semantics import (
     COLOUR_MODES,
     DEFAULT_WALKABLE_CLASSES,
@@ -46,7 +47,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "DEFAULT_WALKABLE_CLASSES",
+    "OPENING_RADIUS_M",
     "SEMANTIC_PALETTE",
+    "Openings",
     "Scene",
     "SemanticClass",
     "apply_homography",
@@ -387,6 +390,12 @@ class Scene:
     def walkable_fraction(self) -> float | None:
         """Share of walkable pixels (``None`` without maps)."""
         return None if self.walkable is None else float(self.walkable.mean())
+
+    def openings(self, *, min_width_m: float = 0.5) -> Openings:
+        """Where the walkable area meets the image border (:class:`~crowdes.scene.Openings`, metres)."""
+        if self.walkable is None:
+            raise SceneError("this scene has no walkable mask")
+        return find_openings(self.walkable, self.homography, min_width_m=min_width_m)
 
     def semantic_rgb(self) -> np.ndarray[Any, np.dtype[np.uint8]]:
         """(H, W, 3) uint8 colour-coded semantic map (inverse of :meth:`from_image`)."""

@@ -71,6 +71,15 @@ class EmitterConfig(Record):
         group_spacing_m: Side-by-side distance between group members in metres.
         group_time_s: Mean delay in seconds between the appearance of a group's
             first member and each other one (half-normal).
+        opening_snap: Probability that a generated start (end) farther than
+            ``opening_radius_m`` from every opening of the scene (where its walkable
+            area meets the image border, :meth:`~crowdes.scene.Scene.openings`) is
+            moved onto the nearest opening of its walkable island (an end onto the
+            nearest other opening than its start's); points near an opening are kept.
+            1 (default) = always; 0 = the paper (the model's points as they are).
+            Scenes without openings are unaffected; a ``Controls`` spawn /
+            destination region still has the last word.
+        opening_radius_m: Distance (m) within which a point counts as at an opening.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -88,6 +97,8 @@ class EmitterConfig(Record):
     group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
     group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)
     group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
+    opening_snap: float = Field(default=1.0, ge=0.0, le=1.0)
+    opening_radius_m: float = Field(default=1.0, gt=0.0, le=20.0)
 
     @field_validator("population_block")
     @classmethod

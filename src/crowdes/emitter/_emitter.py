@@ -48,6 +48,7 @@ from crowdes.emitter._features import (
 )
 from crowdes.emitter._groups import expand_groups, group_ids, group_sizes
 from crowdes.emitter._layout import Layout, appearance_weights
+from crowdes.emitter._openings import snap_to_openings
 from crowdes.emitter._population import (
     PopulationState,
     chain_count,
@@ -390,12 +391,17 @@ class Emitter:
                                          self.config.eta if opts.eta is None else float(opts.eta))
         else:
             raw = sample_ablation(self.stats, layout, sizes.size, generator)
+        raw = snap_to_openings(scene, layout, raw, generator, prob=float(self.config.opening_snap),
+                               radius_m=float(self.config.opening_radius_m))
         groups = None
         if sizes.size < n:
             cfg = self.config
             raw = expand_groups(scene, layout, raw, sizes, w, generator, fps=cfg.fps,
                                 spacing_m=cfg.group_spacing_m, time_s=cfg.group_time_s)
             groups = group_ids(sizes)
+            # members offset beside a first member at an opening may stand farther from it
+            raw = snap_to_openings(scene, layout, raw, generator, prob=float(cfg.opening_snap),
+                                   radius_m=float(cfg.opening_radius_m))
         out = raw_to_agents(scene, layout, self.stats, raw, window_start, w, self.config.fps)
         if groups is not None:  # window-local group index of each member of a group of 2+
             out = [a if g < 0 else a.model_copy(update={"group_id": int(g)})

@@ -19,9 +19,11 @@ from __future__ import annotations
 from crowdes.scenes._campus import campus_plaza
 from crowdes.scenes._registry import DEFAULT_SCENE, SceneInfo, available, info, load, regions
 from crowdes.scenes._resolve import resolve_scene
+from crowdes.scenes._synthetic import SYNTHETIC_MAPS, synthetic_map
 
 __all__ = [
     "DEFAULT_SCENE",
+    "SYNTHETIC_MAPS",
     "SceneInfo",
     "available",
     "campus_plaza",
@@ -29,4 +31,5 @@ __all__ = [
     "load",
     "regions",
     "resolve_scene",
+    "synthetic_map",
 ]

@@ -98,3 +98,8 @@ class RolloutRules(Record):
         default=True,
         description="On arrival within goal_radius, walk the rest of the way straight to the goal at the pace.",
     )
+    exit_through_openings: bool = Field(
+        default=True,
+        description="A predicted position off the image removes the agent only where it leaves through walkable "
+                    "border pixels (an opening); elsewhere it is projected back (False: anywhere, session 6).",
+    )

@@ -1,0 +1,112 @@
+"""Starts and ends at the scene's openings: people walk into and out of view where the walkable area meets
+the image border (:meth:`crowdes.scene.Scene.openings`).
+
+The diffusion model (and the layout's M_A) do not see a map's openings well: on a doorless corridor a
+third of the default model's agents appeared and vanished in the middle. :func:`snap_to_openings` moves
+a generated start or end that lies farther than ``radius_m`` from every opening onto the nearest one of
+its walkable island (an end onto the nearest *other* opening than its start's, where there is one, so a
+trip crosses the scene), at the point of the opening closest to it, half a metre inside the picture.
+Points already near an opening are the model's, untouched.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from crowdes._types import FloatArray, IntArray
+from crowdes.emitter._features import uv_to_world, world_to_uv
+from crowdes.emitter._layout import Layout
+from crowdes.scene import Openings, Scene
+
+__all__ = ["OPENING_INSET_M", "snap_to_openings"]
+
+OPENING_INSET_M = 0.5
+"""How far inside the picture (m) a start or end moved onto an opening is placed."""
+
+
+def _scene_openings(scene: Scene, layout: Layout) -> tuple[Openings, FloatArray, IntArray]:
+    """The scene's openings, their inset midpoints' walkable islands and the inset points' offsets (cached)."""
+    cache = layout._centroids
+    if "openings" not in cache:
+        op = scene.openings()
+        comp = layout.navmesh.component(op.midpoints + OPENING_INSET_M * op.inward) if len(op) else np.zeros(0)
+        cache["openings"] = (op, op.inward * OPENING_INSET_M, np.asarray(comp, np.int64))
+    out: tuple[Openings, FloatArray, IntArray] = cache["openings"]
+    return out
+
+
+def _place(op: Openings, inset: FloatArray, k: IntArray, q: FloatArray) -> FloatArray:
+    """Points ``q`` (N, 2) on openings ``k`` (N,), kept a quarter metre from their ends, moved inside."""
+    a, b = op.segments[k, 0], op.segments[k, 1]
+    d = b - a
+    L = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+    t = np.sum((q - a) * d, axis=1) / L**2
+    m = np.minimum(0.25 / L, 0.5)
+    t = np.clip(t, m, 1.0 - m)
+    out: FloatArray = a + t[:, None] * d + inset[k]
+    return out
+
+
+def _pick(dist: FloatArray, allowed: np.ndarray[Any, np.dtype[np.bool_]]) -> IntArray:
+    """Per row, the index of the smallest ``dist`` among the ``allowed`` columns (-1 where none is)."""
+    d = np.where(allowed, dist, np.inf)
+    k = np.argmin(d, axis=1)
+    out: IntArray = np.where(np.isfinite(d[np.arange(d.shape[0]), k]), k, -1).astype(np.int64)
+    return out
+
+
+def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: torch.Generator | None, *,
+                     prob: float, radius_m: float) -> FloatArray:
+    """Raw agent vectors with far-from-opening starts and ends moved onto the scene's openings.
+
+    Args:
+        scene: The scene (its openings and the pixel <-> world mapping).
+        layout: Its layout (the navmesh's islands; caches the openings).
+        raw: (N, 7) raw vectors, start ``(u, v)`` in columns 3-4 and end in 5-6.
+        generator: Source of the ``prob`` draws.
+        prob: Probability that a start (end) farther than ``radius_m`` from every
+            opening is moved (1 = always, 0 = never: ``raw`` unchanged).
+        radius_m: Distance (m) from an opening within which a point counts as at it.
+
+    Returns:
+        (N, 7) a copy of ``raw`` with moved starts / ends (a scene without
+        openings, or ``prob = 0``: ``raw`` itself).
+    """
+    n = raw.shape[0]
+    if n == 0 or prob <= 0.0:
+        return raw
+    op, inset, comp_op = _scene_openings(scene, layout)
+    if len(op) == 0:
+        return raw
+    u = torch.rand((2, n), generator=generator, dtype=torch.float64).numpy()
+    nav = layout.navmesh
+    s = nav.nearest_walkable(uv_to_world(scene, raw[:, 3:5]))  # where they will be (raw_to_agents projects)
+    e = nav.nearest_walkable(uv_to_world(scene, raw[:, 5:7]))
+    comp_s = nav.component(s)
+    same = comp_op[None, :] == comp_s[:, None]  # (N, M) openings of the start's island
+    ds, qs = op.distances(s)
+    move_s = (ds.min(axis=1) > radius_m) & (u[0] < prob)
+    ks = _pick(ds, same)
+    move_s &= ks >= 0
+    rows = np.arange(n)
+    s_new = s.copy()
+    s_new[move_s] = _place(op, inset, ks[move_s], qs[rows, ks][move_s])
+    # the opening the (new) start is at: an end moved onto an opening avoids it where the island has another
+    ks_at = _pick(op.distances(s_new)[0], same)
+    de, qe = op.distances(e)
+    move_e = (de.min(axis=1) > radius_m) & (u[1] < prob)
+    other = same & (np.arange(len(op))[None, :] != ks_at[:, None])
+    ke = _pick(de, other)
+    ke = np.where(ke >= 0, ke, _pick(de, same))
+    move_e &= ke >= 0
+    e_new = e.copy()
+    e_new[move_e] = _place(op, inset, ke[move_e], qe[rows, ke][move_e])
+    out = raw.copy()
+    if move_s.any():
+        out[move_s, 3:5] = world_to_uv(scene, s_new[move_s])
+    if move_e.any():
+        out[move_e, 5:7] = world_to_uv(scene, e_new[move_e])
+    return out
