@@ -5,8 +5,10 @@
 * :func:`track_pace`, :func:`agent_params_from_tracks` -- statistics of anyone's tracks.
 * :func:`smooth_tracks` -- Gaussian smoothing along time; :func:`separate_tracks` -- keep
   output tracks at least a minimum distance apart at every frame.
+* :func:`opening_shares` -- how many agents appear / vanish near the scene's openings.
 """
 
+from crowdes.scenario._openings import OpeningShares, opening_shares
 from crowdes.scenario._scenario import (
     MAX_RESAMPLE_ROWS,
     REQUIRED_COLUMNS,
@@ -23,7 +25,9 @@ __all__ = [
     "AgentTrack",
     "Coords",
     "CrowdScenario",
+    "OpeningShares",
     "agent_params_from_tracks",
+    "opening_shares",
     "separate_tracks",
     "smooth_tracks",
     "track_pace",

@@ -1,0 +1,172 @@
+"""Openings (issue 16, target 3): where the walkable area meets the image border, and whether generated
+agents appear and vanish there (synthetic B/W maps, the default model; real ETH/UCY recordings)."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from crowdes import Controls, CrowdES, Region, Scene
+from crowdes.datasets import load
+from crowdes.emitter import EmitterConfig
+from crowdes.errors import ValidationError
+from crowdes.scenario import opening_shares
+from crowdes.scenes import SYNTHETIC_MAPS, synthetic_map
+from crowdes.simulator import RolloutRules
+
+
+@pytest.fixture(scope="module")
+def model() -> CrowdES:
+    return CrowdES.from_pretrained("default")
+
+
+def _generate(model: CrowdES, scene: Scene, duration: float, seed: int = 0, **controls: object):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return model.generate(scene, duration, controls or None, seed=seed, progress=False)
+
+
+def test_synthetic_maps_have_the_openings_they_are_drawn_with() -> None:
+    expect = {"corridor": ("left", "right"), "l_junction": ("bottom", "left"),
+              "t_junction": ("bottom", "left", "right"), "cross": ("top", "bottom", "left", "right"),
+              "plaza": ("top", "left", "right")}
+    for kind in SYNTHETIC_MAPS:
+        op = synthetic_map(kind).openings()
+        assert op.sides == expect[kind], kind
+        assert np.all(op.widths > 1.7) and np.all(op.widths < 2.6)
+        # the inward normal points into the walkable area
+        inside = synthetic_map(kind).is_walkable(op.midpoints + 0.3 * op.inward)
+        assert inside.all(), kind
+
+
+def test_opening_geometry_in_metres() -> None:
+    s = synthetic_map("corridor")  # 8 m x 4 m image, a 1.8 m corridor along y = 2
+    op = s.openings()
+    left = op.segments[op.sides.index("left")]
+    assert np.allclose(sorted(left[:, 1]), [1.1, 2.9], atol=0.06)
+    assert np.allclose(left[:, 0], -0.05)  # the outer edge of the border pixels (half a pixel out)
+    d, k, q = op.nearest([[1.0, 2.0], [7.0, 2.0], [4.0, 2.0]])
+    assert d[0] == pytest.approx(1.05) and d[1] == pytest.approx(0.95) and d[2] == pytest.approx(3.95)
+    assert op.sides[k[0]] == "left" and op.sides[k[1]] == "right"
+    assert op.near([[1.0, 2.0], [4.0, 2.0]]).tolist() == [True, False]
+    with pytest.raises(ValidationError, match=r"\(N, 2\)"):
+        op.distance([[np.nan, 1.0]])
+
+
+def test_closed_map_and_narrow_touches_have_no_openings() -> None:
+    m = np.zeros((40, 40), bool)
+    m[5:35, 5:35] = True
+    assert len(Scene.from_walkable(m.copy(), meters_per_pixel=0.1).openings()) == 0
+    m[20, :5] = True  # a one-pixel (0.1 m) strip reaching the border is not a way in
+    s = Scene.from_walkable(m, meters_per_pixel=0.1)
+    assert len(s.openings()) == 0 and len(s.openings(min_width_m=0.05)) == 1
+    op = s.openings()
+    assert np.isinf(op.distance([[1.0, 1.0]])).all()
+
+
+def test_synthetic_map_rejects_bad_arguments() -> None:
+    with pytest.raises(ValidationError, match="unknown synthetic map"):
+        synthetic_map("maze")
+    with pytest.raises(ValidationError, match="meters_per_pixel"):
+        synthetic_map("cross", meters_per_pixel=2.0)
+    with pytest.raises(ValidationError, match="width_m"):
+        synthetic_map("cross", width_m=0.1)
+
+
+@pytest.mark.parametrize("kind", SYNTHETIC_MAPS)
+def test_default_model_starts_and_ends_at_openings(model: CrowdES, kind: str) -> None:
+    """>= 80 % of the agents (here: all but a rare stuck one) appear and vanish within 2 m of an opening."""
+    s = synthetic_map(kind)
+    sh = opening_shares(_generate(model, s, 120.0, seed=1), s)
+    assert sh.n_start >= 30 and sh.n_end >= 30
+    assert sh.start >= 0.95 and sh.end >= 0.9, sh
+    assert sh.far_start == 0, sh  # every start is placed at an opening (members of a group too)
+    assert sh.far_end <= max(1, sh.n_end // 50), sh  # the lifetime cap may remove one stuck at a corner
+
+
+def test_corridor_trips_cross_it(model: CrowdES) -> None:
+    """On the open-ended corridor the agents walk it end to end (a real corridor: all of them)."""
+    s = synthetic_map("corridor")
+    sc = _generate(model, s, 120.0, seed=2)
+    first, last = sc.agent_bounds
+    inner = (sc.frame[first] > 0) & (sc.frame[last - 1] < sc.frame.max())
+    x0, x1 = sc.x[first][inner], sc.x[last - 1][inner]
+    crossed = ((x0 < 2) & (x1 > 6)) | ((x0 > 6) & (x1 < 2))
+    assert inner.sum() >= 30 and crossed.mean() >= 0.8, crossed.mean()
+
+
+def test_opening_snap_zero_is_the_previous_path(model: CrowdES) -> None:
+    """``opening_snap = 0`` with the old exit rule reproduces the models' previous behaviour: mid-corridor
+    starts and ends (measured on main: 62 % / 61 % within 2 m on this corridor)."""
+    em, sim = model.emitter, model.simulator
+    cfg, rules = em.config, sim.rules
+    try:
+        em.config = cfg.model_copy(update={"opening_snap": 0.0})
+        sim.rules = rules.model_copy(update={"exit_through_openings": False})
+        s = synthetic_map("corridor")
+        sh = opening_shares(_generate(model, s, 120.0, seed=0), s)
+        assert sh.far_start > 5 and sh.far_end > 5, sh
+    finally:
+        em.config, sim.rules = cfg, rules
+
+
+def test_spawn_region_overrides_the_openings(model: CrowdES) -> None:
+    """A user's spawn region in the middle of the corridor is where agents appear."""
+    s = synthetic_map("corridor")
+    box = Region(polygons=[[(3.5, 1.2), (4.5, 1.2), (4.5, 2.8), (3.5, 2.8)]])
+    sc = _generate(model, s, 60.0, spawn_region=box)
+    first, _ = sc.agent_bounds
+    inner = sc.frame[first] > 0
+    x0 = sc.x[first][inner]
+    assert inner.sum() >= 10 and np.mean((x0 > 3.2) & (x0 < 4.8)) >= 0.9
+
+
+def test_config_fields_validate() -> None:
+    assert EmitterConfig().opening_snap == 1.0 and EmitterConfig().opening_radius_m == 1.0
+    assert RolloutRules().exit_through_openings is True
+    with pytest.raises(ValueError):
+        EmitterConfig(opening_snap=1.5)
+
+
+def test_snap_moves_only_far_points_and_keeps_islands(model: CrowdES) -> None:
+    from crowdes.emitter._features import world_to_uv
+    from crowdes.emitter._openings import snap_to_openings
+
+    s = synthetic_map("cross")
+    lay = model.emitter.layout(s, navmesh=model.navmesh(s))
+    pts = np.array([[7.0, 7.0], [7.0, 0.5], [6.5, 6.0], [13.5, 7.0]])  # centre, at the top, centre, at the right
+    raw = np.zeros((2, 7))
+    raw[:, 3:5] = world_to_uv(s, pts[[0, 1]])
+    raw[:, 5:7] = world_to_uv(s, pts[[2, 3]])
+    g = torch.Generator().manual_seed(0)
+    out = snap_to_openings(s, lay, raw, g, prob=1.0, radius_m=1.0)
+    op = s.openings()
+    assert np.allclose(out[1, 3:5], raw[1, 3:5]) and np.allclose(out[1, 5:7], raw[1, 5:7])  # near: kept
+    from crowdes.emitter._features import uv_to_world
+
+    start, end = uv_to_world(s, out[:1, 3:5]), uv_to_world(s, out[:1, 5:7])
+    d_s, k_s, _ = op.nearest(start)
+    d_e, k_e, _ = op.nearest(end)
+    assert d_s[0] <= 0.6 and d_e[0] <= 0.6 and k_s[0] != k_e[0]  # a trip across the cross
+    assert snap_to_openings(s, lay, raw, g, prob=0.0, radius_m=1.0) is raw
+
+
+def test_leaves_image_only_through_openings() -> None:
+    from crowdes.simulator._simulator import leaves_image
+
+    s = synthetic_map("corridor")  # 80 x 40 px; walkable rows 11-28
+    px = np.array([[-3.0, 20.0], [-3.0, 5.0], [40.0, -2.0], [40.0, 20.0]])
+    assert leaves_image(s, px, through_openings=True).tolist() == [True, False, False, False]
+    assert leaves_image(s, px, through_openings=False).tolist() == [True, True, True, False]
+
+
+def test_real_zara_agents_appear_at_openings(data_dir: Path) -> None:
+    rec = load("crowds_zara01", data_dir)
+    sh = opening_shares(rec.tracks, rec.scene)
+    assert sh.start >= 0.95 and sh.end >= 0.95
+    eth = opening_shares(load("seq_eth", data_dir).tracks, load("seq_eth", data_dir).scene)
+    assert eth.start < 0.5  # ETH's agents appear at a building door and where the annotation begins
