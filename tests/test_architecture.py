@@ -52,7 +52,8 @@ CLI_MODULES = {"crowdes.__main__", "crowdes._benchmark_cli", "crowdes._generate_
                "crowdes.metrics._cli", "crowdes.datasets._cli", "crowdes.training._cli",
                "crowdes.io._cli"}
 # compatibility modules at old import paths: they belong to the unit they re-export
-ALIAS = {"_benchmark_learned": "benchmark", "_separation": "scenario", "_semantics": "scene", "_openings": "scene", "_overlay": "render"}
+ALIAS = {"_benchmark_learned": "benchmark", "_separation": "scenario", "_semantics": "scene", "_openings": "scene",
+         "_overlay": "render"}
 TORCH_FREE = ("crowdes", "crowdes.navmesh", "crowdes.metrics", "crowdes.datasets", "crowdes.scenes",
               "crowdes.baselines", "crowdes.scenario", "crowdes.params", "crowdes.scene", "crowdes.errors")
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from crowdes import Controls, CrowdES, Region, Scene
+from crowdes import CrowdES, Region, Scene
 from crowdes.datasets import load
 from crowdes.emitter import EmitterConfig
 from crowdes.errors import ValidationError
@@ -49,7 +49,7 @@ def test_opening_geometry_in_metres() -> None:
     left = op.segments[op.sides.index("left")]
     assert np.allclose(sorted(left[:, 1]), [1.1, 2.9], atol=0.06)
     assert np.allclose(left[:, 0], -0.05)  # the outer edge of the border pixels (half a pixel out)
-    d, k, q = op.nearest([[1.0, 2.0], [7.0, 2.0], [4.0, 2.0]])
+    d, k, _ = op.nearest([[1.0, 2.0], [7.0, 2.0], [4.0, 2.0]])
     assert d[0] == pytest.approx(1.05) and d[1] == pytest.approx(0.95) and d[2] == pytest.approx(3.95)
     assert op.sides[k[0]] == "left" and op.sides[k[1]] == "right"
     assert op.near([[1.0, 2.0], [4.0, 2.0]]).tolist() == [True, False]
@@ -126,7 +126,8 @@ def test_spawn_region_overrides_the_openings(model: CrowdES) -> None:
 
 
 def test_config_fields_validate() -> None:
-    assert EmitterConfig().opening_snap == 1.0 and EmitterConfig().opening_radius_m == 1.0
+    assert EmitterConfig().opening_snap == 0.0 and EmitterConfig().opening_radius_m == 1.0  # the paper's path
+    assert CrowdES.from_pretrained("default").emitter.config.opening_snap == 1.0  # the shipped model: on
     assert RolloutRules().exit_through_openings is True
     with pytest.raises(ValueError):
         EmitterConfig(opening_snap=1.5)

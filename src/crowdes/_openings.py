@@ -115,6 +115,14 @@ def _runs(line: BoolArray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[0::2], edges[1::2], strict=True)]
 
 
+def _edge(side: str, a: int, b: int, h: int, w: int) -> FloatArray:
+    """(2, 2) pixel ``(col, row)`` ends of the outer edge of border pixels ``a..b`` of ``side``."""
+    lo = -0.5  # pixel centres at integers: the image's edge is half a pixel out
+    ends = {"top": ((a + lo, lo), (b - lo, lo)), "bottom": ((a + lo, h + lo), (b - lo, h + lo)),
+            "left": ((lo, a + lo), (lo, b - lo)), "right": ((w + lo, a + lo), (w + lo, b - lo))}
+    return np.asarray(ends[side], dtype=np.float64)
+
+
 def find_openings(walkable: BoolArray, homography: FloatArray, *, min_width_m: float = 0.5) -> Openings:
     """The openings of a walkable mask: its runs of walkable border pixels, in world metres.
 
@@ -132,21 +140,15 @@ def find_openings(walkable: BoolArray, homography: FloatArray, *, min_width_m: f
     if m.ndim != 2 or min(m.shape) < 1:
         raise ValidationError(f"walkable mask must be a non-empty (H, W) array, got shape {m.shape}")
     h, w = m.shape
-    lo = -0.5
-    sides = {  # border pixels of each side -> the outer edge's pixel coordinates of a run [a, b]
-        "top": (m[0, :], lambda a, b: ((a + lo, lo), (b - lo, lo))),
-        "bottom": (m[h - 1, :], lambda a, b: ((a + lo, h + lo), (b - lo, h + lo))),
-        "left": (m[:, 0], lambda a, b: ((lo, a + lo), (lo, b - lo))),
-        "right": (m[:, w - 1], lambda a, b: ((w + lo, a + lo), (w + lo, b - lo))),
-    }
+    sides = {"top": m[0, :], "bottom": m[h - 1, :], "left": m[:, 0], "right": m[:, w - 1]}
     normal = {"top": (0.0, 1.0), "bottom": (0.0, -1.0), "left": (1.0, 0.0), "right": (-1.0, 0.0)}
     hom = np.asarray(homography, np.float64)
     segs: list[FloatArray] = []
     inward: list[FloatArray] = []
     names: list[str] = []
-    for name, (line, ends) in sides.items():
+    for name, line in sides.items():
         for a, b in _runs(line):
-            px = np.asarray(ends(a, b), dtype=np.float64)
+            px = _edge(name, a, b, h, w)
             segs.append(apply_homography(hom, px))
             mid = px.mean(axis=0)
             step = apply_homography(hom, np.stack([mid, mid + np.asarray(normal[name])]))

@@ -9,12 +9,14 @@ diffusion model, stepped by a scheduler (:class:`Sampler`; injectable).
 Modules: ``_config`` (records, constants), ``_features`` (scene input maps and
 other network inputs), ``_layout`` (:class:`Layout`), ``_population`` (the
 target chain and its blocks), ``_groups`` (groups walking together),
-``_crowd`` (:class:`CurrentCrowd`), ``_sampling`` (sampler interface, draws,
+``_crowd`` (:class:`CurrentCrowd`), ``_openings`` (starts and ends at the
+scene's openings), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,
 raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
 """
 
 from __future__ import annotations
 
+from crowdes.emitter._classes import fit_class_walk_ratio, walking_classes, walking_scene
 from crowdes.emitter._config import (
     AGENT_FIELDS,
     CHECKPOINT_VERSION,
@@ -51,10 +53,13 @@ __all__ = [
     "block_length",
     "blur_normalise",
     "cell_areas",
+    "fit_class_walk_ratio",
     "global_condition",
     "next_quantile",
     "positions_map",
     "scene_extent_m",
     "scene_input_maps",
     "snap_beside",
+    "walking_classes",
+    "walking_scene",
 ]

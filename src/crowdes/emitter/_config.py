@@ -76,10 +76,22 @@ class EmitterConfig(Record):
             area meets the image border, :meth:`~crowdes.scene.Scene.openings`) is
             moved onto the nearest opening of its walkable island (an end onto the
             nearest other opening than its start's); points near an opening are kept.
-            1 (default) = always; 0 = the paper (the model's points as they are).
+            1 = always; 0 (default, the paper) = the model's points as they are. The
+            shipped default model (for users' maps) has 1; the per-split benchmark
+            checkpoints keep 0 (on ETH and HOTEL, whose agents appear at doors and
+            where the annotation begins, 1 made Kinem. and DTW much worse).
             Scenes without openings are unaffected; a ``Controls`` spawn /
             destination region still has the last word.
         opening_radius_m: Distance (m) within which a point counts as at an opening.
+        class_walk_ratio: Per :class:`~crowdes.scene.SemanticClass`, the share of real
+            walking on the class divided by its share of the walkable area, measured on
+            training recordings with known semantics
+            (:func:`~crowdes.emitter.fit_class_walk_ratio`); None = not learned (every
+            walkable class alike, the paper).
+        class_min_ratio: On a scene with known semantics, walkable classes whose
+            ``class_walk_ratio`` is below this are not walked on (paths, starts and ends
+            keep to the preferred ground, unless that would leave less than a quarter of
+            the walkable area); 0 = off.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -97,8 +109,10 @@ class EmitterConfig(Record):
     group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
     group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)
     group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
-    opening_snap: float = Field(default=1.0, ge=0.0, le=1.0)
+    opening_snap: float = Field(default=0.0, ge=0.0, le=1.0)
     opening_radius_m: float = Field(default=1.0, gt=0.0, le=20.0)
+    class_walk_ratio: tuple[float, ...] | None = Field(default=None, min_length=7, max_length=7)
+    class_min_ratio: float = Field(default=0.5, ge=0.0)
 
     @field_validator("population_block")
     @classmethod

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from crowdes._types import FloatArray, IntArray
+from crowdes.emitter._classes import walking_scene
 from crowdes.emitter._config import CHECKPOINT_VERSION, EmitterConfig, EmitterStats, SamplingOptions
 from crowdes.emitter._crowd import CurrentCrowd
 from crowdes.emitter._features import (
@@ -129,6 +130,7 @@ class Emitter:
         self._mean = np.asarray(stats.mean, dtype=np.float64)
         self._std = np.asarray(stats.std, dtype=np.float64)
         self._layouts: weakref.WeakKeyDictionary[Scene, Layout] = weakref.WeakKeyDictionary()
+        self._walk_scenes: weakref.WeakKeyDictionary[Scene, Scene] = weakref.WeakKeyDictionary()
         # population-rule state per stream, keyed by the stream's generator (see emit)
         self._pop_states: weakref.WeakKeyDictionary[torch.Generator, PopulationState] = (
             weakref.WeakKeyDictionary()
@@ -138,12 +140,14 @@ class Emitter:
         # the per-scene / per-generator caches are weak references (not picklable): a copy starts empty
         state = self.__dict__.copy()
         state["_layouts"] = None
+        state["_walk_scenes"] = None
         state["_pop_states"] = None
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._layouts = weakref.WeakKeyDictionary()
+        self._walk_scenes = weakref.WeakKeyDictionary()
         self._pop_states = weakref.WeakKeyDictionary()
 
     @property
@@ -260,6 +264,21 @@ class Emitter:
         self._layouts[scene] = lay
         return lay
 
+
+    def walking_scene(self, scene: Scene) -> Scene:
+        """``scene`` restricted to the semantic classes people walk on (``config.class_walk_ratio`` below
+        ``config.class_min_ratio`` dropped; :func:`~crowdes.emitter.walking_scene`), cached per scene.
+
+        The scene itself where its semantics are unknown or nothing is learned.
+        """
+        cfg = self.config
+        if cfg.class_walk_ratio is None or cfg.class_min_ratio <= 0 or not scene.semantics_known:
+            return scene
+        out = self._walk_scenes.get(scene)
+        if out is None:
+            out = walking_scene(scene, cfg.class_walk_ratio, float(cfg.class_min_ratio))
+            self._walk_scenes[scene] = out
+        return out
 
     # ---------------------------------------------------------------- emission
     def sample_population(

@@ -293,7 +293,8 @@ class CrowdES:
         h = homography if homography is not None else controls.homography
         if mpp is not None and h is not None:
             raise ValidationError("give meters_per_pixel or homography, not both")
-        return resolve_scene(image, meters_per_pixel=mpp, homography=h, fps=self.fps)
+        scene = resolve_scene(image, meters_per_pixel=mpp, homography=h, fps=self.fps)
+        return self.emitter.walking_scene(scene)  # the semantic classes people walk on (learned)
 
 
 def _is_calibrated(image: Any) -> bool:
