@@ -206,6 +206,9 @@ class ControlPolicy:
         ok = (px[:, 0] >= 0) & (px[:, 1] >= 0) & (px[:, 0] < sc.width) & (px[:, 1] < sc.height)
         inside = np.zeros(pts.shape[0], bool)
         inside[ok] = w[px[ok, 1], px[ok, 0]] > 0
+        region = self.controls.spawn_region if key == "spawn" else self.controls.destination_region
+        if region is not None and inside.any():  # and inside the region itself (not a pixel's edge beyond it)
+            inside[inside] = region.contains(pts[inside], world_to_pixel=sc.world_to_pixels)
         return inside
 
     def _confine(self, pts: FloatArray, key: str) -> FloatArray:
@@ -216,7 +219,16 @@ class ControlPolicy:
         inside = self._inside(pts, key)
         out = pts.copy()
         if (~inside).any():
-            out[~inside] = self._nav.random_points(int((~inside).sum()), seed=self._rng, weights=w)
+            pts_in = self._nav.random_points(int((~inside).sum()), seed=self._rng, weights=w)
+            # a point drawn in a pixel whose centre is inside may lie just outside the region's
+            # polygon (a few cm): take that pixel's centre instead
+            region = self.controls.spawn_region if key == "spawn" else self.controls.destination_region
+            sc = self._scene
+            if region is not None:  # (the pixel centres of w are inside it)
+                off = ~region.contains(pts_in, world_to_pixel=sc.world_to_pixels)
+                if off.any():
+                    pts_in[off] = sc.pixels_to_world(np.rint(sc.world_to_pixels(pts_in[off])))
+            out[~inside] = pts_in
         return out
 
     def _regroup(self, new: FloatArray, old: FloatArray, groups: list[list[int]], key: str) -> FloatArray:

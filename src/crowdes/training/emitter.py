@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdes.emitter import Emitter, EmitterConfig
+from crowdes.emitter import Emitter, EmitterConfig, fit_class_walk_ratio
 from crowdes.errors import DatasetError
 from crowdes.models.denoiser import DenoiserConfig
 from crowdes.models.layout import LayoutNetConfig
@@ -68,7 +68,9 @@ def train_emitter(
             Without an ``emitter_config``, its ``population_correlation`` is
             fitted on the recordings (:func:`fit_population_correlation`:
             the persistence of their population from one window to the next),
-            and so are its group fields (:func:`fit_groups`: who walks with whom).
+            and so are its group fields (:func:`fit_groups`: who walks with whom) and
+            ``class_walk_ratio`` (:func:`~crowdes.emitter.fit_class_walk_ratio`: which
+            semantic classes people walk on, from the recordings with known semantics).
         progress: Show tqdm progress bars.
 
     Returns:
@@ -91,10 +93,11 @@ def train_emitter(
     t_prep = time.perf_counter() - t0
     rho, rho_pairs = fit_population_correlation(prep.counts, ecfg.window_frames)
     group_probs, group_spacing, group_time = fit_groups(prep.full_tracks)
+    class_ratio = fit_class_walk_ratio(recordings)  # None without a recording of known semantics
     if emitter_config is None:  # an explicit config is kept as given
         ecfg = ecfg.model_copy(update={"population_correlation": rho, "group_size_probs": group_probs,
                                        "group_spacing_m": min(group_spacing, 5.0),
-                                       "group_time_s": min(group_time, 10.0)})
+                                       "group_time_s": min(group_time, 10.0), "class_walk_ratio": class_ratio})
     layout_net, l_losses = train_layout(prep.data, lcfg, st, seed=seed, device=dev, progress=progress)
     full = prep.full()
     pop_info = fit_population_head(full, layout_net, seed=seed, device=dev)
