@@ -32,7 +32,7 @@ def stream(model: CrowdES) -> Iterator[CrowdStream]:
 
 
 def _agent(**kw: Any) -> AgentParams:
-    base: dict[str, Any] = {"pace": 1.3, "start_time": 0.0, "start": (20.0, 20.0), "end": (40.0, 22.0)}
+    base: dict[str, Any] = {"pace": 1.3, "start_time": 0.0, "start": (30.0, 20.0), "end": (40.0, 22.0)}
     return AgentParams(**{**base, **kw})
 
 

@@ -199,7 +199,9 @@ def test_user_ids_are_never_reused_by_the_emitter(model: CrowdES) -> None:
 
 # ---------------------------------------------------------------- issue 20: empty windows
 def test_empty_windows_are_consistent(model: CrowdES) -> None:
-    s = model.stream("campus", seed=1, chunk_frames=5)
+    # a thin crowd (0.3 x P) so that some chunks are empty (since the class preference of session 7
+    # the full crowd of this seed never empties; 15 of these 200 chunks do)
+    s = model.stream("campus", Controls(population_multiplier=0.3), seed=1, chunk_frames=5)
     n_empty = 0
     for _ in range(200):
         w = next(s)
@@ -212,4 +214,4 @@ def test_empty_windows_are_consistent(model: CrowdES) -> None:
             assert list(w.tracks.agents()) == []
         else:
             assert len(list(w.tracks.agents())) == w.tracks.agent_ids.size
-    assert n_empty >= 1  # the 740-frame gap of the issue (frames 740..744) is in range
+    assert n_empty >= 1

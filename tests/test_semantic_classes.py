@@ -91,3 +91,17 @@ def test_sdd_training_videos_prefer_paths(data_dir: Path) -> None:
     assert ratio[SemanticClass.SIDEWALK] > 1.0 and ratio[SemanticClass.ROAD] > 1.0
     shipped = CrowdES.from_pretrained("default").emitter.config.class_walk_ratio
     assert shipped is not None and np.allclose(shipped, ratio)  # the default model's values: this fit
+
+
+def test_user_agent_on_dropped_ground_gets_a_specific_error() -> None:
+    from crowdes import AgentParams, Controls
+
+    model = CrowdES.from_pretrained("default")
+    s = model.stream("campus", seed=0, chunk_frames=10)
+    next(s)
+    lawn = AgentParams(pace=1.3, start_time=0.0, start=(20.0, 20.0), end=(40.0, 22.0))
+    with pytest.raises(ValidationError, match=r"add_agents\[0\]: start \(20.0, 20.0\) \(m\) is on grass, which "
+                       r"this model's crowd does not walk on .*class_min_ratio = 0"):
+        s.add_agents([lawn])
+    with pytest.raises(ValidationError, match=r"Controls.agents\[0\]: start .* is on grass"):
+        model.generate("campus", 10.0, Controls(agents=[lawn]), seed=0, progress=False)

@@ -86,7 +86,7 @@ def walking_classes(scene: Scene, ratio: Sequence[float], min_ratio: float) -> t
     keep = tuple(c for c in have if ratio[c] >= min_ratio)
     if len(keep) == len(have) or not keep:
         return None
-    kept_area = np.isin(scene.semantic, keep).sum()
+    kept_area = (scene.walkable & np.isin(scene.semantic, keep)).sum()
     if kept_area < MIN_KEPT_AREA * scene.walkable.sum():
         return None
     return keep
@@ -97,4 +97,8 @@ def walking_scene(scene: Scene, ratio: Sequence[float] | None, min_ratio: float)
     if ratio is None:
         return scene
     keep = walking_classes(scene, ratio, min_ratio)
-    return scene if keep is None else scene.replace(walkable_classes=keep)
+    if keep is None:
+        return scene
+    assert scene.semantic is not None and scene.walkable is not None  # checked by walking_classes
+    walk = scene.walkable & np.isin(scene.semantic, keep)  # a walkable mask given with the map stays the bound
+    return scene.replace(walkable_classes=keep, walkable=walk, semantic=scene.semantic, semantics_known=True)

@@ -9,6 +9,7 @@ methods only.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -19,10 +20,10 @@ from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, Controls
 from crowdes.pipeline._controls import ControlPolicy, group_members
-from crowdes.scene import Scene
+from crowdes.scene import DEFAULT_WALKABLE_CLASSES, Scene, SemanticClass
 from crowdes.simulator import RolloutRules, SimulationState, Simulator, StepResult
 
-__all__ = ["GenerationRun", "RunSeeds", "TrackRows"]
+__all__ = ["GenerationRun", "RunSeeds", "TrackRows", "check_agent_ground"]
 
 TrackRows = tuple[np.ndarray[Any, Any], np.ndarray[Any, Any], np.ndarray[Any, Any], np.ndarray[Any, Any],
                   np.ndarray[Any, Any]]
@@ -87,6 +88,7 @@ class GenerationRun:
                                     pace_quantiles=emitter.stats.pace_quantiles, rng=self.seeds.controls)
         self.reserved: set[int] = set()
         if controls.agents:
+            check_agent_ground(scene, controls.agents, "Controls.agents")
             controls.validate_agents(navmesh)
             reserved = {a.agent_id for a in controls.agents if a.agent_id is not None}
             if len(reserved) != sum(a.agent_id is not None for a in controls.agents):
@@ -220,3 +222,32 @@ def _leader_group_ids(agents: list[AgentParams]) -> list[AgentParams]:
         for i in m:
             out[i] = agents[i].model_copy(update={"group_id": lead})
     return out
+
+
+def check_agent_ground(scene: Scene, agents: Sequence[AgentParams], label: str) -> None:
+    """A specific error for a user's agent placed on a class of ground the crowd does not walk on.
+
+    The emitter's learned class preference (``EmitterConfig.class_walk_ratio`` / ``class_min_ratio``)
+    can leave, for example, grass out of a scene's ``walkable_classes``; a start or end there is
+    then off the walkable area, and the message says why and how to allow it.
+
+    Raises:
+        ValidationError: naming the agent, the point and its class.
+    """
+    if not agents or scene.semantic is None or not scene.semantics_known:
+        return
+    kept = {int(c) for c in scene.walkable_classes}
+    dropped = {int(c) for c in DEFAULT_WALKABLE_CLASSES} - kept
+    if not dropped:
+        return
+    for i, a in enumerate(agents):
+        for what, p in (("start", a.start), ("end", a.end)):
+            px = scene.world_to_pixels(np.asarray([p], np.float64))[0]
+            col, row = int(np.rint(px[0])), int(np.rint(px[1]))
+            if 0 <= col < scene.width and 0 <= row < scene.height and int(scene.semantic[row, col]) in dropped:
+                cls = SemanticClass(int(scene.semantic[row, col])).name.lower()
+                raise ValidationError(
+                    f"{label}[{i}]: {what} {tuple(p)} (m) is on {cls}, which this model's crowd does not walk on "
+                    "(learned from recordings: EmitterConfig.class_walk_ratio); place it on a path, or set "
+                    "model.emitter.config.class_min_ratio = 0 to walk on every walkable class"
+                )

@@ -13,7 +13,7 @@ from crowdes._types import FloatArray
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, Controls
-from crowdes.pipeline._run import GenerationRun, TrackRows
+from crowdes.pipeline._run import GenerationRun, TrackRows, check_agent_ground
 from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
 
@@ -199,6 +199,7 @@ class CrowdStream(Iterator[CrowdWindow]):
         if total > self.max_agents:
             raise ValidationError(f"add_agents: {len(items)} agents would make {total} slots, over "
                                   f"max_agents = {self.max_agents} (raise stream.max_agents to allow more)")
+        check_agent_ground(run.scene, items, "add_agents")
         Controls(agents=tuple(items)).validate_agents(run.nav, label="add_agents")
         now = self.frame / run.fps
         run.reserve(ids)  # the emitter's fresh ids skip them, now and later
