@@ -103,5 +103,29 @@ def test_user_agent_on_dropped_ground_gets_a_specific_error() -> None:
     with pytest.raises(ValidationError, match=r"add_agents\[0\]: start \(20.0, 20.0\) \(m\) is on grass, which "
                        r"this model's crowd does not walk on .*class_min_ratio = 0"):
         s.add_agents([lawn])
-    with pytest.raises(ValidationError, match=r"Controls.agents\[0\]: start .* is on grass"):
-        model.generate("campus", 10.0, Controls(agents=[lawn]), seed=0, progress=False)
+
+
+
+def test_user_placements_on_avoided_ground_keep_the_whole_map() -> None:
+    """A user's own agent or region on grass wins over the learned preference: the run walks on every
+    walkable class (with a warning naming the placement) instead of refusing it."""
+    from crowdes import AgentParams, Controls, Region
+
+    model = CrowdES.from_pretrained("default")
+    lawn = AgentParams(pace=1.3, start_time=0.0, start=(20.0, 20.0), end=(40.0, 22.0), agent_id=7)
+    with pytest.warns(UserWarning, match=r"Controls.agents\[0\].start \(20.0, 20.0\) \(m\) lies on ground"):
+        out = model.generate("campus", 10.0, Controls(agents=[lawn], population=0), seed=0, progress=False)
+    rows = np.flatnonzero(out.agent_id == 7)
+    assert rows.size > 0
+    i = rows[np.argmin(out.frame[rows])]
+    assert np.hypot(out.x[i] - 20.0, out.y[i] - 20.0) < 0.5  # it starts where the user put it
+    scene = load("campus")
+    grass = np.argwhere(scene.semantic == int(SemanticClass.GRASS))
+    r, c = grass[len(grass) // 2]
+    x, y = scene.pixels_to_world(np.asarray([[c, r]], np.float64))[0]
+    patch = Region(polygons=[[(x - 0.3, y - 0.3), (x + 0.3, y - 0.3), (x + 0.3, y + 0.3), (x - 0.3, y + 0.3)]])
+    with pytest.warns(UserWarning, match=r"Controls.spawn_region lies on ground"):
+        model.generate("campus", 10.0, Controls(spawn_region=patch), seed=0, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # on the paths: no warning, the preference holds
+        model.generate("campus", 5.0, Controls(population=2), seed=0, progress=False)

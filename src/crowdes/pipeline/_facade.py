@@ -294,7 +294,39 @@ class CrowdES:
         if mpp is not None and h is not None:
             raise ValidationError("give meters_per_pixel or homography, not both")
         scene = resolve_scene(image, meters_per_pixel=mpp, homography=h, fps=self.fps)
-        return self.emitter.walking_scene(scene)  # the semantic classes people walk on (learned)
+        walking = self.emitter.walking_scene(scene)  # the semantic classes people walk on (learned)
+        if walking is not scene:
+            why = _placed_off_preference(scene, walking, controls)
+            if why is not None:
+                # the user's own placements win over the learned preference: the whole map stays walkable
+                warnings.warn(f"{why} lies on ground this model's crowd avoids (EmitterConfig.class_walk_ratio); "
+                              "this run walks on every walkable class of the scene", UserWarning, stacklevel=4)
+                return scene
+        return walking
+
+
+def _placed_off_preference(scene: Scene, walking: Scene, controls: Controls) -> str | None:
+    """What the user placed on ground the learned preference drops (walkable in ``scene``, not in
+    ``walking``): a ``Controls.agents`` start or end, or a spawn / destination region with no preferred
+    walkable pixel. None when every placement is on preferred ground."""
+    assert scene.walkable is not None and walking.walkable is not None
+    dropped = scene.walkable & ~walking.walkable
+    h, w = dropped.shape
+    for i, a in enumerate(controls.agents or ()):
+        for what, p in (("start", a.start), ("end", a.end)):
+            col, row = np.rint(scene.world_to_pixels(np.asarray([p], np.float64))[0]).astype(np.int64)
+            if 0 <= col < w and 0 <= row < h and dropped[row, col]:
+                return f"Controls.agents[{i}].{what} {tuple(p)} (m)"
+    rows, cols = np.nonzero(scene.walkable)
+    pts = scene.pixels_to_world(np.column_stack([cols, rows]).astype(np.float64))
+    for name in ("spawn_region", "destination_region"):
+        region = getattr(controls, name)
+        if region is None:
+            continue
+        inside = region.contains(pts, world_to_pixel=scene.world_to_pixels)
+        if inside.any() and not walking.walkable[rows[inside], cols[inside]].any():
+            return f"Controls.{name}"
+    return None
 
 
 def _is_calibrated(image: Any) -> bool:
