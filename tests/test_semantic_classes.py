@@ -94,7 +94,7 @@ def test_sdd_training_videos_prefer_paths(data_dir: Path) -> None:
 
 
 def test_user_agent_on_dropped_ground_gets_a_specific_error() -> None:
-    from crowdes import AgentParams, Controls
+    from crowdes import AgentParams
 
     model = CrowdES.from_pretrained("default")
     s = model.stream("campus", seed=0, chunk_frames=10)
