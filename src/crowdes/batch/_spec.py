@@ -195,7 +195,7 @@ def specs_from_grid(
 
     Example:
         >>> [s.name for s in specs_from_grid(scenes="campus", seeds=range(2), controls=[None, {"population": 9}])]
-        ['campus_seed0', 'campus_seed0_c52bf0a34', 'campus_seed1', 'campus_seed1_c52bf0a34']
+        ['campus_seed0', 'campus_seed0_cf61c0ac7', 'campus_seed1', 'campus_seed1_cf61c0ac7']
     """
     scene_list = [scenes] if isinstance(scenes, (str, Scene, Path)) else list(scenes)
     seed_list = [seeds] if isinstance(seeds, (int, np.integer)) else list(seeds)
