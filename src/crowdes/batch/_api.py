@@ -10,7 +10,7 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from crowdes.batch._engines import run
+from crowdes.batch._engines import check_engine, run
 from crowdes.batch._manifest import (
     MANIFEST_NAME,
     BatchResult,
@@ -95,6 +95,7 @@ def generate_many(
     Raises:
         ValidationError: an unknown engine, bad ``workers``, two specs with the same output, a missing extra.
     """
+    check_engine(engine, workers=workers, address=address, client=client)
     todo_specs = _as_specs(specs)
     check_unique(todo_specs)
     out = Path(out_dir)
@@ -167,6 +168,7 @@ def evaluate_many(
     """
     from crowdes.metrics import METRIC_KEYS
 
+    check_engine(engine, workers=workers, address=address, client=client)
     if out is not None and Path(out).suffix.lower() != ".csv":
         raise ValidationError(f"{out}: the table is written as .csv")
     items = [p if isinstance(p, EvaluationPair) else EvaluationPair(**p) for p in pairs]

@@ -21,7 +21,7 @@ from typing import Any
 from crowdes.batch._task import init_worker
 from crowdes.errors import ValidationError
 
-__all__ = ["ENGINES", "run"]
+__all__ = ["ENGINES", "check_engine", "run"]
 
 ENGINES = ("local", "ray", "dask")
 OnDone = Callable[[int, dict[str, Any]], None]
@@ -37,14 +37,7 @@ _RAY_RETRIES = 2
 def run(engine: str, fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], *, workers: int | None,
         on_done: OnDone, fail: Fail, address: str | None = None, client: Any = None) -> None:
     """Run ``fn`` over ``items`` on ``engine`` (see the module doc); returns when every item is reported."""
-    if engine not in ENGINES:
-        raise ValidationError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValidationError(f"workers must be a whole number >= 1, got {workers!r}")
-    if engine == "local" and (address is not None or client is not None):
-        raise ValidationError("address= and client= are for the ray and dask engines, not 'local'")
-    if client is not None and engine != "dask":
-        raise ValidationError("client= is a dask.distributed Client (engine='dask')")
+    check_engine(engine, workers=workers, address=address, client=client)
     if not items:
         return
     if engine == "local":
@@ -53,6 +46,18 @@ def run(engine: str, fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], 
         _run_ray(fn, items, workers, on_done, fail, address)
     else:
         _run_dask(fn, items, workers, on_done, fail, address, client)
+
+
+def check_engine(engine: str, *, workers: int | None, address: str | None, client: Any) -> None:
+    """ValidationError for an unknown engine, a bad worker count, or an address / client the engine cannot use."""
+    if engine not in ENGINES:
+        raise ValidationError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValidationError(f"workers must be a whole number >= 1, got {workers!r}")
+    if engine == "local" and (address is not None or client is not None):
+        raise ValidationError("address= and client= are for the ray and dask engines, not 'local'")
+    if client is not None and engine != "dask":
+        raise ValidationError("client= is a dask.distributed Client (engine='dask')")
 
 
 def _import(extra: str, module: str) -> Any:

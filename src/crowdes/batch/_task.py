@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import socket
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -22,23 +23,23 @@ _MODELS: dict[str, Any] = {}
 def pin_threads() -> None:
     """One thread for torch, numba and BLAS in this process (a task owns one core).
 
-    Environment variables first (for libraries not yet loaded), then the loaded ones directly.
+    Environment variables first (for libraries not yet loaded), then torch and numba directly if loaded
+    (called again once the model is loaded).
     Results depend on the thread count in their last bits; pinning makes a spec's bytes the same on
     every engine and worker, and the same as ``CrowdES.generate`` under ``torch.set_num_threads(1)``.
     """
     for var in _THREAD_VARS:
         os.environ[var] = "1"
-    import torch
-
-    if torch.get_num_threads() != 1:
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
         torch.set_num_threads(1)
-    try:
-        import numba
-
-        if numba.get_num_threads() != 1:
-            numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover - numba is a dependency; a fixed pool size
-        pass
+    numba = sys.modules.get("numba")
+    if numba is not None:
+        try:
+            if numba.get_num_threads() != 1:
+                numba.set_num_threads(1)
+        except (AttributeError, ValueError):  # pragma: no cover - a numba without a threading layer
+            pass
 
 
 def init_worker() -> None:
@@ -96,6 +97,7 @@ def run_generation(spec: GenerationSpec, out_dir: str) -> dict[str, Any]:
         from crowdes.io import write_tracks
 
         model = worker_model(spec.model)
+        pin_threads()  # torch is loaded now
         crowd = model.generate(spec.scene, spec.duration, spec.controls, seed=spec.seed, fps=spec.fps,
                                progress=False, meters_per_pixel=spec.meters_per_pixel)
         out = Path(out_dir) / spec.output_name
