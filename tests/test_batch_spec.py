@@ -13,7 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from crowdes.batch import EvaluationPair, GenerationSpec, read_pairs, read_specs, specs_from_grid, write_specs
+from crowdes.batch import (
+    EvaluationPair,
+    GenerationSpec,
+    read_pairs,
+    read_specs,
+    specs_from_grid,
+    write_specs,
+)
 from crowdes.errors import CrowdESError, DataFormatError, FieldValidationError, ValidationError
 from crowdes.params import Controls
 
@@ -105,7 +112,7 @@ def test_a_bad_spec_line_names_the_file_and_line(tmp_path: Path, line: str, word
 def test_two_specs_with_one_output_are_refused(tmp_path: Path) -> None:
     f = tmp_path / "specs.jsonl"
     f.write_text('{"duration": 5, "seed": 1}\n{"duration": 9, "seed": 1}\n', encoding="utf-8")
-    with pytest.raises(ValidationError, match="specs 1 and 2 both write scene=campus/seed=1/campus_seed1.parquet"):
+    with pytest.raises(ValidationError, match=r"specs 1 and 2 both write scene=campus/seed=1/campus_seed1\.parquet"):
         read_specs(f)
     with pytest.raises(DataFormatError, match="no such spec file"):
         read_specs(tmp_path / "missing.jsonl")
