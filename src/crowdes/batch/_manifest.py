@@ -29,6 +29,8 @@ class TaskRecord(Record):
         rows: Track rows in the output (``None`` when failed).
         error: Why it failed, one line (``None`` when not).
         seconds: Wall time of the task in its worker (s), model loading included for a worker's first.
+        cpu_seconds: CPU time of the worker process during the task (s; ``None`` when failed):
+            the cost on a machine of one's own, whatever else shares this one.
         worker: ``host:pid`` of the worker process that ran it.
     """
 
@@ -42,6 +44,7 @@ class TaskRecord(Record):
     rows: int | None = None
     error: str | None = None
     seconds: float = 0.0
+    cpu_seconds: float | None = None
     worker: str | None = None
 
 

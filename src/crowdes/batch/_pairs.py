@@ -154,7 +154,8 @@ def read_pair_tracks(pair: EvaluationPair) -> tuple[Any, Any, Any, int | None]:
     Files are read as their metadata says; ``fps`` / ``generated_fps`` only choose for files without
     metadata and are an error when they contradict a file (as ``crowdes evaluate``).
     """
-    from crowdes import datasets, scenes
+    import crowdes.datasets as datasets
+    import crowdes.scenes as scenes
     from crowdes.io import read_metadata, read_tracks
     from crowdes.scene import Scene
 

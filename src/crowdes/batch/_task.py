@@ -89,9 +89,10 @@ def run_generation(spec: GenerationSpec, out_dir: str) -> dict[str, Any]:
     failed record: one bad spec never stops a batch.
 
     Returns:
-        The manifest record (``name, spec, output, status, agents, rows, error, seconds, worker``).
+        The manifest record (``name, spec, output, status, agents, rows, error, seconds, cpu_seconds,
+        worker``).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         pin_threads()
         from crowdes.io import write_tracks
@@ -112,7 +113,7 @@ def run_generation(spec: GenerationSpec, out_dir: str) -> dict[str, Any]:
         return {**failed_record(spec, _one_line(exc), seconds=time.perf_counter() - t0), "worker": _worker()}
     return {"name": spec.name, "spec": spec.to_json_dict(), "output": spec.output_name, "status": "ok",
             "agents": int(crowd.n_agents), "rows": int(crowd.n_rows), "error": None,
-            "seconds": time.perf_counter() - t0, "worker": _worker()}
+            "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0, "worker": _worker()}
 
 
 def batch_metadata(crowd: Any) -> Any:
