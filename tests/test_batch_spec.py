@@ -51,6 +51,7 @@ def test_spec_defaults_and_name() -> None:
     ({"duration": 5, "controls": "{not json"}, "controls", "not valid JSON"),
     ({"duration": 5, "name": "../escape"}, "", "letters, digits"),
     ({"duration": 5, "meters_per_pixel": 0}, "meters_per_pixel", ""),
+    ({"duration": 5, "model": "no/such/checkpoint"}, "model", "no such checkpoint directory"),
 ])
 def test_spec_errors_name_the_field(fields: dict, field: str, words: str) -> None:
     with pytest.raises(FieldValidationError) as ei:
@@ -204,3 +205,23 @@ def test_spec_json_is_stable() -> None:
     s = GenerationSpec(scene="campus", duration=5, seed=3, controls={"population": 4})
     assert json.loads(json.dumps(s.to_json_dict())) == s.to_json_dict()
     assert GenerationSpec(**s.to_json_dict()) == s
+
+
+def test_cli_bad_spec_file_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from crowdes.cli import main
+
+    f = tmp_path / "specs.jsonl"
+    f.write_text('{"duration": 5}\n{"duration": 5, "sede": 3}\n', encoding="utf-8")
+    assert main(["batch", "generate", str(f), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"crowdes: error: {f}, line 2, field 'sede'") and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+    with pytest.raises(SystemExit) as ei:
+        main(["batch", "generate", str(f), "--out", str(tmp_path / "out"), "--engine", "spark"])
+    assert ei.value.code == 2
+    assert "invalid choice: 'spark'" in capsys.readouterr().err
+    f.write_text('{"duration": 5}\n', encoding="utf-8")
+    assert main(["batch", "generate", str(f), "--out", str(tmp_path / "out"), "--workers", "0"]) == 2
+    assert "workers must be a whole number >= 1, got 0" in capsys.readouterr().err
+    assert main(["batch", "evaluate", str(f), "--out", str(tmp_path / "t.txt")]) == 2
+    assert "expected a .csv file name" in capsys.readouterr().err

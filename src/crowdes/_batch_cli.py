@@ -72,8 +72,14 @@ def _failures(n_failed: int, total: int, what: str, where: str) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from crowdes.batch import generate_many, read_specs
+    import importlib.util
 
+    from crowdes.batch import generate_many, read_specs
+    from crowdes.errors import ValidationError
+
+    if importlib.util.find_spec("torch") is None:  # 'batch evaluate' needs no torch, 'batch generate' does
+        raise ValidationError("'crowdes batch generate' needs the model extra: pip install torch==2.13.0 && "
+                              'pip install "crowdes[model]"')
     specs = read_specs(args.specs)
     res = generate_many(specs, args.out, engine=args.engine, workers=args.workers, address=args.address,
                         resume=not args.no_resume, progress=not args.quiet)

@@ -52,7 +52,7 @@ _COMMANDS: dict[str, str] = {
 
 
 # commands that run the learned networks: they need torch (the ``model`` extra)
-_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark", "batch"})
+_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark"})
 _MODEL_EXTRA_HINT = 'pip install torch==2.13.0 && pip install "crowdes[model]"'
 
 

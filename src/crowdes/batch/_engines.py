@@ -84,7 +84,8 @@ def _run_local(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], worker
     queue = collections.deque(range(len(items)))
     suspects: list[int] = []
     while queue:
-        with _pool(min(workers, len(queue))) as pool:
+        pool = _pool(min(workers, len(queue)))
+        try:
             inflight: dict[Future[dict[str, Any]], int] = {}
             broken = False
             while (queue or inflight) and not broken:
@@ -104,6 +105,8 @@ def _run_local(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], worker
                     else:
                         on_done(i, rec)
             suspects.extend(inflight.values())
+        finally:  # Ctrl-C: queued tasks are dropped, not run
+            pool.shutdown(wait=True, cancel_futures=True)
         _run_alone(fn, items, sorted(suspects), on_done, fail)
         suspects = []
 

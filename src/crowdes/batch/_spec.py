@@ -97,6 +97,14 @@ class GenerationSpec(Record):
             raise ValueError(f"scene {v!r} is not a file")
         return v
 
+    @field_validator("model")
+    @classmethod
+    def _model(cls, v: str) -> str:
+        if v != "default" and not Path(v).is_dir():
+            raise ValueError(f"no such checkpoint directory {v!r} (give 'default' or a directory written by "
+                             "CrowdES.save_pretrained / crowdes train all)")
+        return v
+
     @field_validator("controls", mode="before")
     @classmethod
     def _controls(cls, v: Any) -> Any:
