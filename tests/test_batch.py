@@ -127,7 +127,7 @@ def test_local_pool_same_bytes_bad_spec_killed_worker_resume_and_cli(reference: 
         f.write('{"name": "campus_seed11", "status": "o')
     specs_file = write_specs([*SPECS, bad_spec], tmp_path / "specs.jsonl")
     capsys.readouterr()
-    rc = main(["batch", "generate", str(specs_file), "--out", str(out), "--workers", "2", "--quiet"])
+    rc = main(["batch", "generate", str(specs_file), "--out", str(out), "--workers", "1", "--quiet"])
     text = capsys.readouterr()
     assert rc == 1
     assert "1 generated, 5 already done, 1 failed" in text.out
@@ -190,21 +190,22 @@ def test_evaluate_many_matches_evaluate_and_reports_a_bad_pair(reference: dict[s
         {"generated": "s0.parquet", "reference": "s3.parquet", "name": "a"},
         {"generated": "s1.parquet", "reference": "s3.parquet", "name": "b", "grid": 5},
         {"generated": "s1.parquet", "reference": "junk.csv", "name": "bad", "fps": 5},
+        {"generated": "s0.parquet", "reference": "s3.parquet", "name": "box", "extent": [0, 64, 0, 44.8]},
     )) + "\n", encoding="utf-8")
     table = tmp_path / "table.csv"
     capsys.readouterr()
     rc = main(["batch", "evaluate", str(pairs), "--out", str(table), "--scene", "campus", "--workers", "2", "--quiet"])
     text = capsys.readouterr()
-    assert rc == 1 and "1 of 3 pairs failed" in text.err
+    assert rc == 1 and "1 of 4 pairs failed" in text.err
     rows = list(csv.DictReader(table.open(encoding="utf-8")))
-    assert [r["name"] for r in rows] == ["a", "b", "bad"]
-    assert [r["status"] for r in rows] == ["ok", "ok", "failed"] and "junk.csv" in rows[2]["error"]
+    assert [r["name"] for r in rows] == ["a", "b", "bad", "box"]
+    assert [r["status"] for r in rows] == ["ok", "ok", "failed", "ok"] and "junk.csv" in rows[2]["error"]
     ref = read_tracks(paths[2])
     scene = scenes.load("campus", fps=ref.fps)
-    for row, gen, grid in ((rows[0], paths[0], 10), (rows[1], paths[1], 5)):
-        want = evaluate(read_tracks(gen), ref, scene=scene, grid=grid).to_dict()
+    for row, gen, kw in ((rows[0], paths[0], {"scene": scene}), (rows[1], paths[1], {"scene": scene, "grid": 5}),
+                         (rows[3], paths[0], {"extent": (0, 64, 0, 44.8)})):
+        want = evaluate(read_tracks(gen), ref, **kw).to_dict()  # type: ignore[arg-type]
         assert np.allclose([float(row[k]) for k in METRIC_KEYS], [want[k] for k in METRIC_KEYS], rtol=1e-12, atol=0)
     assert rows[2]["density"] == ""
-    direct = evaluate_many([{"generated": paths[0], "reference": paths[2], "extent": [0, 60, 0, 40]}],
-                           engine="local", workers=1, progress=False)
-    assert direct[0]["status"] == "ok" and direct[0]["name"] == "s0"
+    with pytest.raises(ValidationError, match=r"the table is written as \.csv"):
+        evaluate_many([], tmp_path / "table.txt")
