@@ -9,7 +9,7 @@
 * :class:`EvaluationPair` / :func:`read_pairs` / :func:`evaluate_many` -- the eight metrics over many
   (generated, reference) pairs, one table.
 
-Engines: ``"local"`` (``concurrent.futures`` process pool, spawn), ``"ray"`` (Ray tasks; the
+Engines: ``"local"`` (``concurrent.futures`` process pool, forkserver), ``"ray"`` (Ray tasks; the
 ``crowdes[ray]`` extra), ``"dask"`` (``dask.distributed`` futures; ``crowdes[dask]``). See docs/scale.md.
 """
 

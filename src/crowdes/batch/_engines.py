@@ -70,10 +70,22 @@ def _import(extra: str, module: str) -> Any:
 
 
 # --------------------------------------------------------------------------- local pool
+# what the forkserver imports once, so that each worker it forks starts with them loaded (~0.1 s, not seconds)
+_PRELOAD = ["crowdes.batch._task", "torch", "crowdes.pipeline", "crowdes.io"]
+
+
+def _context() -> Any:
+    """forkserver where there is one (Linux, macOS): workers are forked from a clean server process that
+    has imported torch and crowdes but never run a thread pool; spawn elsewhere (a fresh interpreter)."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(_PRELOAD)
+        return ctx
+    return multiprocessing.get_context("spawn")  # pragma: no cover - Windows
+
+
 def _pool(workers: int) -> ProcessPoolExecutor:
-    # spawn: a fresh interpreter per worker (no forked torch/numba thread pools, same on every OS)
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=init_worker)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=init_worker)
 
 
 def _run_local(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], workers: int, on_done: OnDone,
