@@ -133,6 +133,7 @@ def test_local_pool_same_bytes_bad_spec_killed_worker_resume_and_cli(reference: 
     assert "1 generated, 5 already done, 1 failed" in text.out
     assert "1 of 7 specs failed" in text.err and "failed: broken:" in text.err
     assert gone.read_bytes() == reference[SPECS[2].output_name]
+    assert not list(out.rglob(".*.tmp-*"))  # the stray temp file was removed
     again = generate_many(SPECS, out, workers=2, progress=False)
     assert again.n_skipped == len(SPECS) and again.n_ok == 0
 

@@ -133,8 +133,18 @@ def generate_many(
         if bar is not None:
             bar.close()
         write_manifest(manifest, previous)  # one line per name, the latest
+        _remove_temp_files(out, [todo_specs[k] for k in todo])
     return BatchResult(out_dir=str(out), manifest=str(manifest),
                        records=tuple(records[k] for k in range(len(todo_specs))))
+
+
+def _remove_temp_files(out: Path, specs: list[GenerationSpec]) -> None:
+    """The temp files of these specs' tasks whose worker was killed while writing (never complete-looking)."""
+    for s in specs:
+        target = out / s.output_name
+        if target.parent.is_dir():
+            for tmp in target.parent.glob(f".{target.name}.tmp-*"):
+                tmp.unlink(missing_ok=True)
 
 
 EVALUATION_COLUMNS: tuple[str, ...] = ("name", "status", "error", "seconds", "generated", "reference", "recording")
