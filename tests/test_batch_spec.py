@@ -225,3 +225,15 @@ def test_cli_bad_spec_file_is_one_line_exit_2(tmp_path: Path, capsys: pytest.Cap
     assert "workers must be a whole number >= 1, got 0" in capsys.readouterr().err
     assert main(["batch", "evaluate", str(f), "--out", str(tmp_path / "t.txt")]) == 2
     assert "expected a .csv file name" in capsys.readouterr().err
+
+
+def test_a_missing_engine_extra_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+
+    from crowdes.batch import generate_many
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a))
+    with pytest.raises(ValidationError, match=r'needs the ray extra: pip install "crowdes\[ray\]"'):
+        generate_many([GenerationSpec(duration=5)], tmp_path, engine="ray", progress=False)
+    assert not any(tmp_path.iterdir())

@@ -58,6 +58,11 @@ def check_engine(engine: str, *, workers: int | None, address: str | None, clien
         raise ValidationError("address= and client= are for the ray and dask engines, not 'local'")
     if client is not None and engine != "dask":
         raise ValidationError("client= is a dask.distributed Client (engine='dask')")
+    if engine != "local":
+        import importlib.util
+
+        if importlib.util.find_spec({"ray": "ray", "dask": "distributed"}[engine]) is None:
+            raise ValidationError(f"engine {engine!r} needs the {engine} extra: pip install \"crowdes[{engine}]\"")
 
 
 def _import(extra: str, module: str) -> Any:
