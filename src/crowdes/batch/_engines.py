@@ -148,6 +148,15 @@ def _run_alone(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], idx: S
             pool.shutdown(wait=True)
 
 
+def _lost(exc: BaseException, tries: str) -> str:
+    """The record's error for a task the engine gave up on: a dead worker said so, anything else named."""
+    name = type(exc).__name__
+    if name in ("WorkerCrashedError", "KilledWorker", "NodeDiedError", "ActorDiedError"):
+        return _DIED.format(f" ({name}, {tries})")
+    text = " ".join(str(exc).split())[:500]
+    return f"{name}: {text}"
+
+
 # --------------------------------------------------------------------------- ray
 def _call(fn: Callable[[Any], dict[str, Any]], item: Any) -> dict[str, Any]:
     return fn(item)
@@ -182,8 +191,8 @@ def _run_ray(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], workers:
                 i = inflight.pop(ref)
                 try:
                     rec = ray.get(ref)
-                except ray.exceptions.RayError as exc:  # the worker died more than _RAY_RETRIES times
-                    rec = fail(items[i], _DIED.format(f" ({type(exc).__name__}, {_RAY_RETRIES + 1} tries)"))
+                except ray.exceptions.RayError as exc:  # e.g. the worker died on every try
+                    rec = fail(items[i], _lost(exc, f"{_RAY_RETRIES + 1} tries"))
                 on_done(i, rec)
     finally:
         if own:
@@ -210,7 +219,6 @@ def _run_dask(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], workers
         queue = collections.deque(range(len(items)))
         keys: dict[str, int] = {}
         done_iter = distributed.as_completed()
-        n_inflight = 0
 
         def submit() -> None:
             i = queue.popleft()
@@ -218,15 +226,14 @@ def _run_dask(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], workers
             keys[f.key] = i
             done_iter.add(f)
 
-        while queue and n_inflight < cap:
+        for _ in range(min(cap, len(queue))):
             submit()
-            n_inflight += 1
         for f in done_iter:
             i = keys.pop(f.key)
             try:
                 rec = f.result()
             except Exception as exc:  # KilledWorker: its worker died on every allowed try
-                rec = fail(items[i], _DIED.format(f" ({type(exc).__name__})"))
+                rec = fail(items[i], _lost(exc, "every allowed try"))
             f.release()
             on_done(i, rec)
             if queue:
