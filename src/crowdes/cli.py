@@ -34,6 +34,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes._scenes_cli",
     "crowdes._generate_cli",
     "crowdes.io._cli",
+    "crowdes._batch_cli",
 )
 
 # top-level command -> the module in _SUBCOMMAND_MODULES that registers it
@@ -46,6 +47,7 @@ _COMMANDS: dict[str, str] = {
     "generate": "crowdes._generate_cli",
     "render": "crowdes._generate_cli",
     "convert": "crowdes.io._cli",
+    "batch": "crowdes._batch_cli",
 }
 
 
