@@ -35,6 +35,7 @@ dependency chains; the arithmetic of every cell is unchanged.
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -1102,6 +1103,7 @@ def min_pairwise_dtw(
     chb, cob, wb = _boxes(bx, by, ob)
     sa: _Side = (ax, ay, oa, cha, coa)
     sb: _Side = (bx, by, ob, chb, cob)
+    torch_threads = _torch_threads()
     threads = nb.get_num_threads()
     pool = ThreadPoolExecutor(max_workers=threads - 1) if threads > 1 else None
     try:
@@ -1119,7 +1121,23 @@ def min_pairwise_dtw(
     finally:
         if pool is not None:
             pool.shutdown()
+        _restore_torch_threads(torch_threads)
     return _nearest(exact, n_eval)
+
+
+def _torch_threads() -> int | None:
+    """torch's intra-op thread count if torch is loaded (never imported here: metrics are torch-free)."""
+    torch = sys.modules.get("torch")
+    return None if torch is None else int(torch.get_num_threads())
+
+
+def _restore_torch_threads(n: int | None) -> None:
+    """Undo what numba's OpenMP threading layer does to torch: launching it sets the process's OpenMP
+    thread count (shared with torch) to numba's, which changed a caller's ``torch.set_num_threads(1)``
+    to 2 on this machine, and with it the last bits of every later ``generate`` in the process."""
+    torch = sys.modules.get("torch")
+    if n is not None and torch is not None and torch.get_num_threads() != n:
+        torch.set_num_threads(n)
 
 
 def dtw(a: FloatArray, b: FloatArray) -> float:
