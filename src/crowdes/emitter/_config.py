@@ -27,6 +27,8 @@ MAX_LEAVE = 0.5
 """Cap of the within-window departure correction (at most 2x the agents)."""
 LEAVE_RATE = 0.2
 """Update rate of the running leave fraction of :class:`~crowdes.emitter.PopulationState`."""
+FEEDBACK_GAIN = 1.0
+"""Share of the realised excess the ``"feedback"`` population rule takes off each window's count."""
 
 
 class EmitterConfig(Record):
@@ -56,6 +58,15 @@ class EmitterConfig(Record):
             :func:`~crowdes.emitter.block_length`): within each block the
             quantiles of ``N_P`` cover P's strata once each, in the order of the
             AR(1) latent. 1 = the plain AR(1) quantile chain. Must be 1 or >= 3.
+        population_rule: How a window's count follows the target ``N_P``.
+            ``"feedback"`` (default): ``N_P - N_staying`` minus the integral of
+            the realised error (agents present at each window start minus the
+            previous target), so that the realised mean follows P's mean;
+            ``"chain"``: the rule of 0.5.0, ``max(N_P - N_staying, 0)`` with the
+            departure correction, which ratchets above P where agents outlive
+            the target's changes; ``"paper"``: the paper's
+            ``max(N_P - N_current, 0)``, ``N_P`` redrawn every window and every
+            current agent counted. Measurements in docs/emitter.md.
         guidance_candidates: Candidate sets per window for the appearance-map
             guidance (one batch, the condition encoded once): for each agent
             slot one candidate is kept with probability proportional to
@@ -84,6 +95,7 @@ class EmitterConfig(Record):
     map_blur_cells: float = Field(default=1.0, ge=0.0)
     population_correlation: float = Field(default=0.3, ge=0.0, lt=1.0)
     population_block: int = Field(default=20, ge=1, le=1000)
+    population_rule: Literal["feedback", "chain", "paper"] = "feedback"
     guidance_candidates: int = Field(default=4, ge=1, le=32)
     group_size_probs: tuple[float, ...] = Field(default=(1.0,), min_length=1, max_length=8)
     group_spacing_m: float = Field(default=0.75, gt=0.0, le=5.0)

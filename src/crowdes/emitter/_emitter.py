@@ -51,6 +51,7 @@ from crowdes.emitter._layout import Layout, appearance_weights
 from crowdes.emitter._population import (
     PopulationState,
     chain_count,
+    feedback_update,
     next_quantile,
     paper_count,
     update_leave_fraction,
@@ -263,16 +264,18 @@ class Emitter:
     # ---------------------------------------------------------------- emission
     def sample_population(
         self, layout: Layout, n_current: int, *, generator: torch.Generator | None = None,
-        warmup: bool = False, state: PopulationState | None = None,
+        warmup: bool = False, state: PopulationState | None = None, n_present: int | None = None,
     ) -> int:
         """Number of agents to emit in a window: ``max(N_P - N_current, 0)``.
 
-        ``N_P ~ Categorical(P)``, drawn afresh without a ``state`` (the paper);
-        with a ``state`` the target is the stream's slowly mixing chain with
-        stationary law P and the count makes up for new agents expected to
-        leave within the window (see :class:`~crowdes.emitter.PopulationState`; a
-        new stream starts at ``warmup=True``). Half (rounded up) in the warm-up
-        window; at most ``config.max_agents``.
+        ``N_P ~ Categorical(P)``, drawn afresh without a ``state`` or with
+        ``config.population_rule = "paper"`` (the paper); with a ``state`` the
+        target is the stream's slowly mixing chain with stationary law P and the
+        count makes up for new agents expected to leave within the window (see
+        :class:`~crowdes.emitter.PopulationState`; a new stream starts at
+        ``warmup=True``); the ``"feedback"`` rule also takes off the integral of
+        the realised excess, scored from ``n_present``. Half (rounded up) in the
+        warm-up window; at most ``config.max_agents``.
 
         Args:
             layout: The scene's layout (its P).
@@ -280,12 +283,20 @@ class Emitter:
             generator: Source of the draws (seeds a new stream's own generator).
             warmup: The warm-up window (a new stream; half the count).
             state: The stream's population state, or None for the paper's rule.
+            n_present: Agents in the scene now (all of them), for the ``"feedback"``
+                rule's integral; None = do not score the last window.
         """
-        if state is None:
+        rule = self.config.population_rule
+        if state is None or rule == "paper":
             n = paper_count(layout.population_probs, n_current, generator)
         else:
-            u = self._next_quantile(state, generator, new_stream=warmup or state.z is None or state.rng is None)
-            n = chain_count(state, layout.population_probs, n_current, u)
+            new_stream = warmup or state.z is None or state.rng is None
+            u = self._next_quantile(state, generator, new_stream=new_stream)
+            excess = 0.0
+            if rule == "feedback" and n_present is not None and not new_stream:
+                excess = feedback_update(state, layout.population_probs, n_present)
+            n = chain_count(state, layout.population_probs, n_current, u, excess=excess)
+            state.aimed = None if warmup or rule != "feedback" else state.target
         if warmup:
             n = (n + 1) // 2
         return min(n, self.config.max_agents)
@@ -363,8 +374,10 @@ class Emitter:
                 state = self._pop_states.get(generator)
                 if state is None:
                     state = self._pop_states[generator] = PopulationState()
-            n_count = cur.n_staying(layout.navmesh, w / self.config.fps)
-            n = self.sample_population(layout, n_count, generator=generator, warmup=warmup, state=state)
+            paper = self.config.population_rule == "paper"
+            n_count = len(cur) if paper else cur.n_staying(layout.navmesh, w / self.config.fps)
+            n = self.sample_population(layout, n_count, generator=generator, warmup=warmup, state=state,
+                                       n_present=len(cur))
         else:
             if isinstance(n_agents, bool) or int(n_agents) != n_agents or n_agents < 0:
                 raise ValidationError(f"n_agents must be a non-negative integer, got {n_agents!r}")

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from crowdes._types import FloatArray
-from crowdes.emitter._config import LEAVE_RATE, MAX_LEAVE
+from crowdes.emitter._config import FEEDBACK_GAIN, LEAVE_RATE, MAX_LEAVE
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams
 
@@ -27,6 +27,7 @@ __all__ = [
     "block_latent_rho",
     "block_length",
     "chain_count",
+    "feedback_update",
     "next_quantile",
     "paper_count",
     "update_leave_fraction",
@@ -55,12 +56,24 @@ class PopulationState:
     ``f`` the running share of recently emitted agents whose trip (navmesh length
     / pace) ended inside their own window.
 
+    With ``EmitterConfig.population_rule = "feedback"`` (the default) the count
+    also subtracts ``excess``, the integral of the realised error: every window
+    adds (agents present at its start) - (the previous window's target), clipped
+    to +-``excess_cap``. A low target cannot remove agents (the ratchet of
+    ``max(N_P - N_staying, 0)``); the integral makes up for it by emitting fewer
+    in later windows, so the realised time-average follows P's mean
+    (:func:`feedback_update`).
+
     Attributes:
         z: The latent Gaussian (None = start a new stream at the next window).
         target: The last target ``N_P`` (agents).
         leave_fraction: Running share ``f`` in [0, 1] of new agents leaving within their window.
         rng: The stream's own generator for ``z``, the block jitter and the rounding.
         quantiles: The quantiles ``u`` in [0, 1) still to use in the current block.
+        excess: The integral of (realised - target), agents x windows (feedback rule).
+        aimed: The target the last window aimed at (None: do not score the next window,
+            e.g. after the warm-up, which aims at half).
+
     """
 
     z: float | None = None
@@ -68,6 +81,8 @@ class PopulationState:
     leave_fraction: float = 0.0
     rng: torch.Generator | None = field(default=None, repr=False)
     quantiles: list[float] = field(default_factory=list, repr=False)
+    excess: float = 0.0
+    aimed: int | None = None
 
 
 def block_length(population_block: int, rho: float) -> int:
@@ -142,6 +157,7 @@ def next_quantile(state: PopulationState, generator: torch.Generator | None, *, 
         state.z = None
         state.leave_fraction = 0.0
         state.quantiles = []
+        state.excess, state.aimed = 0.0, None
     assert state.rng is not None
 
     def step(r: float) -> float:  # the AR(1) latent's next value (a fresh stream: its stationary draw)
@@ -169,18 +185,43 @@ def paper_count(probs: FloatArray, n_current: int, generator: torch.Generator | 
     return max(n_p - int(n_current), 0)
 
 
-def chain_count(state: PopulationState, probs: FloatArray, n_current: int, u: float) -> int:
+def chain_count(state: PopulationState, probs: FloatArray, n_current: int, u: float, *,
+                excess: float = 0.0) -> int:
     """Agents to emit for the stream's target ``F_P^-1(u)``, corrected for within-window departures.
 
-    Sets ``state.target``; ``(N_P - N_current) / (1 - f)`` stochastically rounded with
-    ``state.rng`` (``f`` = ``state.leave_fraction``, capped).
+    Sets ``state.target``; ``(N_P - N_current - excess) / (1 - f)`` (at least 0) stochastically
+    rounded with ``state.rng`` (``f`` = ``state.leave_fraction``, capped; ``excess``: the feedback
+    rule's integral, :func:`feedback_update`, 0 for the chain rule).
     """
     cdf = np.cumsum(probs)
     state.target = int(min(np.searchsorted(cdf, u * cdf[-1], side="left"), cdf.size - 1))
-    n = max(state.target - int(n_current), 0)
+    n = max(state.target - int(n_current) - float(excess), 0.0)
     # ask for more to make up for new agents that will leave before the window ends
     v = float(torch.rand((), generator=state.rng, dtype=torch.float64))
     return math.floor(n / (1.0 - min(state.leave_fraction, MAX_LEAVE)) + v)
+
+
+def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -> float:
+    """Score the last window: fold (agents present now) - (its target) into ``state.excess``.
+
+    Called at the start of a window, before its target is drawn. The integral is
+    clipped to +-(P's 99th percentile, at least 1 agent), so a target the crowd
+    cannot reach (a full scene, a hook that drops agents) does not wind it up
+    without bound.
+
+    Args:
+        state: The stream's state (``excess`` updated in place).
+        probs: (K,) P, the law of the target (agents 0 .. K-1).
+        n_present: Agents in the scene now (walking).
+
+    Returns:
+        The integral to subtract from this window's count (agents).
+    """
+    if state.aimed is not None:
+        cdf = np.cumsum(probs)
+        cap = max(float(np.searchsorted(cdf, 0.99 * cdf[-1], side="left")), 1.0)
+        state.excess = min(max(state.excess + (int(n_present) - state.aimed), -cap), cap)
+    return FEEDBACK_GAIN * state.excess
 
 
 def update_leave_fraction(state: PopulationState, navmesh: NavMesh, agents: Sequence[AgentParams],
