@@ -90,3 +90,93 @@ def test_old_import_path_is_kept() -> None:
     from crowdes._separation import separate_tracks as old
 
     assert old is separate_tracks
+
+
+def _corridor_scene(width_m: float = 1.8, length_m: float = 8.0):  # type: ignore[no-untyped-def]
+    """A B/W corridor mask with open ends (0.05 m/px), its scene and navmesh."""
+    from crowdes.navmesh import NavMesh
+    from crowdes.scene import Scene
+
+    mpp = 0.05
+    rows, cols = round(width_m / mpp), round(length_m / mpp)
+    m = np.zeros((rows + 24, cols), bool)
+    m[12:12 + rows, :] = True
+    sc = Scene.from_walkable(m, meters_per_pixel=mpp, fps=25, name="corridor")
+    return sc, NavMesh.from_scene(sc)
+
+
+def _dense_corridor_tracks(seed: int, n_agents: int, nav, *, fps: float = 25.0):  # type: ignore[no-untyped-def]
+    """``n_agents`` agents walking both ways along the corridor's walkable band at once, with jitter."""
+    rng = np.random.default_rng(seed)
+    pts = nav.vertices
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    n = int(3 * fps)
+    ids, frames, xs, ys = [], [], [], []
+    for a in range(n_agents):
+        y0 = rng.uniform(lo[1] + 0.05, hi[1] - 0.05)
+        x0 = rng.uniform(lo[0], hi[0])
+        v = rng.choice([-1.0, 1.0]) * rng.uniform(0.8, 1.6)
+        t = np.arange(n) / fps
+        x = np.clip(x0 + v * t, lo[0] + 0.01, hi[0] - 0.01)
+        y = np.clip(y0 + 0.1 * np.sin(rng.uniform(0, 6) + 2 * t), lo[1] + 0.01, hi[1] - 0.01)
+        ids.append(np.full(n, a))
+        frames.append(np.arange(n))
+        xs.append(x)
+        ys.append(y)
+    q = nav.nearest_walkable(np.column_stack([np.concatenate(xs), np.concatenate(ys)]))
+    return np.concatenate(ids), np.concatenate(frames), q[:, 0].copy(), q[:, 1].copy()
+
+
+def _closest_per_frame(frame, x, y):  # type: ignore[no-untyped-def]
+    from scipy.spatial import cKDTree
+
+    out = []
+    for f in np.unique(frame):
+        r = frame == f
+        p = np.column_stack([x[r], y[r]])
+        d, _ = cKDTree(p).query(p, k=2)
+        out.append(d[:, 1].min())
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("seed,n_agents", [(0, 40), (1, 48), (2, 60), (3, 72)])
+def test_min_distance_holds_at_every_frame_in_a_dense_corridor(seed: int, n_agents: int) -> None:
+    """40+ agents on a 1.8 m x 8 m corridor: the smooth rounds alone leave pairs; the exact pass
+    leaves none, and every row stays on the walkable area."""
+    _, nav = _corridor_scene()
+    aid, fr, x0, y0 = _dense_corridor_tracks(seed, n_agents, nav)
+    assert _closest_per_frame(fr, x0, y0).min() < 0.2  # the input overlaps
+    x, y, left = separate_tracks(aid, fr, x0, y0, fps=25.0, min_distance=0.2, navmesh=nav)
+    assert left == 0
+    assert _closest_per_frame(fr, x, y).min() >= 0.2 - 1e-9
+    assert nav.contains(np.column_stack([x, y])).all()
+    assert np.hypot(x - x0, y - y0).max() < 1.0  # pushes (random starts overlap at will), not teleports
+
+
+def test_an_impossible_min_distance_is_reported_not_hidden() -> None:
+    """More agents than the corridor can hold 1 m apart: separate_tracks says how many rows are left,
+    and generate warns (SeparationWarning) instead of returning silent overlaps."""
+    from crowdes import Controls, CrowdES
+    from crowdes.errors import SeparationWarning
+
+    sc, nav = _corridor_scene()
+    aid, fr, x0, y0 = _dense_corridor_tracks(5, 60, nav)
+    _, _, left = separate_tracks(aid, fr, x0, y0, fps=25.0, min_distance=1.0, navmesh=nav)
+    assert left > 0
+    with pytest.warns(SeparationWarning, match="min_distance 1 m could not be kept"):
+        CrowdES.from_pretrained().generate(sc, 20, Controls(population=60), seed=0, fps=5, progress=False,
+                                           min_distance=1.0)
+
+
+def test_generate_keeps_min_distance_on_a_dense_corridor_mask() -> None:
+    """The issue's case: a B/W corridor mask, dense, 25 fps output; no frame-pair closer than min_distance."""
+    import warnings
+
+    from crowdes import Controls, CrowdES
+    from crowdes.errors import SeparationWarning
+
+    sc, _ = _corridor_scene(length_m=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SeparationWarning)
+        out = CrowdES.from_pretrained().generate(sc, 40, Controls(population=80), seed=0, fps=25, progress=False)
+    assert _closest_per_frame(out.frame, out.x, out.y).min() >= 0.2 - 1e-9

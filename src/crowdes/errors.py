@@ -29,6 +29,7 @@ __all__ = [
     "NavMeshError",
     "ScenarioError",
     "SceneError",
+    "SeparationWarning",
     "ValidationError",
 ]
 
@@ -180,3 +181,9 @@ class MetricError(CrowdESError, ValueError):
 
 class CheckpointError(CrowdESError, OSError):
     """A checkpoint is missing, of an unknown version, or inconsistent."""
+
+
+class SeparationWarning(UserWarning):
+    """Output tracks could not be kept ``min_distance`` apart everywhere (too many agents for the
+    walkable area at some frames); the message says how many rows, at how many frames, and the
+    closest distance left."""

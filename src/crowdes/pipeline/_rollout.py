@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
+from crowdes.errors import SeparationWarning
 from crowdes.params import AgentParams
 from crowdes.pipeline._run import GenerationRun, TrackRows
 from crowdes.pipeline._stream import concat_rows
@@ -54,8 +57,10 @@ class Rollout:
             sc = sc.slice_frames(0, self.n_frames)
         xs, ys = sc.x, sc.y
         if min_distance > 0 and sc.n_rows:
-            xs, ys, _ = separate_tracks(sc.agent_id, sc.frame, sc.x, sc.y, fps=self.fps,
-                                        min_distance=min_distance, navmesh=run.nav)
+            xs, ys, n_close = separate_tracks(sc.agent_id, sc.frame, sc.x, sc.y, fps=self.fps,
+                                              min_distance=min_distance, navmesh=run.nav)
+            if n_close:
+                _warn_close(sc.frame, xs, ys, n_close, min_distance)
         return CrowdScenario(agent_id=sc.agent_id.copy(), agent_type=sc.agent_type.copy(), frame=sc.frame.copy(),
                              x=np.array(xs), y=np.array(ys), fps=self.fps, scene=run.scene.name, coords="world",
                              params=self._output_params(sc, xs, ys))
@@ -75,3 +80,22 @@ class Rollout:
                 p = p.model_copy(update={"start_time": t})
             params[aid] = p
         return params
+
+
+def _warn_close(frame: np.ndarray, x: np.ndarray, y: np.ndarray, n_close: int, min_distance: float) -> None:
+    """Say that ``n_close`` rows are still closer than ``min_distance`` (at which frames, how close)."""
+    from scipy.spatial import cKDTree
+
+    bad, closest = [], np.inf
+    for f in np.unique(frame):
+        r = np.flatnonzero(frame == f)
+        if r.size < 2:
+            continue
+        d, _ = cKDTree(np.column_stack([x[r], y[r]])).query(np.column_stack([x[r], y[r]]), k=2)
+        if d[:, 1].min() < min_distance:
+            bad.append(int(f))
+            closest = min(closest, float(d[:, 1].min()))
+    warnings.warn(
+        f"min_distance {min_distance:g} m could not be kept: {n_close} rows at {len(bad)} output frame(s) "
+        f"(first {bad[:5]}) stay closer, the closest {closest:.3f} m -- too many agents for the walkable area "
+        "there; lower the population or min_distance", SeparationWarning, stacklevel=3)

@@ -8,6 +8,17 @@ frame) is pushed apart symmetrically by the missing distance, and each
 agent's push is spread over its neighbouring frames with a triangular kernel
 (capped by the largest push nearby) so that the track bends smoothly instead
 of jumping; a few rounds resolve the pushes that create new overlaps.
+
+Smooth rounds alone do not converge in dense crowds (a push spread over a
+neighbour's frames, or undone by the projection back onto the walkable area,
+makes new pairs). What they leave goes to an exact pass (:func:`_exact_pass`)
+on the frames that still have a close pair: per-frame position projections
+without spreading (each pair pushed apart to the distance, a row that the
+walls held back gives its share to its partner), re-projected onto the
+walkable area after every sweep, until no pair is closer than
+``min_distance`` or :data:`EXACT_SWEEPS` sweeps. Only a crowd that cannot fit
+(more agents at a frame than the walkable area around them holds) leaves
+pairs; the caller is told how many rows.
 """
 
 from __future__ import annotations
@@ -20,6 +31,8 @@ from crowdes._types import FloatArray, IntArray
 
 __all__ = ["separate_tracks"]
 
+EXACT_SWEEPS = 400
+"""Most sweeps of the exact final pass."""
 _FRAME_GAP = 1.0e4  # metres between frames in the (x, y, frame) search space: no cross-frame pairs
 
 
@@ -128,5 +141,54 @@ def separate_tracks(
                 q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
                 x[moved[off]], y[moved[off]] = q[:, 0], q[:, 1]
         pairs = _close_pairs(frame, x, y, min_distance)
+    if pairs.size:
+        pairs = _exact_pass(frame, x, y, pairs, min_distance=min_distance, navmesh=navmesh)
     n_close = int(np.unique(pairs).size) if pairs.size else 0
     return x, y, n_close
+
+
+def _exact_pass(frame: IntArray, x: FloatArray, y: FloatArray, pairs: IntArray, *, min_distance: float,
+                navmesh: Any) -> IntArray:
+    """Resolve the remaining close pairs frame by frame, in place; returns the pairs left.
+
+    Works on the rows of the frames that have a close pair only. Each sweep
+    pushes every close pair apart to ``min_distance`` (plus a relative 1e-3);
+    a row's pushes are averaged and over-relaxed (x 1.5), and a row that the
+    last projection held at a wall moves 0.1 of its share, its partner the
+    rest. Rows off the walkable area are projected back (``nearest_walkable``).
+    """
+    rows = np.flatnonzero(np.isin(frame, np.unique(frame[pairs[:, 0]])))
+    fx, fy, ff = x[rows], y[rows], frame[rows]
+    target = min_distance * (1.0 + 1e-3)
+    held = np.zeros(rows.size, bool)
+    local = _close_pairs(ff, fx, fy, min_distance)
+    for _ in range(EXACT_SWEEPS):
+        if local.size == 0:
+            break
+        i, j = local[:, 0], local[:, 1]
+        d = np.column_stack([fx[i] - fx[j], fy[i] - fy[j]])
+        dist = np.hypot(d[:, 0], d[:, 1])
+        u = d / np.maximum(dist, 1e-12)[:, None]
+        u[dist < 1e-12] = (1.0, 0.0)
+        wi = np.where(held[i], 0.1, 1.0)
+        wj = np.where(held[j], 0.1, 1.0)
+        gap = (target - dist)[:, None] * u
+        push = np.zeros((rows.size, 2))
+        np.add.at(push, i, gap * (wi / (wi + wj))[:, None])
+        np.add.at(push, j, -gap * (wj / (wi + wj))[:, None])
+        cnt = np.bincount(local.ravel(), minlength=rows.size).astype(np.float64)
+        push *= (1.5 / np.maximum(cnt, 1.0))[:, None]
+        fx += push[:, 0]
+        fy += push[:, 1]
+        held[:] = False
+        if navmesh is not None:
+            moved = np.flatnonzero(cnt > 0)
+            p = np.column_stack([fx[moved], fy[moved]])
+            off = ~np.asarray(navmesh.contains(p), bool)
+            if off.any():
+                q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
+                fx[moved[off]], fy[moved[off]] = q[:, 0], q[:, 1]
+                held[moved[off]] = True
+        local = _close_pairs(ff, fx, fy, min_distance)
+    x[rows], y[rows] = fx, fy
+    return rows[local] if local.size else local
