@@ -58,7 +58,7 @@ class PopulationState:
 
     With ``EmitterConfig.population_rule = "feedback"`` (the default) the count
     also subtracts ``excess``, the integral of the realised error: every window
-    adds (agents present at its start) - (the previous window's target), clipped
+    adds (the realised count) - (the previous window's target), clipped
     to +-``excess_cap``. A low target cannot remove agents (the ratchet of
     ``max(N_P - N_staying, 0)``); the integral makes up for it by emitting fewer
     in later windows, so the realised time-average follows P's mean
@@ -73,6 +73,9 @@ class PopulationState:
         excess: The integral of (realised - target), agents x windows (feedback rule).
         aimed: The target the last window aimed at (None: do not score the next window,
             e.g. after the warm-up, which aims at half).
+        observed: The realised count of the last window, set by the caller: its mean
+            over the window's frames (the generation run sets it); None = the agents
+            present at the new window's start.
 
     """
 
@@ -83,6 +86,7 @@ class PopulationState:
     quantiles: list[float] = field(default_factory=list, repr=False)
     excess: float = 0.0
     aimed: int | None = None
+    observed: float | None = None
 
 
 def block_length(population_block: int, rho: float) -> int:
@@ -202,7 +206,10 @@ def chain_count(state: PopulationState, probs: FloatArray, n_current: int, u: fl
 
 
 def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -> float:
-    """Score the last window: fold (agents present now) - (its target) into ``state.excess``.
+    """Score the last window: fold (its realised count) - (its target) into ``state.excess``.
+
+    The realised count is ``state.observed`` (the last window's mean count, then
+    cleared) where the caller set it, else ``n_present``.
 
     Called at the start of a window, before its target is drawn. The integral is
     clipped to +-(P's 99th percentile, at least 1 agent), so a target the crowd
@@ -220,7 +227,9 @@ def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -
     if state.aimed is not None:
         cdf = np.cumsum(probs)
         cap = max(float(np.searchsorted(cdf, 0.99 * cdf[-1], side="left")), 1.0)
-        state.excess = min(max(state.excess + (int(n_present) - state.aimed), -cap), cap)
+        seen = float(n_present) if state.observed is None else float(state.observed)
+        state.excess = min(max(state.excess + (seen - state.aimed), -cap), cap)
+    state.observed = None
     return FEEDBACK_GAIN * state.excess
 
 

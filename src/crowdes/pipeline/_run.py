@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdes.emitter import CurrentCrowd, Emitter
+from crowdes.emitter import CurrentCrowd, Emitter, PopulationState
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams, Controls
@@ -83,6 +83,9 @@ class GenerationRun:
         self._next_id = 0
         self._group_seq = 0  # run-unique group ids before the agents get theirs
         self.window = 0  # emitter windows done (0 = warm-up next)
+        # the population rule's stream; its "feedback" integral scores each window by its mean crowd
+        self.population = PopulationState()
+        self._seen = [0, 0]  # crowd rows, frames simulated since the last emission
         self.policy = ControlPolicy(controls, scene=scene, navmesh=navmesh, layout=layout,
                                     pace_quantiles=emitter.stats.pace_quantiles, rng=self.seeds.controls)
         self.reserved: set[int] = set()
@@ -139,9 +142,12 @@ class GenerationRun:
         now = self.state.active()
         crowd = CurrentCrowd(now.positions, goals=now.goals, paces=now.paces)
         gsp = self.policy.controls.group_size_probs
+        rows, frames = self._seen
+        self.population.observed = rows / frames if frames else None
+        self._seen = [0, 0]
         new = self._unique_groups(self.emitter.emit(self.scene, layout, crowd, start, self.w,
                                                     generator=self.seeds.emitter, warmup=warm,
-                                                    group_size_probs=gsp))
+                                                    group_size_probs=gsp, population_state=self.population))
         if len(new) >= int(self.emitter.config.max_agents) and self.policy.fixed_target(t_out):
             new.extend(self._emit_rest(layout, crowd, new, start, warm))
         new = self.policy.apply(new)
@@ -185,8 +191,12 @@ class GenerationRun:
     # ---------------------------------------------------------------- simulation
     def step(self, n_frames: int) -> StepResult:
         """Simulate ``n_frames`` frames with this run's rules."""
-        return self.simulator.step(self.state, self.nav, generator=self.seeds.simulator, n_frames=n_frames,
-                                   rules=self.rules)
+        res = self.simulator.step(self.state, self.nav, generator=self.seeds.simulator, n_frames=n_frames,
+                                  rules=self.rules)
+        if res.rows is not None:
+            self._seen[0] += int(np.sum(res.rows[0] >= 0))  # crowd rows (external agents: ids < 0)
+        self._seen[1] += int(n_frames)
+        return res
 
     def take_rows(self) -> list[TrackRows]:
         """This run's new rows in output frames (the warm-up window dropped), handed out once."""
