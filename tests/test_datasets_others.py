@@ -229,3 +229,46 @@ def test_edinburgh_malformed_line(tmp_path: Path) -> None:
     p.write_text(" TRACK.R1=[[1 2 3];[4 5 2]];\n", encoding="utf-8")
     with pytest.raises(DataFormatError, match="decrease"):
         read_edinburgh_tracks(p)
+
+
+def _edin_walk(k0: int, y: float, t0: float = 0.0) -> dict[int, list[tuple[float, float, float]]]:
+    """Five tracks walking along row ``y`` (pixels) at ~9 capture frames per second."""
+    return {k0 + i: [(40 + 10 * j, y + 3 * i, t0 + 9 * i + j) for j in range(50)] for i in range(5)}
+
+
+@pytest.mark.parametrize("test_rows", [300.0, 120.0])
+def test_edin_test_day_map_never_uses_its_own_tracks(tmp_path: Path, test_rows: float) -> None:
+    """Several days: the test day's map is the training days' map, whatever the test tracks are."""
+    _edin_file(tmp_path / "edinburgh/annotations/tracks.01Jul.txt", _edin_walk(1, 100.0))
+    _edin_file(tmp_path / "edinburgh/annotations/tracks.02Jul.txt", _edin_walk(1, 200.0))
+    _edin_file(tmp_path / "edinburgh/annotations/tracks.03Jul.txt", _edin_walk(1, test_rows))
+    s = benchmark_split("edin", tmp_path)
+    assert s.test_names == ("edin_03Jul",)
+    (test,) = s.test
+    ref = tmp_path / "ref"
+    _edin_file(ref / "edinburgh/annotations/tracks.01Jul.txt", _edin_walk(1, 100.0))
+    _edin_file(ref / "edinburgh/annotations/tracks.02Jul.txt", _edin_walk(1, 200.0))
+    _edin_file(ref / "edinburgh/annotations/tracks.03Jul.txt", _edin_walk(1, 400.0))  # other test tracks
+    (other,) = benchmark_split("edin", ref).test
+    assert np.array_equal(test.scene.walkable, other.scene.walkable)
+    for tr in s.train:  # one map for every day
+        assert np.array_equal(tr.scene.walkable, test.scene.walkable)
+    walk = test.scene.walkable
+    assert walk[100, 200] and walk[200, 200]  # the training days' paths
+    assert not walk[300, 200]  # a path only the test day walked is not on its map
+    assert "training days" in test.map_source
+
+
+def test_edin_single_day_test_map_comes_from_the_training_part(tmp_path: Path) -> None:
+    """One day: the last 20 % tests, on the map of the first 80 %; changing the test part's tracks
+    leaves it unchanged."""
+    maps = []
+    for late_row in (300.0, 400.0):
+        root = tmp_path / str(int(late_row))
+        tracks = {**_edin_walk(1, 100.0), **_edin_walk(10, late_row, t0=400.0)}
+        _edin_file(root / "edinburgh/annotations/tracks.01Jul.txt", tracks)
+        (test,) = benchmark_split("edin", root).test
+        assert test.tracks.n_agents > 0 and np.median(test.tracks.y / 0.0247) > 250
+        maps.append(test.scene.walkable)
+    assert np.array_equal(maps[0], maps[1])
+    assert maps[0][100, 200] and not maps[0][300, 200]

@@ -31,6 +31,7 @@ __all__ = [
     "EDIN_MAX_GAP_S",
     "EDIN_MPP",
     "edin_days",
+    "edin_shared_map",
     "load_edinburgh",
     "read_edinburgh_tracks",
     "resample_track",
@@ -166,3 +167,30 @@ def load_edinburgh(name: str, root: Path) -> Recording:
         notes="metres = pixels x 0.0247; capture index / 9 = seconds, resampled to a uniform 10 fps "
         "(frame_offset: 10 fps frames since capture index 0)",
     )
+
+
+def edin_shared_map(train: tuple[Recording, ...], recordings: tuple[Recording, ...]) -> tuple[Recording, ...]:
+    """``recordings`` with one walkable map made from every position of the ``train`` days.
+
+    The benchmark protocol (docs/benchmarks.md): a test day's map must not come
+    from its own tracks, so with several days every day (train and test) gets
+    the map of the training days (the same overhead camera), built with
+    :func:`walkable_from_tracks` as a single day's map is.
+
+    Args:
+        train: The training days (their tracks make the map).
+        recordings: The days to give that map (names, lengths and tracks kept).
+    """
+    px = np.concatenate([r.tracks.xy for r in train]) / EDIN_MPP
+    mask = walkable_from_tracks(px, EDIN_FRAME, radius=EDIN_MAP_RADIUS)
+    names = ", ".join(r.name for r in train)
+    out = []
+    for r in recordings:
+        scene = Scene.from_walkable(mask, meters_per_pixel=EDIN_MPP, fps=r.scene.fps, length=r.scene.length,
+                                    name=r.name)
+        out.append(r.model_copy(update={
+            "scene": scene,
+            "map_source": f"derived: positions of the training days ({names}), dilated {EDIN_MAP_RADIUS} px, "
+            "closed, small holes filled",
+        }))
+    return tuple(out)

@@ -8,7 +8,7 @@ from pydantic import ConfigDict
 
 from crowdes._model import Record
 from crowdes.datasets._common import Recording, resolve_data_dir
-from crowdes.datasets._edinburgh import edin_days
+from crowdes.datasets._edinburgh import edin_days, edin_shared_map
 from crowdes.datasets._ethucy import ETH_UCY
 from crowdes.datasets._registry import available, load
 from crowdes.datasets._sdd import SDD_TEST, sdd_present, sdd_videos
@@ -75,8 +75,11 @@ def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
     * ``sdd``: the paper's 17 test videos that have raw annotations here; all
       other SDD videos present train; absent ones are listed in ``missing``.
     * ``gcs``: first 80 % of time train, last 20 % test.
-    * ``edin``: test = the latest day present, train = the others; with a
-      single day, its first 80 % of time train and the last 20 % test.
+    * ``edin``: test = the latest day present, train = the others, every day
+      on the map of the training days' tracks; with a single day, its first
+      80 % of time train and the last 20 % test (the map: the first 80 %).
+    * A test recording's map never comes from its own tracks: ETH/UCY and
+      SDD use map files, GCS and a single EDIN day the training part's tracks.
 
     Raises:
         DatasetError: unknown benchmark, or no test recording is present.
@@ -142,9 +145,12 @@ def _edin_split(root: Path) -> Split:
                         notes=f"EDIN: only {days[0]} is present: its first 80 % of time train, last 20 % test")
         return s.model_copy(update={"missing": missing})
     order = sorted(days, key=_day_key)
+    train = tuple(load(d, root) for d in order[:-1])
+    # the test day's own tracks must not shape its map: every day gets the training days' map
     return Split(
-        name="edin", train=tuple(load(d, root) for d in order[:-1]), test=(load(order[-1], root),),
-        missing=missing, notes="EDIN: test = the latest day present, train = the other days",
+        name="edin", train=edin_shared_map(train, train), test=edin_shared_map(train, (load(order[-1], root),)),
+        missing=missing, notes="EDIN: test = the latest day present, train = the other days; the walkable map "
+        "of every day is built from the training days' tracks",
     )
 
 
