@@ -9,7 +9,9 @@ the ratios compare like with like):
 
 * ``ratio``: the realised mean per-second agent count (output frames at
   whole seconds, every agent walking) over P's mean (for a fixed population:
-  N), averaged over the seeds; ``sd`` its seed-to-seed spread.
+  N); for a split with several test recordings, agent-seconds over target
+  agent-seconds (so a 19-s SDD video weighs 19 s); the mean over the seeds
+  +- the seed-to-seed spread.
 
 Usage::
 
@@ -31,8 +33,8 @@ from crowdes import Controls, CrowdES, scenes
 
 
 def realised_ratio(model: CrowdES, scene: Any, duration: float, *, seed: int, rule: str,
-                   controls: Controls | None = None) -> float:
-    """Realised mean per-second count / P's mean (N for a fixed population) of one run."""
+                   controls: Controls | None = None) -> tuple[float, float]:
+    """(realised mean per-second count, P's mean (N for a fixed population)) of one run."""
     em = model.emitter
     cfg = em.config
     em.config = cfg.model_copy(update={"population_rule": rule})
@@ -48,7 +50,7 @@ def realised_ratio(model: CrowdES, scene: Any, duration: float, *, seed: int, ru
         sc_obj = scenes.load(scene) if isinstance(scene, str) else scene
         p = em.layout(sc_obj, navmesh=model.navmesh(sc_obj)).population_probs
         target = float(np.sum(np.arange(p.size) * p) / p.sum())
-    return float(counts.mean()) / target
+    return float(counts.mean()), target
 
 
 def _row(name: str, model: CrowdES, cases: list[tuple[Any, float]], rules: list[str], seeds: int,
@@ -56,8 +58,11 @@ def _row(name: str, model: CrowdES, cases: list[tuple[Any, float]], rules: list[
     t0 = time.perf_counter()
     cells = []
     for rule in rules:
-        r = [realised_ratio(model, sc, dur, seed=s, rule=rule, controls=controls)
-             for sc, dur in cases for s in range(seeds)]
+        r = []
+        for s in range(seeds):
+            got = [realised_ratio(model, sc, dur, seed=s, rule=rule, controls=controls) for sc, dur in cases]
+            r.append(sum(m * d for (m, _), (_, d) in zip(got, cases, strict=True))
+                     / sum(t * d for (_, t), (_, d) in zip(got, cases, strict=True)))
         cells.append(f"{np.mean(r):.3f} +- {np.std(r):.3f}")
     print(f"| {name} | " + " | ".join(cells) + f" |  <!-- {time.perf_counter() - t0:.0f} s -->", flush=True)
 
@@ -71,7 +76,7 @@ def main() -> None:
     ap.add_argument("--rules", nargs="+", default=["feedback", "chain"])
     ap.add_argument("--duration", type=float, default=900.0, help="campus run length (s)")
     ap.add_argument("--fixed", type=int, nargs="*", default=[5, 20, 60], help="Controls(population=N) on campus")
-    ap.add_argument("--max-test", type=int, default=3, help="test recordings per split at most")
+    ap.add_argument("--max-test", type=int, default=20, help="test recordings per split at most")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"realised mean / P's mean, {args.seeds} seeds per scene")

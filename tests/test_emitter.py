@@ -647,3 +647,37 @@ def test_an_injected_sampler_steps_the_diffusion(trained, tmp_path: Path) -> Non
     assert other.emit(rec.scene, lay, cur, 25, generator=torch.Generator().manual_seed(4), n_agents=6) != a
     em.save_pretrained(tmp_path / "ck")
     assert Emitter.from_pretrained(tmp_path / "ck", sampler=wrap).pipeline.scheduler is wrap
+
+
+def test_population_feedback_removes_the_ratchet(trained) -> None:  # type: ignore[no-untyped-def]
+    """Agents living 4 windows, a fast target (rho = 0.3): the chain rule ratchets to 8.0 for P's mean
+    6; the feedback rule, scored from the crowd present at each window start, realises 6."""
+    em, _, rec = trained
+    lay = em.layout(rec.scene)
+    p = np.zeros(lay.population_probs.size)
+    p[[2, 10]] = 0.5  # mean 6
+    lp = lay.with_probs(p)
+
+    def realised(rule: str) -> float:
+        g, state = torch.Generator().manual_seed(1), PopulationState()
+        alive: list[int] = []
+        pops = []
+        for i in range(3000):
+            staying = sum(1 for a in alive if a > 1)
+            n = em.sample_population(lp, staying, generator=g, state=state, warmup=(i == 0), n_present=len(alive))
+            alive = [a - 1 for a in alive if a > 1] + [4] * n
+            pops.append(len(alive))
+        return float(np.mean(pops[10:]))
+
+    cfg = em.config
+    try:
+        em.config = cfg.model_copy(update={"population_correlation": 0.3, "population_rule": "chain"})
+        assert realised("chain") > 7.5
+        em.config = cfg.model_copy(update={"population_correlation": 0.3, "population_rule": "feedback"})
+        assert abs(realised("feedback") - 6.0) < 0.3
+        em.config = cfg.model_copy(update={"population_rule": "paper"})  # the paper: N_P afresh, all counted
+        g = torch.Generator().manual_seed(0)
+        k = lay.population_probs.size
+        assert em.sample_population(lay.with_probs(np.eye(k)[5]), 3, generator=g, state=PopulationState()) == 2
+    finally:
+        em.config = cfg

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from crowdes._types import FloatArray
-from crowdes.emitter._config import FEEDBACK_GAIN, LEAVE_RATE, MAX_LEAVE
+from crowdes.emitter._config import FEEDBACK_CAP, FEEDBACK_GAIN, LEAVE_RATE, MAX_LEAVE
 from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams
 
@@ -212,7 +212,7 @@ def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -
     cleared) where the caller set it, else ``n_present``.
 
     Called at the start of a window, before its target is drawn. The integral is
-    clipped to +-(P's 99th percentile, at least 1 agent), so a target the crowd
+    clipped to +-:data:`FEEDBACK_CAP` x (P's 99th percentile, at least 1 agent), so a target the crowd
     cannot reach (a full scene, a hook that drops agents) does not wind it up
     without bound.
 
@@ -226,7 +226,7 @@ def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -
     """
     if state.aimed is not None:
         cdf = np.cumsum(probs)
-        cap = max(float(np.searchsorted(cdf, 0.99 * cdf[-1], side="left")), 1.0)
+        cap = FEEDBACK_CAP * max(float(np.searchsorted(cdf, 0.99 * cdf[-1], side="left")), 1.0)
         seen = float(n_present) if state.observed is None else float(state.observed)
         state.excess = min(max(state.excess + (seen - state.aimed), -cap), cap)
     state.observed = None
