@@ -29,7 +29,7 @@ LEAVE_RATE = 0.2
 """Update rate of the running leave fraction of :class:`~crowdes.emitter.PopulationState`."""
 FEEDBACK_CAP = 2.0
 """Bound of the ``"feedback"`` rule's integral, in multiples of P's 99th percentile (agents x windows)."""
-FEEDBACK_GAIN = 1.0
+FEEDBACK_GAIN = 0.5
 """Share of the realised excess the ``"feedback"`` population rule takes off each window's count."""
 
 
