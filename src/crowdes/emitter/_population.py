@@ -57,7 +57,7 @@ class PopulationState:
     / pace) ended inside their own window.
 
     With ``EmitterConfig.population_rule = "feedback"`` (the default) the count
-    also subtracts ``excess``, the integral of the realised error: every window
+    also subtracts ``FEEDBACK_GAIN`` (0.5) x ``excess``, the integral of the realised error: every window
     adds (the realised count) - (the previous window's target), clipped
     to +-``excess_cap``. A low target cannot remove agents (the ratchet of
     ``max(N_P - N_staying, 0)``); the integral makes up for it by emitting fewer
