@@ -23,7 +23,7 @@ from crowdes.emitter._config import (
     SamplingOptions,
 )
 from crowdes.emitter._crowd import CurrentCrowd
-from crowdes.emitter._emitter import Emitter
+from crowdes.emitter._emitter import BACKBONES, Emitter
 from crowdes.emitter._features import (
     blur_normalise,
     cell_areas,
@@ -39,6 +39,7 @@ from crowdes.emitter._sampling import Sampler
 
 __all__ = [
     "AGENT_FIELDS",
+    "BACKBONES",
     "CHECKPOINT_VERSION",
     "CurrentCrowd",
     "Emitter",

@@ -63,6 +63,7 @@ from crowdes.emitter._sampling import (
     sample_cells,
 )
 from crowdes.errors import CheckpointError, SceneError, ValidationError
+from crowdes.models.cvae import AgentCVAE, CVAEPipeline
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
 from crowdes.models.scheduler import (
@@ -75,12 +76,14 @@ from crowdes.navmesh import NavMesh
 from crowdes.params import AgentParams
 from crowdes.scene import Scene
 
-__all__ = ["Emitter"]
+__all__ = ["BACKBONES", "Emitter"]
 
 _WEIGHTS = "emitter.pt"
 _CONFIG = "config.json"
 _LEGACY_SAMPLING = ("diffusion", "num_inference_steps", "eta")
 _LEGACY_CROWD = ("current_goals", "current_paces")
+BACKBONES = ("diffusion", "vae")
+"""The emitter's generative backbones: the conditional diffusion model or the VAE baseline's CVAE."""
 
 
 class Emitter:
@@ -88,7 +91,10 @@ class Emitter:
 
     Args:
         layout_net: The spatial layout network.
-        denoiser: The agent denoiser (predicts the noise).
+        denoiser: The agent denoiser (predicts the noise), or an
+            :class:`~crowdes.models.cvae.AgentCVAE` (the VAE baseline's
+            backbone: :attr:`backbone` is then ``"vae"`` and sampling decodes
+            prior samples in one step, behind the same pipeline interface).
         scheduler: The noise schedule the denoiser was trained with (a
             :class:`~crowdes.models.scheduler.DDIMScheduler`; its config is saved
             with the checkpoint, ``num_train_timesteps`` must match training).
@@ -104,7 +110,7 @@ class Emitter:
     def __init__(
         self,
         layout_net: LayoutNet,
-        denoiser: AgentDenoiser,
+        denoiser: AgentDenoiser | AgentCVAE,
         scheduler: DDIMScheduler,
         stats: EmitterStats,
         config: EmitterConfig | None = None,
@@ -116,10 +122,18 @@ class Emitter:
         self.denoiser = denoiser.eval()
         self.scheduler = scheduler
         self.sampler = sampler
-        self._pipelines = {
-            "ddim": AgentDiffusionPipeline(self.denoiser, scheduler),
-            "dpmpp_2m": AgentDiffusionPipeline(self.denoiser, DPMSolverMultistepScheduler(scheduler.config)),
-        }
+        self.backbone = "vae" if isinstance(denoiser, AgentCVAE) else "diffusion"
+        self._pipelines: dict[str, Any]
+        if isinstance(denoiser, AgentCVAE):
+            if sampler is not None:
+                raise ValidationError("a VAE-backbone emitter takes no diffusion sampler (sampler=...)")
+            vae_pipe = CVAEPipeline(denoiser)
+            self._pipelines = {"ddim": vae_pipe, "dpmpp_2m": vae_pipe}
+        else:
+            self._pipelines = {
+                "ddim": AgentDiffusionPipeline(self.denoiser, scheduler),
+                "dpmpp_2m": AgentDiffusionPipeline(self.denoiser, DPMSolverMultistepScheduler(scheduler.config)),
+            }
         self._injected = None if sampler is None else AgentDiffusionPipeline(self.denoiser, cast(Any, sampler))
         self.stats = stats
         self.config = config or EmitterConfig()
@@ -146,8 +160,9 @@ class Emitter:
         self._pop_states = weakref.WeakKeyDictionary()
 
     @property
-    def pipeline(self) -> AgentDiffusionPipeline:
-        """The sampling loop: the injected ``sampler``'s, else that of ``config.sampler``."""
+    def pipeline(self) -> Any:
+        """The sampling loop: the injected ``sampler``'s, else that of ``config.sampler``
+        (a :class:`~crowdes.models.cvae.CVAEPipeline` for the VAE backbone)."""
         return self._injected if self._injected is not None else self._pipelines[self.config.sampler]
 
     # -------------------------------------------------------------- persistence
@@ -166,6 +181,7 @@ class Emitter:
         cfg = {
             "format": "crowdes-emitter",
             "version": CHECKPOINT_VERSION,
+            "backbone": self.backbone,
             "emitter": self.config.model_dump(),
             "layout_net": self.layout_net.config.model_dump(),
             "denoiser": self.denoiser.config.model_dump(),
@@ -186,6 +202,8 @@ class Emitter:
         """Load a checkpoint directory written by :meth:`save_pretrained`.
 
         ``device`` moves the networks there; ``sampler`` is passed to the constructor.
+        The config's ``backbone`` (``"diffusion"`` or ``"vae"``; checkpoints
+        written before the field are ``"diffusion"``) chooses the network.
 
         Raises:
             CheckpointError: missing files, unknown format/version, inconsistent weights.
@@ -205,9 +223,13 @@ class Emitter:
                 f"{cfg_path}: checkpoint version {cfg.get('version')!r} is not supported "
                 f"(this crowdes reads version {CHECKPOINT_VERSION})"
             )
+        backbone = cfg.get("backbone", "diffusion")
+        if backbone not in BACKBONES:
+            raise CheckpointError(f"{cfg_path}: unknown backbone {backbone!r} (expected one of {', '.join(BACKBONES)})")
         try:
             layout_net = LayoutNet(LayoutNetConfig(**cfg["layout_net"]))
-            denoiser = AgentDenoiser(DenoiserConfig(**cfg["denoiser"]))
+            dcfg = DenoiserConfig(**cfg["denoiser"])
+            denoiser: AgentDenoiser | AgentCVAE = AgentCVAE(dcfg) if backbone == "vae" else AgentDenoiser(dcfg)
             scheduler = DDIMScheduler(SchedulerConfig(**cfg["scheduler"]))
             stats = EmitterStats(**cfg["stats"])
             # checkpoints saved before the sampler field chose their steps for DDIM

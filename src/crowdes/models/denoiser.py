@@ -68,6 +68,15 @@ class DenoiserConfig(Record):
             it learns to refine it and to generate the rest -- end, pace,
             time -- given it); it lets the start marginal follow the M_A of
             an unseen scene instead of the training layouts.
+        out_dim: Numbers per agent of the output (0 = ``agent_dim``; a VAE
+            encoder outputs a mean and a log-variance per latent number).
+        layout_condition: False = the ablation without the spatial layout
+            condition: the channels ``layout_channels`` (the predicted M_A and
+            M_P) of the condition maps are zeroed before every use.
+        layout_channels: Indices of the layout channels among the C condition maps.
+        collective: False = the ablation without the collectivity transformer:
+            each agent's self-attention sees only itself (agents generated
+            independently, given the same condition).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -84,6 +93,10 @@ class DenoiserConfig(Record):
     position_pairs: tuple[tuple[int, int], ...] = ((3, 4), (5, 6))
     local_features: bool = True
     start_anchor: bool = False
+    out_dim: int = Field(default=0, ge=0)
+    layout_condition: bool = True
+    layout_channels: tuple[int, ...] = (9, 10)
+    collective: bool = True
 
 
 class ConditionEncoding(NamedTuple):
@@ -290,6 +303,7 @@ class AgentDenoiser(nn.Module):
     pos_std: torch.Tensor
     fourier_freqs: torch.Tensor
     temb_table: torch.Tensor
+    cond_keep: torch.Tensor
     local_proj: nn.Module | None
     anchor_proj: nn.Module | None
 
@@ -332,7 +346,11 @@ class AgentDenoiser(nn.Module):
         self.cond_mlp = nn.Sequential(nn.Linear(d + cfg.global_dim, d), nn.GELU(), nn.Linear(d, d))
         self.blocks = nn.ModuleList(_Block(d, cfg.n_heads, cfg.ff_mult) for _ in range(cfg.n_layers))
         self.out_norm = nn.LayerNorm(d)
-        self.out = nn.Linear(d, cfg.agent_dim)
+        self.out = nn.Linear(d, cfg.out_dim or cfg.agent_dim)
+        keep = torch.ones(cfg.cond_channels)
+        if not cfg.layout_condition:
+            keep[[c for c in cfg.layout_channels if c < cfg.cond_channels]] = 0.0
+        self.register_buffer("cond_keep", keep[:, None, None], persistent=False)
         nn.init.zeros_(self.out.weight)
         nn.init.zeros_(self.out.bias)
 
@@ -343,7 +361,10 @@ class AgentDenoiser(nn.Module):
             self.pos_std.copy_(torch.as_tensor(std, dtype=self.pos_std.dtype))
 
     def encode_condition(self, cond_maps: torch.Tensor) -> ConditionEncoding:
-        """(B, C, R, R) condition maps -> tokens (B, (R/4)^2, d_model) + look-up grids."""
+        """(B, C, R, R) condition maps -> tokens (B, (R/4)^2, d_model) + look-up grids
+        (the layout channels zeroed when ``config.layout_condition`` is False)."""
+        if not self.config.layout_condition:
+            cond_maps = cond_maps * self.cond_keep
         f = self.map_encoder(cond_maps)
         h, w = f.shape[-2:]
         tok = f.flatten(2).transpose(1, 2)
@@ -387,6 +408,9 @@ class AgentDenoiser(nn.Module):
             keep = real.clone()
             keep[~real.any(dim=1), 0] = True
             keep = keep[:, None, None, :]
+        if not self.config.collective:  # each agent (padding included) attends to itself only
+            n = real.shape[1]
+            keep = torch.eye(n, dtype=torch.bool, device=real.device)[None, None]
         anc = None
         if self.anchor_proj is not None:
             if anchor is None:

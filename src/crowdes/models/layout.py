@@ -71,6 +71,7 @@ class LayoutNetConfig(Record):
     n_levels: int = Field(default=3, ge=1, le=6)
     max_population: int = Field(default=128, ge=2)
     population_scale: Literal["walkable_area", "training_median", "training_template"] = "walkable_area"
+    population_sampling: bool = True
 
 
 def population_logits(log_mean: torch.Tensor, log_disp: torch.Tensor, k: int) -> torch.Tensor:
@@ -175,7 +176,19 @@ class LayoutNet(nn.Module):
         return feats, torch.cat([h.mean(dim=(2, 3)), h.amax(dim=(2, 3))], dim=1)
 
     def population(self, pooled: torch.Tensor, scene_scalars: torch.Tensor) -> torch.Tensor:
-        """(B, K) log-probabilities of P from pooled features and scene scalars."""
+        """(B, K) log-probabilities of P from pooled features and scene scalars (a point mass at
+        the rounded mean count when ``config.population_sampling`` is False)."""
+        lp = self._population(pooled, scene_scalars)
+        if self.config.population_sampling:
+            return lp
+        k = lp.shape[-1]
+        mean = (lp.exp() * torch.arange(k, dtype=lp.dtype, device=lp.device)).sum(dim=-1)
+        idx = mean.round().clamp(0, k - 1).long()
+        point = torch.full_like(lp, -1e4).scatter(-1, idx[:, None], 0.0)
+        return torch.log_softmax(point, dim=-1)
+
+    def _population(self, pooled: torch.Tensor, scene_scalars: torch.Tensor) -> torch.Tensor:
+        """P's log-probabilities as fitted (the sampled law)."""
         if self.config.population_scale == "training_template":
             lp = torch.log(self.pop_template.to(pooled.dtype).clamp_min(1e-12))
             return torch.log_softmax(lp, dim=-1)[None].expand(pooled.shape[0], -1)

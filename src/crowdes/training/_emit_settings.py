@@ -40,6 +40,17 @@ class TrainSettings:
             inference points drawn from M_A); ignored when a
             ``denoiser_config`` is given.
         anchor_sigma_cells: That jitter's standard deviation, in layout cells.
+        backbone: The generative model of the agents: ``"diffusion"`` (CrowdES)
+            or ``"vae"`` (the paper's VAE baseline, :class:`~crowdes.models.cvae.AgentCVAE`,
+            trained with the same steps, batch and learning rate).
+        vae_beta: Weight of the KL term of the VAE's loss.
+        layout_condition: False = the ablation without the spatial layout
+            condition (M_A and M_P zeroed in the condition, no start
+            proposals, no M_A guidance).
+        collectivity: False = the ablation without the collectivity
+            transformer (each agent's self-attention sees only itself).
+        population_sampling: False = the ablation without population sampling
+            (P replaced by a point mass at the fitted model's rounded mean count).
 
     Raises:
         ValidationError: For an unknown setting name.
@@ -62,10 +73,17 @@ class TrainSettings:
         self.crop_min_fraction = 0.5
         self.start_anchor = True
         self.anchor_sigma_cells = 1.0
+        self.backbone = "diffusion"
+        self.vae_beta = 1.0
+        self.layout_condition = True
+        self.collectivity = True
+        self.population_sampling = True
         for k, v in kw.items():
             if not hasattr(self, k):
                 raise ValidationError(f"unknown training setting {k!r}")
             setattr(self, k, type(getattr(self, k))(v))
+        if self.backbone not in ("diffusion", "vae"):
+            raise ValidationError(f"backbone must be 'diffusion' or 'vae', got {self.backbone!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """The settings as a plain dict (attribute name -> value)."""

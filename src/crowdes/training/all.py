@@ -111,6 +111,7 @@ def train_emitter_checkpoint(
     device: str = "cpu",
     settings: TrainSettings | None = None,
     progress: bool = True,
+    layout_from: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train a split's emitter and save it to ``out`` (what ``crowdes train emitter`` does).
 
@@ -127,6 +128,9 @@ def train_emitter_checkpoint(
         settings: Hyper-parameters (the defaults of :class:`~crowdes.training.emitter.TrainSettings`
             when None).
         progress: Progress bars.
+        layout_from: An emitter checkpoint whose layout net (and population
+            model) is reused: only the agent model is trained
+            (``training_info["layout_from"]`` records it).
 
     Returns:
         The trainer's info (timings in ``info["seconds"]``, loss curves).
@@ -142,11 +146,18 @@ def train_emitter_checkpoint(
     if not sp.train:
         raise DatasetError(f"split {split!r}: no training recordings found (missing: {sp.missing})")
     family = sp.train[0].dataset
+    layout_net = None
+    if layout_from is not None:
+        from crowdes.emitter import Emitter
+
+        layout_net = Emitter.from_pretrained(layout_from).layout_net
     em, info = train_emitter(
         sp.train, seed=seed, device=device, max_population=MAX_POPULATION.get(family, 128),
-        settings=settings or TrainSettings(), progress=progress,
+        settings=settings or TrainSettings(), progress=progress, layout_net=layout_net,
     )
     em.training_info["split"] = split
+    if layout_from is not None:
+        em.training_info["layout_from"] = str(layout_from)
     em.save_pretrained(Path(out))
     return info
 

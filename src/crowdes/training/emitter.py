@@ -28,9 +28,10 @@ import numpy as np
 import torch
 
 from crowdes.emitter import Emitter, EmitterConfig
-from crowdes.errors import DatasetError
-from crowdes.models.denoiser import DenoiserConfig
-from crowdes.models.layout import LayoutNetConfig
+from crowdes.errors import DatasetError, ValidationError
+from crowdes.models.cvae import AgentCVAE
+from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
+from crowdes.models.layout import LayoutNet, LayoutNetConfig
 from crowdes.models.scheduler import DDIMScheduler, SchedulerConfig
 from crowdes.training._emit_data import fit_groups, fit_population_correlation
 from crowdes.training._emit_diffusion import agent_stats, train_diffusion
@@ -38,6 +39,7 @@ from crowdes.training._emit_layout import train_layout
 from crowdes.training._emit_population import fit_population_head
 from crowdes.training._emit_prepare import prepare_recordings
 from crowdes.training._emit_settings import MAX_POPULATION, TrainSettings
+from crowdes.training._emit_vae import train_vae
 
 __all__ = ["MAX_POPULATION", "TrainSettings", "register_train", "train_emitter"]
 
@@ -54,6 +56,7 @@ def train_emitter(
     scheduler_config: SchedulerConfig | None = None,
     emitter_config: EmitterConfig | None = None,
     progress: bool = True,
+    layout_net: LayoutNet | None = None,
 ) -> tuple[Emitter, dict[str, Any]]:
     """Train an emitter on recordings (``crowdes.datasets.Recording``-like objects).
 
@@ -70,6 +73,10 @@ def train_emitter(
             the persistence of their population from one window to the next),
             and so are its group fields (:func:`fit_groups`: who walks with whom).
         progress: Show tqdm progress bars.
+        layout_net: A trained layout net (with its population model) to reuse:
+            stage 1 is skipped and only the agent model is trained (the
+            ablations and the VAE baseline share the full model's layout net).
+            ``layout_config`` is then ignored.
 
     Returns:
         (emitter, info) with the loss curves and timings in ``info``.
@@ -78,11 +85,15 @@ def train_emitter(
         DatasetError: Without recordings, or without a window with new agents.
     """
     st = settings or TrainSettings()
-    ecfg = emitter_config or EmitterConfig()
+    # without the layout condition M_A guides nothing: no start proposals, no candidate guidance
+    ecfg = emitter_config or EmitterConfig(**({} if st.layout_condition else {"guidance_candidates": 1}))
     lcfg = layout_config or LayoutNetConfig(max_population=max_population)
+    if layout_net is not None:
+        lcfg = layout_net.config.model_copy(update={"population_sampling": True})
     scfg = scheduler_config or SchedulerConfig()
-    dcfg = denoiser_config or DenoiserConfig(num_train_timesteps=scfg.num_train_timesteps,
-                                             start_anchor=st.start_anchor)
+    dcfg = denoiser_config or DenoiserConfig(
+        num_train_timesteps=scfg.num_train_timesteps, start_anchor=st.start_anchor and st.layout_condition,
+        layout_condition=st.layout_condition, collective=st.collectivity)
     dev = torch.device(device)
     if not recordings:
         raise DatasetError("train_emitter: no training recordings")
@@ -95,20 +106,33 @@ def train_emitter(
         ecfg = ecfg.model_copy(update={"population_correlation": rho, "group_size_probs": group_probs,
                                        "group_spacing_m": min(group_spacing, 5.0),
                                        "group_time_s": min(group_time, 10.0)})
-    layout_net, l_losses = train_layout(prep.data, lcfg, st, seed=seed, device=dev, progress=progress)
     full = prep.full()
-    pop_info = fit_population_head(full, layout_net, seed=seed, device=dev)
+    if layout_net is None:
+        layout_net, l_losses = train_layout(prep.data, lcfg, st, seed=seed, device=dev, progress=progress)
+        pop_info = fit_population_head(full, layout_net, seed=seed, device=dev)
+    else:
+        layout_net, l_losses = layout_net.to(dev).eval(), []
+        layout_net.config = lcfg
+        pop_info = {"layout_reused": True}
     t_layout = time.perf_counter() - t0 - t_prep
     stats = agent_stats(prep.data)
     stats = stats.model_copy(update={"density_per_m2": agent_stats(full).density_per_m2})
     scheduler = DDIMScheduler(scfg)
-    denoiser, d_losses = train_diffusion(
-        prep.data, prep.is_crop, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev,
-        progress=progress, max_agents=max(ecfg.max_agents, 1),
-    )
+    denoiser: AgentDenoiser | AgentCVAE
+    if st.backbone == "vae":
+        denoiser, d_losses = train_vae(prep.data, prep.is_crop, layout_net, stats, dcfg, st, seed=seed,
+                                       device=dev, progress=progress, max_agents=max(ecfg.max_agents, 1))
+    else:
+        denoiser, d_losses = train_diffusion(
+            prep.data, prep.is_crop, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev,
+            progress=progress, max_agents=max(ecfg.max_agents, 1),
+        )
+    if not st.population_sampling:  # the regression ablation: N_P = P's rounded mean, every window
+        layout_net.config = layout_net.config.model_copy(update={"population_sampling": False})
     t_total = time.perf_counter() - t0
     info = {
         "seed": seed,
+        "backbone": st.backbone,
         "recordings": [d.name for d in full],
         "n_crops": sum(prep.is_crop),
         "n_windows": sum(len(d.windows) for d in prep.data),
@@ -129,7 +153,8 @@ def _fit_summary(
     rho, rho_pairs = rho_fit
     group_probs, group_spacing, group_time = group_fit
     return {
-        "layout_loss_first_last": [float(np.mean(l_losses[:20])), float(np.mean(l_losses[-20:]))],
+        "layout_loss_first_last": ([float(np.mean(l_losses[:20])), float(np.mean(l_losses[-20:]))]
+                                   if l_losses else None),
         "diffusion_loss_first_last": [float(np.mean(d_losses[:50])), float(np.mean(d_losses[-50:]))],
         "torch_threads": torch.get_num_threads(),
         "population_correlation_fit": {"rho": round(rho, 4), "window_pairs": rho_pairs},
@@ -155,6 +180,19 @@ def register_train(sub: Any) -> None:
     p.add_argument("--diffusion-steps", type=int, default=None, help="denoiser optimiser steps")
     p.add_argument("--batch-size", type=int, default=None, help="denoiser windows per batch")
     p.add_argument("--crops", type=int, default=None, help="random crops per training recording (default 0)")
+    p.add_argument("--backbone", choices=("diffusion", "vae"), default="diffusion",
+                   help="generative model of the agents: diffusion (CrowdES, default) or vae (the paper's "
+                        "VAE baseline: a conditional VAE, same layout net, population sampling and simulator)")
+    p.add_argument("--layout-from", default=None,
+                   help="reuse the layout net (and population model) of this emitter checkpoint: train only "
+                        "the agent model (what the VAE baseline and the emitter ablations do)")
+    p.add_argument("--no-layout-condition", action="store_true",
+                   help="ablation: the agent model without the spatial layout condition (M_A, M_P)")
+    p.add_argument("--no-collectivity", action="store_true",
+                   help="ablation: agents generated independently (no attention between the agents)")
+    p.add_argument("--no-population-sampling", action="store_true",
+                   help="ablation: a deterministic population count (P's rounded mean) instead of sampling P")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch's default)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
@@ -171,13 +209,20 @@ def _run(args: argparse.Namespace) -> int:
         kw["diffusion_batch"] = args.batch_size
     if args.crops is not None:
         kw["n_crops"] = args.crops
+    if args.threads < 0:
+        raise ValidationError(f"--threads must be >= 0, got {args.threads}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    kw.update(backbone=args.backbone, layout_condition=not args.no_layout_condition,
+              collectivity=not args.no_collectivity, population_sampling=not args.no_population_sampling)
     info = train_emitter_checkpoint(args.split, args.out, data_dir=args.data_dir, seed=args.seed,
-                                    device=args.device, settings=TrainSettings(**kw), progress=not args.quiet)
+                                    device=args.device, settings=TrainSettings(**kw), progress=not args.quiet,
+                                    layout_from=args.layout_from)
     out = Path(args.out)
     size = sum(f.stat().st_size for f in out.iterdir() if f.is_file())
     print(
         f"emitter for split {args.split!r} written to {out} ({size / 1e6:.2f} MB) in "
-        f"{info['seconds']['total']:.0f} s; diffusion loss {info['diffusion_loss_first_last'][0]:.3f} -> "
+        f"{info['seconds']['total']:.0f} s; {args.backbone} loss {info['diffusion_loss_first_last'][0]:.3f} -> "
         f"{info['diffusion_loss_first_last'][1]:.3f}"
     )
     return 0
