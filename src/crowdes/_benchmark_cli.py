@@ -14,6 +14,7 @@ from typing import Any
 from crowdes import benchmark
 from crowdes.benchmark import (
     ANNOTATION_MODES,
+    BASELINES,
     EMITTERS,
     METHODS,
     format_table,
@@ -41,7 +42,10 @@ def register(sub: Any) -> None:
     p.add_argument("--checkpoints", default="checkpoints",
                    help="checkpoint root; the simulator is read from ROOT/SPLIT/simulator")
     p.add_argument("--simulator", default=None, help="simulator checkpoint directory (overrides --checkpoints)")
-    p.add_argument("--methods", default="crowdes,se_orca", help="comma list of crowdes, se_orca")
+    p.add_argument("--methods", default="crowdes,se_orca", help="comma list of crowdes, se_orca, vae")
+    p.add_argument("--baselines", default="se_orca",
+                   help="comma list of the baselines run next to CrowdES: se_orca (default), vae (the paper's "
+                        "VAE baseline; its emitter is trained into ROOT/SPLIT/emitter_vae when missing)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=0,
                    help="torch CPU threads (default 0 = torch's default, what the documented tables used; "
@@ -58,12 +62,20 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_run)
 
 
-def _methods(text: str) -> tuple[str, ...]:
+def _methods(text: str, baselines: str = "se_orca") -> tuple[str, ...]:
+    """The methods to run: those of ``--methods`` that are CrowdES or a chosen baseline, then the
+    chosen baselines ``--methods`` does not list (``vae``)."""
     methods = tuple(m.strip() for m in text.split(",") if m.strip())
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
-        raise ValidationError(f"--methods must be a comma list of crowdes, se_orca; got {text!r}")
-    return methods
+        raise ValidationError(f"--methods must be a comma list of {', '.join(METHODS)}; got {text!r}")
+    chosen = tuple(b.strip() for b in baselines.split(",") if b.strip())
+    bad = [b for b in chosen if b not in BASELINES]
+    if bad or len(set(chosen)) != len(chosen):
+        raise ValidationError(f"--baselines must be a comma list of distinct {', '.join(BASELINES)}; got "
+                              f"{baselines!r} (unknown: {', '.join(bad) or 'none'})")
+    kept = tuple(m for m in methods if m == "crowdes" or m in chosen)
+    return kept + tuple(b for b in chosen if b not in kept and b not in ("se_orca",))
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -76,9 +88,12 @@ def _run(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(int(args.threads))
-    methods = _methods(args.methods)
+    methods = _methods(args.methods, args.baselines)
     if args.trials < 1:
         raise ValidationError(f"--trials must be >= 1, got {args.trials}")
+    if args.emitter != "learned" and "vae" in methods:
+        raise ValidationError("--baselines vae needs --emitter learned (the VAE replaces the learned emitter's "
+                              "diffusion model; --emitter ground-truth has no emitter)")
     t0 = time.perf_counter()
     if args.emitter == "learned":
         res: dict[str, Any] = benchmark.learned_benchmark(

@@ -34,6 +34,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes._scenes_cli",
     "crowdes._generate_cli",
     "crowdes.io._cli",
+    "crowdes._ablate_cli",
 )
 
 # top-level command -> the module in _SUBCOMMAND_MODULES that registers it
@@ -46,11 +47,12 @@ _COMMANDS: dict[str, str] = {
     "generate": "crowdes._generate_cli",
     "render": "crowdes._generate_cli",
     "convert": "crowdes.io._cli",
+    "ablate": "crowdes._ablate_cli",
 }
 
 
 # commands that run the learned networks: they need torch (the ``model`` extra)
-_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark"})
+_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark", "ablate"})
 _MODEL_EXTRA_HINT = 'pip install torch==2.13.0 && pip install "crowdes[model]"'
 
 

@@ -1,9 +1,11 @@
 """A benchmark split's CrowdES model: per-split checkpoints, trained when missing.
 
-The checkpoints live in ``ROOT/SPLIT/emitter`` and ``ROOT/SPLIT/simulator``.
-A missing one is trained with :func:`crowdes.training.train_emitter_checkpoint`
-/ :func:`crowdes.training.train_simulator_checkpoint` with the settings of
-the documented commands (:func:`training_commands`).
+The checkpoints live in ``ROOT/SPLIT/emitter`` and ``ROOT/SPLIT/simulator``
+(the VAE baseline's emitter in ``ROOT/SPLIT/emitter_vae``). A missing one is
+trained with :func:`crowdes.training.train_emitter_checkpoint` /
+:func:`crowdes.training.train_simulator_checkpoint` with the settings of the
+documented commands (:func:`training_commands`, :func:`vae_training_command`);
+:func:`train_component` trains one with extra settings (the ablations).
 """
 
 from __future__ import annotations
@@ -17,12 +19,15 @@ from crowdes.errors import ValidationError
 if TYPE_CHECKING:
     from crowdes.pipeline import CrowdES
 
-__all__ = ["SIMULATOR_STEPS", "load_split_model", "training_commands"]
+__all__ = ["SIMULATOR_STEPS", "VAE_DIR", "load_split_model", "load_vae_model", "train_component",
+           "training_commands", "vae_training_command"]
 
 SIMULATOR_STEPS = 1500
 """Optimiser steps of a split simulator trained by the benchmark (``--max-steps`` of the documented command)."""
 
 _COMPONENTS = ("emitter", "simulator")
+VAE_DIR = "emitter_vae"
+"""Folder (under ``ROOT/SPLIT``) of the VAE baseline's emitter checkpoint."""
 
 
 def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu") -> list[list[str]]:
@@ -44,20 +49,54 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
     ]
 
 
-def _train(component: str, split: str, out: Path, *, data_dir: Any, device: str,
-           log: Callable[[str], None]) -> None:
-    """Train one missing component as its documented command does (seed 0, no progress bars)."""
+def vae_training_command(split: str, root: Path, data_dir: Any, device: str = "cpu") -> list[str]:
+    """The command line that trains a split's VAE-baseline emitter (the documented emitter command
+    plus ``--backbone vae``, reusing the split emitter's layout net).
+
+    >>> vae_training_command("zara1", Path("ck"), None)[-4:]
+    ['--backbone', 'vae', '--layout-from', 'ck/zara1/emitter']
+    """
+    argv = training_commands(split, root, data_dir, device)[0]
+    argv[argv.index("--out") + 1] = str(root / split / VAE_DIR)
+    return [*argv, "--backbone", "vae", "--layout-from", str(root / split / "emitter")]
+
+
+def train_component(component: str, split: str, out: Path, *, data_dir: Any, device: str,
+                    log: Callable[[str], None], settings: dict[str, Any] | None = None,
+                    layout_from: Path | None = None, net: dict[str, Any] | None = None,
+                    steps: dict[str, int] | None = None) -> None:
+    """Train one component as its documented command does (seed 0, no progress bars), plus options.
+
+    Args:
+        component: ``"emitter"`` or ``"simulator"``.
+        split: Benchmark split name.
+        out: Checkpoint directory to write.
+        data_dir: Dataset root.
+        device: Torch device.
+        log: Receives progress lines.
+        settings: Emitter :class:`~crowdes.training.emitter.TrainSettings` overrides.
+        layout_from: Emitter checkpoint whose layout net is reused.
+        net: Simulator :class:`~crowdes.models.simulator_net.SimulatorNetConfig` overrides.
+        steps: Budget overrides for tests: ``{"max_steps": n}`` (simulator) or
+            ``{"diffusion_steps": n, "layout_steps": n}`` (emitter; merged into ``settings``).
+    """
     import torch
 
+    from crowdes.models.simulator_net import SimulatorNetConfig
     from crowdes.training import train_emitter_checkpoint, train_simulator_checkpoint
+    from crowdes.training.emitter import TrainSettings
 
     threads = torch.get_num_threads()
+    budget = dict(steps or {})
     try:
         if component == "emitter":
-            train_emitter_checkpoint(split, out, data_dir=data_dir, seed=0, device=device, progress=False)
+            st = TrainSettings(**{**(settings or {}), **budget})
+            train_emitter_checkpoint(split, out, data_dir=data_dir, seed=0, device=device, progress=False,
+                                     settings=st, layout_from=layout_from)
         else:
             train_simulator_checkpoint(split, out, data_dir=data_dir, seed=0, device=device,
-                                       max_steps=SIMULATOR_STEPS, progress=False,
+                                       max_steps=budget.get("max_steps", SIMULATOR_STEPS), progress=False,
+                                       net_config=SimulatorNetConfig(**(net or {})),
                                        log=lambda s: log(f"  smoothing fit: {s}"))
     finally:
         torch.set_num_threads(threads)  # the simulator trainer sets its own thread count
@@ -102,5 +141,41 @@ def load_split_model(
         if not train_missing:
             raise ValidationError(f"no {comp} checkpoint at {dirs[comp]} (train one with crowdes {' '.join(argv)})")
         say(f"training the {split} {comp}: crowdes {' '.join(argv)}")
-        _train(comp, split, dirs[comp], data_dir=data_dir, device=device, log=say)
+        train_component(comp, split, dirs[comp], data_dir=data_dir, device=device, log=say)
     return CrowdES(Emitter.from_pretrained(dirs["emitter"]), Simulator.from_pretrained(dirs["simulator"])).to(device)
+
+
+def load_vae_model(
+    split: str,
+    root: str | Path,
+    *,
+    data_dir: str | Path | None,
+    device: str = "cpu",
+    train_missing: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> CrowdES:
+    """The split's VAE baseline: the emitter of ``root/split/emitter_vae`` with the split's simulator.
+
+    The VAE emitter (a conditional VAE in place of the diffusion model, the split
+    emitter's own layout net and population model) is trained when missing by
+    :func:`vae_training_command`'s settings (the split's emitter and simulator
+    first, when they are missing too).
+
+    Raises:
+        ValidationError: A checkpoint is missing and ``train_missing`` is False.
+    """
+    from crowdes.emitter import Emitter
+    from crowdes.pipeline import CrowdES
+
+    say = log or (lambda _s: None)
+    root = Path(root)
+    base = load_split_model(split, root, data_dir=data_dir, device=device, train_missing=train_missing, log=log)
+    out = root / split / VAE_DIR
+    if not (out / "config.json").is_file():
+        argv = vae_training_command(split, root, data_dir, device)
+        if not train_missing:
+            raise ValidationError(f"no VAE emitter checkpoint at {out} (train one with crowdes {' '.join(argv)})")
+        say(f"training the {split} VAE emitter: crowdes {' '.join(argv)}")
+        train_component("emitter", split, out, data_dir=data_dir, device=device, log=say,
+                        settings={"backbone": "vae"}, layout_from=root / split / "emitter")
+    return CrowdES(Emitter.from_pretrained(out), base.simulator).to(device)

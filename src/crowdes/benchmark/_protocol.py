@@ -29,11 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from crowdes.benchmark._checkpoints import load_split_model
+from crowdes.benchmark._checkpoints import load_split_model, load_vae_model
 from crowdes.benchmark._tables import ANNOTATION_MODES, format_metrics
 from crowdes.errors import ValidationError
 
-__all__ = ["learned_benchmark"]
+__all__ = ["benchmark_models", "learned_benchmark"]
 
 _ETH_UCY = ("eth", "hotel", "univ", "zara1", "zara2")
 
@@ -96,6 +96,19 @@ def _crowdes_trial(model: Any, t: _Test, k: int, s: int, annotation: str, reps: 
         say(f"  crowdes_annotation trial {k}: {format_metrics(r)} ({time.perf_counter() - t0:.0f} s)")
 
 
+def _model_trial(model: Any, t: _Test, k: int, s: int, key: str, reps: _Reports,
+                 say: Callable[[str], None]) -> None:
+    """One rollout of another learned model (the VAE baseline, an ablation variant) with its own
+    simulator's default output smoothing, scored as ``key``."""
+    from crowdes.metrics import evaluate
+
+    t0 = time.perf_counter()
+    run = model.rollout(t.scene, t.duration, None, seed=s, fps=t.eval_fps, progress=False)
+    r = evaluate(run.to_scenario(smoothing_s=model.simulator.smoothing_for(None)), t.ref, scene=t.scene).to_dict()
+    reps[key].append(r)
+    say(f"  {key} trial {k}: {format_metrics(r)} ({time.perf_counter() - t0:.0f} s)")
+
+
 def _se_orca_trial(se: Any, t: _Test, k: int, s: int, reps: _Reports, say: Callable[[str], None]) -> None:
     """One SE-ORCA run of seed ``s`` at 5 fps, resampled to the comparison rate and scored."""
     from crowdes.metrics import evaluate
@@ -147,7 +160,10 @@ def learned_benchmark(
         seed: First trial seed.
         device: Torch device.
         fps: Comparison rate (None: native for ETH/UCY, 5 fps otherwise).
-        methods: Subset of ``("crowdes", "se_orca")``.
+        methods: Subset of ``("crowdes", "se_orca", "vae")``; ``"vae"`` is the
+            paper's VAE baseline: the emitter of ``ROOT/SPLIT/emitter_vae``
+            (trained there when missing, see :func:`~crowdes.benchmark.load_vae_model`)
+            with the split's simulator.
         train_missing: Train missing checkpoints (else raise).
         annotation: Output smoothing of CrowdES: ``"none"`` (the rollout
             rules' default, the user-facing setting), ``"auto"`` (the sigma
@@ -180,6 +196,10 @@ def learned_benchmark(
         from crowdes.baselines import SEOrca, SurfaceEmitter
 
         se = SEOrca(SurfaceEmitter.fit([r.tracks for r in sp.train], window=model.window_frames))
+    vae = None
+    if "vae" in methods:
+        vae = load_vae_model(split, checkpoints, data_dir=data_dir, device=device, train_missing=train_missing,
+                             log=say)
     keys = list(methods)
     if "crowdes" in methods and annotation == "both":
         keys.insert(keys.index("crowdes") + 1, "crowdes_annotation")
@@ -193,9 +213,63 @@ def learned_benchmark(
                 _crowdes_trial(model, t, k, seed + k, annotation, reps, say)
             if se is not None:
                 _se_orca_trial(se, t, k, seed + k, reps, say)
+            if vae is not None:
+                _model_trial(vae, t, k, seed + k, "vae", reps, say)
     out = _summarise(reps, trials)
     out["protocol"] = {"split": split, "trials": trials, "seed": seed,
                        "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0),
                        "annotation": annotation,
                        "smoothing_s": {"default": model.simulator.smoothing_for(None), **smoothing}}
+    return out
+
+
+def benchmark_models(
+    split: str,
+    models: dict[str, Any],
+    *,
+    data_dir: str | Path | None,
+    trials: int = 20,
+    seed: int = 0,
+    fps: float | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The learned benchmark's protocol for given models (the ablation variants).
+
+    Each model (a :class:`~crowdes.pipeline.CrowdES`) generates every test video
+    of ``split`` for seeds ``seed .. seed + trials - 1``, smoothed with its
+    simulator's default output smoothing (the ``crowdes`` row's setting), and is
+    scored as :func:`learned_benchmark` scores CrowdES.
+
+    Args:
+        split: Benchmark split name.
+        models: Row key -> model.
+        data_dir: Dataset root (``$CROWDES_DATA`` when None).
+        trials: Seeded trials per test recording.
+        seed: First trial seed.
+        fps: Comparison rate (None: native for ETH/UCY, 5 fps otherwise).
+        log: Receives progress lines (stderr when None).
+
+    Returns:
+        ``{key: {metric: mean}}``, ``"std"`` and ``"protocol"`` as :func:`learned_benchmark`.
+    """
+    from crowdes.datasets import benchmark_split
+
+    say = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    if trials < 1:
+        raise ValidationError(f"--trials must be >= 1, got {trials}")
+    if not models:
+        raise ValidationError("benchmark_models: no model given")
+    sp = benchmark_split(split, data_dir=data_dir)
+    if not sp.test:
+        raise ValidationError(f"split {split!r} has no test recordings (missing: {', '.join(sp.missing)})")
+    first = next(iter(models.values()))
+    reps: _Reports = {m: [] for m in models}
+    for rec in sp.test:
+        t = _prepare(rec, split, fps, first, "none", say)
+        for k in range(trials):
+            for key, model in models.items():
+                _model_trial(model, t, k, seed + k, key, reps, say)
+    out = _summarise(reps, trials)
+    out["protocol"] = {"split": split, "trials": trials, "seed": seed, "test": [r.name for r in sp.test],
+                       "fps": fps or ("native" if split in _ETH_UCY else 5.0), "annotation": "none"}
     return out

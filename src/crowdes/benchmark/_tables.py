@@ -15,6 +15,7 @@ from crowdes.metrics import METRIC_TITLES
 
 __all__ = [
     "ANNOTATION_MODES",
+    "BASELINES",
     "EMITTERS",
     "METHODS",
     "format_metrics",
@@ -26,8 +27,12 @@ __all__ = [
 EMITTERS = ("learned", "ground-truth")
 """Emitter modes of ``crowdes benchmark``: the learned emitter (the paper's protocol) or the real test agents."""
 
-METHODS = ("crowdes", "se_orca")
-"""The compared methods: the learned CrowdES model and SE-ORCA (surface emitter + ORCA)."""
+METHODS = ("crowdes", "se_orca", "vae")
+"""The compared methods: the learned CrowdES model, SE-ORCA (surface emitter + ORCA) and the paper's
+VAE baseline (a conditional VAE in place of the emitter's diffusion model)."""
+
+BASELINES = ("se_orca", "vae")
+"""The baselines ``crowdes benchmark --baselines`` can run next to CrowdES."""
 
 ANNOTATION_MODES = ("none", "auto", "both")
 """Output smoothing of CrowdES: the rollout default, the sigma fitted for the annotation kind, or both rows."""

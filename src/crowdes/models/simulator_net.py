@@ -81,6 +81,18 @@ class SimulatorNetConfig(Record):
     map_extent: float = Field(default=16.0, gt=0, description="Map crop side (metres).")
     hidden: int = Field(default=128, ge=8, description="Width of the encoder.")
     state_embed: int = Field(default=32, ge=2, description="Width of the state embeddings.")
+    layout_condition: bool = Field(
+        default=True, description="Read the local map crop (False: the ablation without the spatial layout: zeroed).")
+    navmesh_guidance: bool = Field(
+        default=True,
+        description="Agent frame towards the navmesh control point (False: the ablation without the navigation "
+                    "mesh: the straight-line point towards the goal, in training and rollout).")
+    social: bool = Field(
+        default=True, description="Read the neighbours' tracks (False: the ablation without social interaction).")
+    state_switching: bool = Field(
+        default=True,
+        description="Re-sample the behaviour state every segment (False: the ablation without state-switching: "
+                    "each agent keeps the state drawn for its first segment).")
 
 
 @dataclass
@@ -210,7 +222,7 @@ class SimulatorNet(nn.Module):
         # batch sizes a module call costs about as much as the arithmetic of its layer
         h = _mlp(self.hist_enc, self._track_feats(x.hist, x.hist_mask))
         n, k = x.nbr.shape[0], x.nbr.shape[1]
-        if k > 0:
+        if k > 0 and self.config.social:
             nb = _mlp(self.nbr_enc, self._track_feats(x.nbr, x.nbr_mask))  # (N, K, H)
             valid = x.nbr_mask.amax(dim=-1) > 0
         else:
@@ -224,7 +236,8 @@ class SimulatorNet(nn.Module):
         else:
             soc = self._attend(h, keys, pad)
         me = self.map_enc
-        m = _linear(me[5], F.gelu(_conv(me[2], F.gelu(_conv(me[0], x.maps)))).flatten(1))
+        maps = x.maps if self.config.layout_condition else torch.zeros_like(x.maps)
+        m = _linear(me[5], F.gelu(_conv(me[2], F.gelu(_conv(me[0], maps)))).flatten(1))
         a = _mlp(self.agent_enc, x.agent)
         fu = self.fuse
         return F.gelu(_linear(fu[2], F.gelu(_linear(fu[0], torch.cat([h, soc, m, a], dim=-1)))))

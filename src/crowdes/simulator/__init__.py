@@ -22,6 +22,7 @@ from crowdes.simulator._features import (
     normalise_segments,
     population_map,
     scene_maps,
+    straight_control_points,
     to_local,
     to_world,
 )
@@ -53,6 +54,7 @@ __all__ = [
     "normalise_segments",
     "population_map",
     "scene_maps",
+    "straight_control_points",
     "to_local",
     "to_world",
 ]

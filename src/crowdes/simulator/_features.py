@@ -33,6 +33,7 @@ __all__ = [
     "normalise_segments",
     "population_map",
     "scene_maps",
+    "straight_control_points",
     "to_local",
     "to_world",
 ]
@@ -443,3 +444,23 @@ def scene_maps(scene: Scene, *, population: Any = None) -> SceneMaps:
         scene.walkable, semantic=scene.semantic, semantics_known=bool(scene.semantics_known),
         inverse_homography=scene.inverse_homography, population=population,
     )
+
+
+def straight_control_points(positions: FloatArray, goals: FloatArray, distance: FloatArray) -> FloatArray:
+    """(N, 2) control points without a navigation mesh: ``distance`` metres towards the goal in a
+    straight line (the goal itself when nearer).
+
+    Args:
+        positions: (N, 2) world metres.
+        goals: (N, 2) world metres.
+        distance: (N,) metres.
+
+    >>> straight_control_points(np.zeros((1, 2)), np.array([[3.0, 4.0]]), np.array([1.0])).round(2).tolist()
+    [[0.6, 0.8]]
+    """
+    p = np.asarray(positions, np.float64)
+    d = np.asarray(goals, np.float64) - p
+    n = np.linalg.norm(d, axis=-1)
+    step = np.minimum(np.asarray(distance, np.float64), n) / np.maximum(n, 1e-9)
+    out: FloatArray = p + d * step[:, None]
+    return out

@@ -51,6 +51,7 @@ from crowdes.simulator._features import (
     agent_frames,
     gather_neighbours,
     scene_maps,
+    straight_control_points,
     to_local,
     to_world,
 )
@@ -306,6 +307,9 @@ class Simulator:
         cnav, rem = nav.control_points(
             st._hist[need, -1], st._goal[need], st._pace[need] * self.config.nav_horizon_s, return_length=True
         )
+        if not self.config.navmesh_guidance:  # the ablation: towards the goal in a straight line
+            cnav = straight_control_points(st._hist[need, -1], st._goal[need],
+                                           st._pace[need] * self.config.nav_horizon_s)
         go = np.ones(need.size, bool)  # not removed by the stall rule
         stuck = None
         if w.size:
@@ -467,6 +471,8 @@ class Simulator:
             onehot = torch.nn.functional.one_hot(prev.clamp(max=b - 1), b).double()
             mix = (1 - r.stickiness) * prob + r.stickiness * onehot
             prob = torch.where(known[:, None], mix, prob)
+        if not self.config.state_switching:  # the ablation: an agent keeps its first state
+            return torch.where(known[:, None], torch.nn.functional.one_hot(prev.clamp(max=b - 1), b).double(), prob)
         if stuck is not None and stuck.any():
             # an agent that has not progressed for unstick_s walks on (a person who stood still
             # that long while having somewhere to go); the stall rule removes it if it still cannot

@@ -27,6 +27,7 @@ from crowdes.simulator import (
     fit_states,
     gather_neighbours,
     normalise_segments,
+    straight_control_points,
     to_local,
 )
 
@@ -160,7 +161,10 @@ def _recording_samples(
     pos_t = tr.pos[ai, ti]
     goal = tr.goal[ai]
     pace = tr.pace[ai]
-    cnav = np.asarray(nav.control_points(pos_t, goal, pace * cfg.nav_horizon_s), np.float64)
+    if cfg.navmesh_guidance:
+        cnav = np.asarray(nav.control_points(pos_t, goal, pace * cfg.nav_horizon_s), np.float64)
+    else:  # the ablation without the navigation mesh: straight towards the goal
+        cnav = straight_control_points(pos_t, goal, pace * cfg.nav_horizon_s)
     # fallback direction: last motion, else towards the goal
     prev_t = np.maximum(ti - 1, 0)
     has_prev = back[ai, ti] >= 2

@@ -444,6 +444,13 @@ def register_train(sub: Any) -> None:
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--stride", type=int, default=1, help="use every n-th frame as a sample")
     p.add_argument("--no-time-reversal", action="store_true")
+    p.add_argument("--no-layout-condition", action="store_true",
+                   help="ablation: the network without the local map crop (spatial layout condition)")
+    p.add_argument("--no-navmesh", action="store_true",
+                   help="ablation: agent frames towards the goal in a straight line, not the navmesh path")
+    p.add_argument("--no-social", action="store_true", help="ablation: the network without the neighbours' tracks")
+    p.add_argument("--no-state-switching", action="store_true",
+                   help="ablation: each agent keeps the behaviour state of its first segment in the rollout")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-fit-smoothing", action="store_true",
@@ -460,7 +467,9 @@ def _run(args: argparse.Namespace) -> int:
     # a bad flag value raises FieldValidationError (a ValidationError naming the field)
     net_cfg = SimulatorNetConfig(
         future=args.future, history=args.history, n_states=args.states, state_mode=args.state_mode,
-        nav_horizon_s=args.nav_horizon, hidden=args.hidden,
+        nav_horizon_s=args.nav_horizon, hidden=args.hidden, layout_condition=not args.no_layout_condition,
+        navmesh_guidance=not args.no_navmesh, social=not args.no_social,
+        state_switching=not args.no_state_switching,
     )
     tc = SimulatorTrainConfig(
         epochs=args.epochs, max_steps=args.max_steps, batch_size=args.batch_size, lr=args.lr,
