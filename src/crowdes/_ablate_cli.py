@@ -55,7 +55,8 @@ def _run(args: argparse.Namespace) -> int:
         only = tuple(v.strip() for v in args.variants.split(",") if v.strip())
         bad = [v for v in only if v not in ABLATION_TABLES[args.table]]
         if bad or not only:
-            raise ValidationError(f"--variants: unknown {args.table} variant(s) {', '.join(bad) or args.variants!r}; "
+            named = ", ".join(bad) if bad else repr(args.variants)
+            raise ValidationError(f"--variants: unknown {args.table} variant(s) {named}; "
                                   f"expected a comma list of {', '.join(ABLATION_TABLES[args.table])}")
     if str(args.device).startswith("cuda"):
         import torch
