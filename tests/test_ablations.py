@@ -13,8 +13,13 @@ import pytest
 import torch
 
 from crowdes import CrowdES, Emitter
-from crowdes.benchmark import benchmark_models, learned_benchmark
-from crowdes.benchmark._ablate import ABLATION_TABLES, ablation_variants, format_ablation
+from crowdes.benchmark import (
+    ABLATION_TABLES,
+    ablation_variants,
+    benchmark_models,
+    format_ablation,
+    learned_benchmark,
+)
 from crowdes.errors import CheckpointError, ValidationError
 from crowdes.models.cvae import AgentCVAE, CVAEPipeline
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
@@ -230,8 +235,9 @@ def test_no_navmesh_frames_point_at_the_goal(block_scene: Scene, block_nav: NavM
 
 
 def test_one_state_simulator_trains_and_rolls_out(block_scene: Scene, block_nav: NavMesh) -> None:
-    from crowdes.simulator import agent_params_from_tracks
     from tests.test_simulator import _tracks
+
+    from crowdes.simulator import agent_params_from_tracks
 
     cfg = SimulatorNetConfig(history=4, future=5, n_states=1, hidden=16, state_embed=4, map_grid=8, map_extent=8.0)
     recs = [(_tracks(0), scene_maps(block_scene), block_nav)]

@@ -48,7 +48,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     "cli": set(LAYER),
 }
 # the sub-command modules of the CLI layer that sit beside the library modules they serve
-CLI_MODULES = {"crowdes.__main__", "crowdes._benchmark_cli", "crowdes._generate_cli", "crowdes._scenes_cli", "crowdes._cli_io",
+CLI_MODULES = {"crowdes.__main__", "crowdes._ablate_cli", "crowdes._benchmark_cli", "crowdes._generate_cli", "crowdes._scenes_cli", "crowdes._cli_io",
                "crowdes.metrics._cli", "crowdes.datasets._cli", "crowdes.training._cli",
                "crowdes.io._cli"}
 # compatibility modules at old import paths: they belong to the unit they re-export

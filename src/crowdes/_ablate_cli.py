@@ -43,7 +43,7 @@ def register(sub: Any) -> None:
 def _run(args: argparse.Namespace) -> int:
     from crowdes import benchmark
     from crowdes._cli_io import check_output_paths
-    from crowdes.benchmark._ablate import ABLATION_TABLES, format_ablation, run_ablation
+    from crowdes.benchmark import ABLATION_TABLES, format_ablation, run_ablation
 
     check_output_paths(json=args.json)
     if args.threads < 0:

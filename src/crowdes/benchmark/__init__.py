@@ -16,6 +16,14 @@ It uses public functions of the library only (never the CLI).
 
 from __future__ import annotations
 
+from crowdes.benchmark._ablate import (
+    ABLATION_TABLES,
+    PAPER_ABLATIONS,
+    Variant,
+    ablation_variants,
+    format_ablation,
+    run_ablation,
+)
 from crowdes.benchmark._checkpoints import (
     SIMULATOR_STEPS,
     VAE_DIR,
@@ -39,13 +47,18 @@ from crowdes.benchmark._tables import (
 )
 
 __all__ = [
+    "ABLATION_TABLES",
     "ANNOTATION_MODES",
     "BASELINES",
     "EMITTERS",
     "METHODS",
+    "PAPER_ABLATIONS",
     "SIMULATOR_STEPS",
     "VAE_DIR",
+    "Variant",
+    "ablation_variants",
     "benchmark_models",
+    "format_ablation",
     "format_metrics",
     "format_table",
     "ground_truth_benchmark",
@@ -53,6 +66,7 @@ __all__ = [
     "load_split_model",
     "load_vae_model",
     "method_results",
+    "run_ablation",
     "train_component",
     "training_commands",
     "vae_training_command",

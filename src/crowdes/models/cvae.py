@@ -75,7 +75,8 @@ class AgentCVAE(nn.Module):
                anchor: torch.Tensor | None = None) -> torch.Tensor:
         """(B, N, D) latents -> (B, N, D) z-scored agent vectors (``cond_maps`` batch B or B / k)."""
         t0 = torch.zeros(z.shape[0], dtype=torch.long, device=z.device)
-        return self.decoder(z, t0, mask, self.decoder.encode_condition(cond_maps), global_cond, anchor)
+        out: torch.Tensor = self.decoder(z, t0, mask, self.decoder.encode_condition(cond_maps), global_cond, anchor)
+        return out
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor, cond_maps: torch.Tensor, global_cond: torch.Tensor,
                 anchor: torch.Tensor | None = None, *,

@@ -73,10 +73,9 @@ def train_emitter(
             the persistence of their population from one window to the next),
             and so are its group fields (:func:`fit_groups`: who walks with whom).
         progress: Show tqdm progress bars.
-        layout_net: A trained layout net (with its population model) to reuse:
-            stage 1 is skipped and only the agent model is trained (the
-            ablations and the VAE baseline share the full model's layout net).
-            ``layout_config`` is then ignored.
+        layout_net: A trained layout net (with its population model) to reuse
+            (stage 1 skipped, ``layout_config`` ignored; the VAE baseline and
+            the ablations share the full model's).
 
     Returns:
         (emitter, info) with the loss curves and timings in ``info``.
@@ -85,8 +84,7 @@ def train_emitter(
         DatasetError: Without recordings, or without a window with new agents.
     """
     st = settings or TrainSettings()
-    # without the layout condition M_A guides nothing: no start proposals, no candidate guidance
-    ecfg = emitter_config or EmitterConfig(**({} if st.layout_condition else {"guidance_candidates": 1}))
+    ecfg = emitter_config or EmitterConfig(**({} if st.layout_condition else {"guidance_candidates": 1}))  # no M_A
     lcfg = layout_config or LayoutNetConfig(max_population=max_population)
     if layout_net is not None:
         lcfg = layout_net.config.model_copy(update={"population_sampling": True})
@@ -107,26 +105,19 @@ def train_emitter(
                                        "group_spacing_m": min(group_spacing, 5.0),
                                        "group_time_s": min(group_time, 10.0)})
     full = prep.full()
+    l_losses: list[float] = []
+    pop_info: dict[str, Any] = {"layout_reused": layout_net is not None}
     if layout_net is None:
         layout_net, l_losses = train_layout(prep.data, lcfg, st, seed=seed, device=dev, progress=progress)
-        pop_info = fit_population_head(full, layout_net, seed=seed, device=dev)
+        pop_info.update(fit_population_head(full, layout_net, seed=seed, device=dev))
     else:
-        layout_net, l_losses = layout_net.to(dev).eval(), []
-        layout_net.config = lcfg
-        pop_info = {"layout_reused": True}
+        layout_net.to(dev).eval().config = lcfg  # its fitted config, population sampling on
     t_layout = time.perf_counter() - t0 - t_prep
     stats = agent_stats(prep.data)
     stats = stats.model_copy(update={"density_per_m2": agent_stats(full).density_per_m2})
     scheduler = DDIMScheduler(scfg)
-    denoiser: AgentDenoiser | AgentCVAE
-    if st.backbone == "vae":
-        denoiser, d_losses = train_vae(prep.data, prep.is_crop, layout_net, stats, dcfg, st, seed=seed,
-                                       device=dev, progress=progress, max_agents=max(ecfg.max_agents, 1))
-    else:
-        denoiser, d_losses = train_diffusion(
-            prep.data, prep.is_crop, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev,
-            progress=progress, max_agents=max(ecfg.max_agents, 1),
-        )
+    denoiser, d_losses = _train_agent_model(prep, layout_net, stats, dcfg, scheduler, st, seed=seed, device=dev,
+                                            progress=progress, max_agents=max(ecfg.max_agents, 1))
     if not st.population_sampling:  # the regression ablation: N_P = P's rounded mean, every window
         layout_net.config = layout_net.config.model_copy(update={"population_sampling": False})
     t_total = time.perf_counter() - t0
@@ -143,6 +134,18 @@ def train_emitter(
     }
     em = Emitter(layout_net.cpu(), denoiser.cpu(), scheduler, stats, ecfg, training_info=info)
     return em.to(dev), {**info, "layout_losses": l_losses, "diffusion_losses": d_losses}
+
+
+def _train_agent_model(
+    prep: Any, layout_net: LayoutNet, stats: Any, dcfg: DenoiserConfig, scheduler: DDIMScheduler,
+    st: TrainSettings, *, seed: int, device: torch.device, progress: bool, max_agents: int,
+) -> tuple[AgentDenoiser | AgentCVAE, list[float]]:
+    """Stage 2: the denoiser (``st.backbone == "diffusion"``) or the VAE baseline's CVAE."""
+    if st.backbone == "vae":
+        return train_vae(prep.data, prep.is_crop, layout_net, stats, dcfg, st, seed=seed, device=device,
+                         progress=progress, max_agents=max_agents)
+    return train_diffusion(prep.data, prep.is_crop, layout_net, stats, dcfg, scheduler, st, seed=seed,
+                           device=device, progress=progress, max_agents=max_agents)
 
 
 def _fit_summary(
