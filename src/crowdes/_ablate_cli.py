@@ -35,8 +35,11 @@ def register(sub: Any) -> None:
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch's default)")
     p.add_argument("--json", default=None, help="write {variant: {metric: value}} here")
-    p.add_argument("--simulator-steps", type=int, default=None, help=argparse.SUPPRESS)  # tests: tiny budgets
-    p.add_argument("--diffusion-steps", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--simulator-steps", type=int, default=None,
+                   help="smoke tests only: train the simulator variants with this many steps instead of the full "
+                        "budget (such checkpoints are cached like full ones: use a fresh --checkpoints root)")
+    p.add_argument("--diffusion-steps", type=int, default=None,
+                   help="smoke tests only: the emitter variants' agent-model steps (same caveat)")
     p.set_defaults(func=_run)
 
 
