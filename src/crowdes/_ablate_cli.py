@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
     p.add_argument("--checkpoints", required=True,
                    help="checkpoint root: the full model in ROOT/SPLIT, the variants in ROOT/SPLIT/ablations "
                         "(trained there when missing; results cached there)")
-    p.add_argument("--variants", default=None, help="comma list: run only these variants (default: all)")
+    p.add_argument("--variants", default=None, help="comma list: run only these variants, in this order (default: all, in the paper's order)")
     p.add_argument("--fps", type=float, default=None, help="comparison frame rate (default: the benchmark's)")
     p.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = torch's default)")

@@ -254,7 +254,7 @@ def run_ablation(
         steps: Smaller training budgets (tests): ``max_steps`` (simulator),
             ``diffusion_steps`` / ``layout_steps`` (emitter). Checkpoints made
             with them are cached like the others: use a fresh root.
-        only: Run only these variants (and ``full``); default all.
+        only: Run only these variants, in this order (then ``full``); default all, in the paper's order.
         log: Receives progress lines (stderr when None).
 
     Returns:
@@ -268,7 +268,8 @@ def run_ablation(
         bad = sorted(set(only) - {v.key for v in variants})
         if bad:
             raise ValidationError(f"unknown {table} variant(s) {', '.join(bad)}; expected {', '.join(ABLATION_TABLES[table])}")
-        variants = [v for v in variants if v.key in only]
+        by_key = {v.key: v for v in variants}
+        variants = [by_key[k] for k in dict.fromkeys(only)]  # in the order given
     if trials < 1:
         raise ValidationError(f"--trials must be >= 1, got {trials}")
     root = Path(checkpoints)
