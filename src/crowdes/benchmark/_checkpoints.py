@@ -88,16 +88,19 @@ def train_component(component: str, split: str, out: Path, *, data_dir: Any, dev
 
     threads = torch.get_num_threads()
     budget = dict(steps or {})
+    em_kw: dict[str, Any] = {}  # the documented command: the trainer's defaults, nothing passed
+    if settings or (budget and component == "emitter"):
+        em_kw["settings"] = TrainSettings(**{**(settings or {}), **budget})
+    if layout_from is not None:
+        em_kw["layout_from"] = layout_from
+    sim_kw: dict[str, Any] = {"net_config": SimulatorNetConfig(**net)} if net else {}
     try:
         if component == "emitter":
-            st = TrainSettings(**{**(settings or {}), **budget})
-            train_emitter_checkpoint(split, out, data_dir=data_dir, seed=0, device=device, progress=False,
-                                     settings=st, layout_from=layout_from)
+            train_emitter_checkpoint(split, out, data_dir=data_dir, seed=0, device=device, progress=False, **em_kw)
         else:
             train_simulator_checkpoint(split, out, data_dir=data_dir, seed=0, device=device,
                                        max_steps=budget.get("max_steps", SIMULATOR_STEPS), progress=False,
-                                       net_config=SimulatorNetConfig(**(net or {})),
-                                       log=lambda s: log(f"  smoothing fit: {s}"))
+                                       log=lambda s: log(f"  smoothing fit: {s}"), **sim_kw)
     finally:
         torch.set_num_threads(threads)  # the simulator trainer sets its own thread count
     log(f"saved the {split} {component} checkpoint to {out}")
