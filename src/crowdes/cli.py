@@ -35,6 +35,7 @@ _SUBCOMMAND_MODULES: tuple[str, ...] = (
     "crowdes._generate_cli",
     "crowdes.io._cli",
     "crowdes._batch_cli",
+    "crowdes._ablate_cli",
 )
 
 # top-level command -> the module in _SUBCOMMAND_MODULES that registers it
@@ -48,11 +49,12 @@ _COMMANDS: dict[str, str] = {
     "render": "crowdes._generate_cli",
     "convert": "crowdes.io._cli",
     "batch": "crowdes._batch_cli",
+    "ablate": "crowdes._ablate_cli",
 }
 
 
 # commands that run the learned networks: they need torch (the ``model`` extra)
-_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark"})
+_NEEDS_TORCH: frozenset[str] = frozenset({"generate", "train", "benchmark", "ablate"})
 _MODEL_EXTRA_HINT = 'pip install torch==2.13.0 && pip install "crowdes[model]"'
 
 
