@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import json
 import weakref
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, cast
 
@@ -36,6 +35,7 @@ import numpy as np
 import torch
 
 from crowdes._types import FloatArray, IntArray
+from crowdes.emitter._args import check_window, current_crowd, sampling_options
 from crowdes.emitter._classes import walking_scene
 from crowdes.emitter._config import CHECKPOINT_VERSION, EmitterConfig, EmitterStats, SamplingOptions
 from crowdes.emitter._crowd import CurrentCrowd
@@ -83,8 +83,6 @@ __all__ = ["BACKBONES", "Emitter"]
 
 _WEIGHTS = "emitter.pt"
 _CONFIG = "config.json"
-_LEGACY_SAMPLING = ("diffusion", "num_inference_steps", "eta")
-_LEGACY_CROWD = ("current_goals", "current_paces")
 BACKBONES = ("diffusion", "vae")
 """The emitter's generative backbones: the conditional diffusion model or the VAE baseline's CVAE."""
 
@@ -406,9 +404,9 @@ class Emitter:
             ValidationError: a bad window, crowd, ``n_agents``, a ``controls`` value,
                 or the new and the old form of an argument given together.
         """
-        opts = _sampling_options(sampling, legacy)
-        w = _check_window(window_start, window_frames, self.config.window_frames)
-        cur = _current_crowd(crowd, legacy)
+        opts = sampling_options(sampling, legacy)
+        w = check_window(window_start, window_frames, self.config.window_frames)
+        cur = current_crowd(crowd, legacy)
         state = None
         if n_agents is None:
             state = population_state
@@ -497,40 +495,3 @@ class Emitter:
             out: FloatArray = raw[0]
             return out
         return guided_pick(layout, raw, generator)
-
-
-def _check_window(window_start: Any, window_frames: Any, default: int) -> int:
-    """The window's length in frames (``default`` for None), after checking both window arguments."""
-    w = default if window_frames is None else window_frames
-    if isinstance(w, bool) or int(w) != w or int(w) < 1:
-        raise ValidationError(f"window_frames must be a positive integer, got {window_frames!r}")
-    if isinstance(window_start, bool) or int(window_start) != window_start or window_start < 0:
-        raise ValidationError(f"window_start must be an integer frame >= 0, got {window_start!r}")
-    return int(w)
-
-
-def _sampling_options(sampling: SamplingOptions | None, legacy: dict[str, Any]) -> SamplingOptions:
-    """The call's :class:`SamplingOptions` from ``sampling=`` or the old keywords (checks ``controls``)."""
-    unknown = sorted(set(legacy) - {*_LEGACY_SAMPLING, *_LEGACY_CROWD, "controls"})
-    if unknown:
-        raise TypeError(f"Emitter.emit() got an unexpected keyword argument {unknown[0]!r}")
-    if legacy.get("controls") is not None:
-        raise ValidationError("Emitter.emit: controls are not supported; pass controls=None or leave it out "
-                              "(the CrowdES facade applies Controls)")
-    knobs: Mapping[str, Any] = {k: legacy[k] for k in _LEGACY_SAMPLING if k in legacy}
-    if not knobs:
-        return SamplingOptions() if sampling is None else sampling
-    if sampling is not None:
-        raise ValidationError(f"Emitter.emit: pass sampling= or the keywords {sorted(knobs)}, not both")
-    return SamplingOptions(**knobs)
-
-
-def _current_crowd(crowd: Any, legacy: dict[str, Any]) -> CurrentCrowd:
-    """``crowd`` as a :class:`CurrentCrowd` (positions plus the old ``current_goals`` / ``current_paces``)."""
-    goals, paces = legacy.get("current_goals"), legacy.get("current_paces")
-    if isinstance(crowd, CurrentCrowd):
-        if goals is not None or paces is not None:
-            raise ValidationError("Emitter.emit: with a CurrentCrowd give its goals and paces, "
-                                  "not current_goals / current_paces")
-        return crowd
-    return CurrentCrowd(crowd, goals, paces)

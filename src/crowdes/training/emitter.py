@@ -100,13 +100,9 @@ def train_emitter(
     t0 = time.perf_counter()
     prep = prepare_recordings(recordings, st, ecfg, lcfg, seed=seed)
     t_prep = time.perf_counter() - t0
-    rho, rho_pairs = fit_population_correlation(prep.counts, ecfg.window_frames)
-    group_probs, group_spacing, group_time = fit_groups(prep.full_tracks)
-    class_ratio = fit_class_walk_ratio(recordings)  # None without a recording of known semantics
+    fitted, (rho, rho_pairs), groups = _fitted_emitter_config(recordings, prep, ecfg)
     if emitter_config is None:  # an explicit config is kept as given
-        ecfg = ecfg.model_copy(update={"population_correlation": rho, "group_size_probs": group_probs,
-                                       "group_spacing_m": min(group_spacing, 5.0),
-                                       "group_time_s": min(group_time, 10.0), "class_walk_ratio": class_ratio})
+        ecfg = fitted
     full = prep.full()
     l_losses: list[float] = []
     pop_info: dict[str, Any] = {"layout_reused": layout_net is not None}
@@ -132,7 +128,7 @@ def train_emitter(
         "n_windows": sum(len(d.windows) for d in prep.data),
         "settings": st.to_dict(),
         "seconds": {"prepare": round(t_prep, 2), "layout": round(t_layout, 2), "total": round(t_total, 2)},
-        **_fit_summary(l_losses, d_losses, (rho, rho_pairs), (group_probs, group_spacing, group_time)),
+        **_fit_summary(l_losses, d_losses, (rho, rho_pairs), groups),
         **pop_info,
     }
     em = Emitter(layout_net.cpu(), denoiser.cpu(), scheduler, stats, ecfg, training_info=info)
@@ -232,3 +228,17 @@ def _run(args: argparse.Namespace) -> int:
         f"{info['diffusion_loss_first_last'][1]:.3f}"
     )
     return 0
+
+
+def _fitted_emitter_config(recordings: Sequence[Any], prep: Any,
+                           ecfg: EmitterConfig) -> tuple[EmitterConfig, tuple[float, int], tuple[Any, float, float]]:
+    """``ecfg`` with the fields fitted on the recordings: the population's persistence, the group
+    fields and the semantic class preference; also (the correlation, its window pairs) and the raw
+    group fit (size probabilities, spacing m, time s) for the training summary."""
+    rho, rho_pairs = fit_population_correlation(prep.counts, ecfg.window_frames)
+    group_probs, group_spacing, group_time = fit_groups(prep.full_tracks)
+    class_ratio = fit_class_walk_ratio(recordings)  # None without a recording of known semantics
+    fitted = ecfg.model_copy(update={"population_correlation": rho, "group_size_probs": group_probs,
+                                     "group_spacing_m": min(group_spacing, 5.0),
+                                     "group_time_s": min(group_time, 10.0), "class_walk_ratio": class_ratio})
+    return fitted, (rho, rho_pairs), (group_probs, group_spacing, group_time)
