@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from crowdes._limits import FPS_RANGE
 from crowdes._model import Integer, Number, Record
+from crowdes.batch._spec import json_lines
 from crowdes.errors import DataFormatError, FieldValidationError, ValidationError
 from crowdes.scenes import available
 
@@ -103,23 +103,8 @@ def read_pairs(path: str | Path, *, defaults: dict[str, Any] | None = None) -> l
         DataFormatError: naming the file, the line and the field.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataFormatError("no such pair file", path=p) from None
-    except UnicodeDecodeError:
-        raise DataFormatError("not UTF-8 text", path=p) from None
     pairs: list[EvaluationPair] = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise DataFormatError(f"invalid JSON: {exc.msg} (column {exc.colno})", path=p, line=i) from None
-        if not isinstance(obj, dict):
-            raise DataFormatError(f"expected a JSON object of EvaluationPair fields, got {type(obj).__name__}",
-                                  path=p, line=i)
+    for i, obj in json_lines(p, "pair", "EvaluationPair"):
         for key in ("generated", "reference", "scene", "data_dir"):
             v = obj.get(key)
             if isinstance(v, str) and not Path(v).is_absolute() and (p.parent / v).exists() and v not in available():

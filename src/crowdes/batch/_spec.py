@@ -7,7 +7,7 @@ import itertools
 import json
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from crowdes.params import Controls
 from crowdes.scene import Scene
 from crowdes.scenes import available
 
-__all__ = ["GenerationSpec", "read_specs", "specs_from_grid", "write_specs"]
+__all__ = ["GenerationSpec", "json_lines", "read_specs", "specs_from_grid", "write_specs"]
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 _NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9._-]{0,199}$")
@@ -233,23 +233,8 @@ def read_specs(path: str | Path) -> list[GenerationSpec]:
             file, the line and the field), or two specs with the same output.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataFormatError("no such spec file", path=p) from None
-    except UnicodeDecodeError:
-        raise DataFormatError("not UTF-8 text", path=p) from None
     specs: list[GenerationSpec] = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise DataFormatError(f"invalid JSON: {exc.msg} (column {exc.colno})", path=p, line=i) from None
-        if not isinstance(obj, dict):
-            raise DataFormatError(f"expected a JSON object of GenerationSpec fields, got {type(obj).__name__}",
-                                  path=p, line=i)
+    for i, obj in json_lines(p, "spec", "GenerationSpec"):
         obj["scene"] = _relative_to(obj.get("scene", "campus"), p.parent, keep=available())
         obj["model"] = _relative_to(obj.get("model", "default"), p.parent, keep=("default",))
         try:
@@ -296,3 +281,29 @@ def write_specs(specs: Iterable[GenerationSpec], path: str | Path) -> Path:
     p = Path(path)
     p.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return p
+
+
+def json_lines(p: Path, kind: str, fields: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    """(line number, object) of each non-blank, non-``#`` line of the JSON-lines file ``p``.
+
+    Raises:
+        DataFormatError: a missing or non-UTF-8 file, a line that is not JSON or not an object
+            (naming the file and the line; ``kind`` / ``fields`` word the messages).
+    """
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DataFormatError(f"no such {kind} file", path=p) from None
+    except UnicodeDecodeError:
+        raise DataFormatError("not UTF-8 text", path=p) from None
+    for i, line in enumerate(text.splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise DataFormatError(f"invalid JSON: {exc.msg} (column {exc.colno})", path=p, line=i) from None
+        if not isinstance(obj, dict):
+            raise DataFormatError(f"expected a JSON object of {fields} fields, got {type(obj).__name__}",
+                                  path=p, line=i)
+        yield i, obj
