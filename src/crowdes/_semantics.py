@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from enum import IntEnum
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +31,7 @@ __all__ = [
     "decode_palette",
     "homography_from",
     "parse_scene_fields",
+    "read_scene_fields",
 ]
 
 
@@ -121,6 +124,23 @@ def homography_from(homography: Any, meters_per_pixel: float | None) -> FloatArr
     if homography is None:
         return np.eye(3)
     return check_homography(homography, "Scene")
+
+
+def read_scene_fields(path: Path) -> dict[str, Any]:
+    """The checked ``Scene`` fields of the ``scene.json`` at ``path`` (see :func:`parse_scene_fields`).
+
+    Raises:
+        DataFormatError: an unreadable file or invalid JSON (naming the file and line), or a bad key.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise DataFormatError(f"cannot read scene file: {exc.strerror}", path=path) from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DataFormatError(f"invalid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+    return parse_scene_fields(data, path)
 
 
 def parse_scene_fields(data: Any, path: Any) -> dict[str, Any]:

@@ -35,7 +35,7 @@ from crowdes._semantics import (
     check_meters_per_pixel,
     decode_palette,
     homography_from,
-    parse_scene_fields,
+    read_scene_fields,
 )
 from crowdes._types import BoolArray, FloatArray
 from crowdes.errors import DataFormatError, SceneError, ValidationError
@@ -476,15 +476,7 @@ class Scene:
             DataFormatError: naming the file, the key and the value.
         """
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise DataFormatError(f"cannot read scene file: {exc.strerror}", path=p) from None
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise DataFormatError(f"invalid JSON: {exc.msg}", path=p, line=exc.lineno) from None
-        fields = parse_scene_fields(data, p)
+        fields = read_scene_fields(p)
         try:
             return cls(**fields)
         except (SceneError, TypeError, ValueError) as exc:

@@ -6,11 +6,14 @@ dominates on the tiny tensors of a rollout.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Affine", "affine", "fourier", "heads", "linear", "merge", "mlp", "norm"]
+__all__ = ["Affine", "affine", "fourier", "grid_features", "heads", "linear", "merge", "mlp", "norm", "timestep_embedding"]
 
 
 def heads(x: torch.Tensor, n_heads: int) -> torch.Tensor:
@@ -54,3 +57,28 @@ def fourier(x: torch.Tensor, freqs: torch.Tensor) -> torch.Tensor:
         return x
     a = x[..., None] * freqs
     return torch.cat([x, a.sin().flatten(-2), a.cos().flatten(-2)], dim=-1)
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
+    """Sinusoidal embedding of (B,) timesteps -> (B, dim)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=t.device) / half)
+    args = t.to(torch.float32)[:, None] * freqs[None]
+    emb = torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
+    if dim % 2:
+        emb = F.pad(emb, (0, 1))
+    return emb
+
+
+@functools.lru_cache(maxsize=8)
+def grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Tensor:
+    """(h*w, 4*n_freq) sin/cos features of the normalised cell centres (constant: cached)."""
+    # a normal tensor even if first asked for under inference_mode: training may reuse the cache
+    with torch.inference_mode(False), torch.no_grad():
+        ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
+        xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
+        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+        pts = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
+        f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
+        a = pts[..., None] * f
+        return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)

@@ -22,7 +22,6 @@ then :meth:`AgentDenoiser.denoise` per step; ``forward`` is these three in a row
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -32,7 +31,7 @@ from pydantic import ConfigDict, Field
 from torch import nn
 
 from crowdes._model import Record
-from crowdes.models._layers import Affine
+from crowdes.models._layers import Affine, grid_features, timestep_embedding
 from crowdes.models._layers import affine as _affine
 from crowdes.models._layers import fourier as _fourier
 from crowdes.models._layers import heads as _heads
@@ -153,31 +152,6 @@ class TimeTerms(NamedTuple):
 
     c: torch.Tensor
     mods: tuple[tuple[torch.Tensor, torch.Tensor], ...]
-
-
-def timestep_embedding(t: torch.Tensor, dim: int, *, max_period: float = 1000.0) -> torch.Tensor:
-    """Sinusoidal embedding of (B,) timesteps -> (B, dim)."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=t.device) / half)
-    args = t.to(torch.float32)[:, None] * freqs[None]
-    emb = torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
-    if dim % 2:
-        emb = F.pad(emb, (0, 1))
-    return emb
-
-
-@functools.lru_cache(maxsize=8)
-def _grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Tensor:
-    """(h*w, 4*n_freq) sin/cos features of the normalised cell centres (constant: cached)."""
-    # a normal tensor even if first asked for under inference_mode: training may reuse the cache
-    with torch.inference_mode(False), torch.no_grad():
-        ys = (torch.arange(h, dtype=torch.float32, device=device) + 0.5) / h
-        xs = (torch.arange(w, dtype=torch.float32, device=device) + 0.5) / w
-        gy, gx = torch.meshgrid(ys, xs, indexing="ij")
-        pts = torch.stack([gx.reshape(-1), gy.reshape(-1)], dim=-1)
-        f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
-        a = pts[..., None] * f
-        return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
 
 
 class _BlockWeights(NamedTuple):
@@ -368,7 +342,7 @@ class AgentDenoiser(nn.Module):
         f = self.map_encoder(cond_maps)
         h, w = f.shape[-2:]
         tok = f.flatten(2).transpose(1, 2)
-        pos = _linear(self.token_pos, _grid_features(h, w, 4, cond_maps.device))
+        pos = _linear(self.token_pos, grid_features(h, w, 4, cond_maps.device))
         return ConditionEncoding(_norm(self.token_norm, tok + pos.unsqueeze(0)), f, cond_maps)
 
     def cache_condition(self, cond: ConditionEncoding) -> ConditionEncoding:
