@@ -171,3 +171,98 @@ def test_real_zara_agents_appear_at_openings(data_dir: Path) -> None:
     assert sh.start >= 0.95 and sh.end >= 0.95
     eth = opening_shares(load("seq_eth", data_dir).tracks, load("seq_eth", data_dir).scene)
     assert eth.start < 0.5  # ETH's agents appear at a building door and where the annotation begins
+
+
+# ------------------------------------------------------------------ opening_fraction (a share to aim at)
+def test_snap_probs_reach_the_target_share_in_expectation() -> None:
+    from crowdes.emitter._openings import snap_probs
+
+    near = np.array([True] * 3 + [False] * 7)
+    p = snap_probs(near, 0.6)
+    assert 0.3 + 0.7 * p == pytest.approx(0.6)
+    assert snap_probs(near, 0.2) == 0.0  # the model already puts more there: nothing moves
+    assert snap_probs(np.ones(4, bool), 0.9) == 0.0 and snap_probs(np.zeros(4, bool), 1.0) == 1.0
+    assert snap_probs(np.zeros(0, bool), 0.5) == 0.5
+
+
+def test_opening_fraction_sets_the_share_of_starts_and_ends_at_openings(model: CrowdES) -> None:
+    """On the corridor the emitter alone puts ~0.6 of its starts near an end; aiming at 1 moves every far
+    one (as ``opening_snap = 1``), aiming below the model's own share moves none (as ``opening_snap = 0``),
+    and a share in between is met on average over many windows."""
+    from crowdes.emitter import CurrentCrowd
+
+    em = model.emitter
+    s = synthetic_map("corridor")
+    lay = em.layout(s, navmesh=model.navmesh(s))
+    op = s.openings()
+    cfg = em.config
+
+    def shares(**upd: object) -> tuple[float, float]:
+        em.config = cfg.model_copy(update=upd)
+        try:
+            g = torch.Generator().manual_seed(0)
+            ags = [a for w in range(60)
+                   for a in em.emit(s, lay, CurrentCrowd(np.zeros((0, 2))), w * 50, generator=g, n_agents=5)]
+        finally:
+            em.config = cfg
+        st = np.array([a.start for a in ags])
+        en = np.array([a.end for a in ags])
+        r = cfg.opening_radius_m
+        return float(np.mean(op.distance(st) <= r)), float(np.mean(op.distance(en) <= r))
+
+    off = shares(opening_snap=0.0)
+    assert off[0] < 0.8 and off[1] < 0.8
+    assert shares(opening_snap=0.0, opening_fraction=(1.0, 1.0)) == (1.0, 1.0)
+    low = shares(opening_snap=1.0, opening_fraction=(0.0, 0.0))  # the target overrides opening_snap: none moved
+    assert abs(low[0] - off[0]) < 0.08 and abs(low[1] - off[1]) < 0.08, (low, off)
+    mid = (off[0] + 1.0) / 2, (off[1] + 1.0) / 2
+    got = shares(opening_snap=0.0, opening_fraction=mid)
+    assert abs(got[0] - mid[0]) < 0.08 and abs(got[1] - mid[1]) < 0.08, (got, mid)
+
+
+def test_a_zero_target_moves_no_point(model: CrowdES) -> None:
+    from crowdes.emitter._openings import snap_to_openings
+
+    s = synthetic_map("corridor")
+    lay = model.emitter.layout(s, navmesh=model.navmesh(s))
+    rng = np.random.default_rng(0)
+    raw = np.column_stack([np.zeros(50), rng.random(50), np.ones(50), rng.uniform(0.1, 0.9, (50, 2)),
+                           rng.uniform(0.1, 0.9, (50, 2))])
+    out = snap_to_openings(s, lay, raw, torch.Generator().manual_seed(0), prob=1.0, radius_m=1.0,
+                           fraction=(0.0, 0.0))
+    assert np.array_equal(out, raw)
+    moved = snap_to_openings(s, lay, raw, torch.Generator().manual_seed(0), prob=0.0, radius_m=1.0,
+                             fraction=(1.0, 1.0))
+    assert not np.array_equal(moved[:, 3:7], raw[:, 3:7]) and np.array_equal(moved[:, :3], raw[:, :3])
+
+
+def test_fit_opening_fraction_on_recordings() -> None:
+    """Shares over the agents that enter (leave) during each recording, recordings weighed alike; None
+    without a scene that has an opening."""
+    from types import SimpleNamespace
+
+    from crowdes.emitter import fit_opening_fraction
+    from crowdes.scenario import CrowdScenario
+
+    s = synthetic_map("corridor")  # openings at x = 0 and x = 8 (y in 1.1 .. 2.9)
+    # agent 0 is there from frame 0 (its start does not count); 1 enters at the left end and leaves at the right;
+    # 2 appears and vanishes mid-corridor; 3 enters at the right end and is still there at the last frame
+    rows = [(0, 0, 4.0), (0, 1, 4.5), (1, 1, 0.3), (1, 2, 7.7), (2, 1, 3.0), (2, 2, 4.0), (3, 2, 7.8), (3, 3, 7.0)]
+    a, f, x = (np.array(c) for c in zip(*rows, strict=True))
+    tr = CrowdScenario.from_arrays(a, f, x.astype(float), np.full(len(rows), 2.0), fps=5.0)
+    rec = SimpleNamespace(scene=s, tracks=tr)
+    st, en = fit_opening_fraction([rec], radius_m=1.0)
+    assert st == pytest.approx(2 / 3)  # agents 1, 2, 3 appear; 1 and 3 at an end
+    assert en == pytest.approx(1 / 3)  # agents 0, 1, 2 leave; only 1 at an end
+    closed = np.zeros((40, 40), bool)
+    closed[5:35, 5:35] = True
+    box = SimpleNamespace(scene=Scene.from_walkable(closed, meters_per_pixel=0.1), tracks=tr)
+    assert fit_opening_fraction([box]) is None
+    assert fit_opening_fraction([rec, box]) == (st, en)
+
+
+def test_opening_fraction_validates() -> None:
+    assert EmitterConfig().opening_fraction is None
+    for bad in ((1.2, 0.5), (-0.1, 0.5)):
+        with pytest.raises(ValueError, match="opening_fraction"):
+            EmitterConfig(opening_fraction=bad)

@@ -180,3 +180,32 @@ def test_generate_keeps_min_distance_on_a_dense_corridor_mask() -> None:
         warnings.simplefilter("error", SeparationWarning)
         out = CrowdES.from_pretrained().generate(sc, 40, Controls(population=80), seed=0, fps=25, progress=False)
     assert _closest_per_frame(out.frame, out.x, out.y).min() >= 0.2 - 1e-9
+
+
+def _mean_acceleration(x, y, fps: float) -> float:  # type: ignore[no-untyped-def]
+    """The Kinem. metric's per-agent acceleration: mean |second difference| x fps^2 (m/s^2)."""
+    return float(np.hypot(np.diff(x, 2), np.diff(y, 2)).mean() * fps * fps)
+
+
+def test_an_agent_at_the_wall_keeps_its_track_and_its_partner_takes_the_push() -> None:
+    """Agent 1 overtakes agent 0, which walks 3 cm from the corridor wall, 8 cm beside it (25 fps).
+    Agent 0 cannot give way: it keeps its straight track and agent 1 takes the whole push. (Before,
+    agent 0's pushed-in rows were projected back onto the wall frame by frame while its neighbouring
+    frames kept their spread push: 0.36 m/s^2 of acceleration on a constant-velocity track.)"""
+    _, nav = _corridor_scene()
+    lo_y = float(nav.vertices[:, 1].min())
+    fps, n = 25.0, 100
+    t = np.arange(n) / fps
+    aid = np.repeat([0, 1], n)
+    fr = np.tile(np.arange(n), 2)
+    x0 = np.concatenate([1.0 + 1.2 * t, 0.2 + 1.5 * t])
+    y0 = np.concatenate([np.full(n, lo_y + 0.03), np.full(n, lo_y + 0.11)])
+    assert nav.contains(np.column_stack([x0, y0])).all()
+    assert _closest_per_frame(fr, x0, y0).min() < 0.1
+    x, y, left = separate_tracks(aid, fr, x0, y0, fps=fps, min_distance=0.2, navmesh=nav)
+    assert left == 0
+    assert _closest_per_frame(fr, x, y).min() >= 0.2 - 1e-9
+    assert nav.contains(np.column_stack([x, y])).all()
+    assert _mean_acceleration(x[:n], y[:n], fps) < 0.05
+    assert np.hypot(x[:n] - x0[:n], y[:n] - y0[:n]).max() < 0.01
+    assert (y[n:] - y0[n:]).max() > 0.1  # the partner moved the whole gap (0.12 m) away from the wall

@@ -11,6 +11,7 @@ documented commands (:func:`training_commands`, :func:`vae_training_command`);
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -106,6 +107,18 @@ def train_component(component: str, split: str, out: Path, *, data_dir: Any, dev
     log(f"saved the {split} {component} checkpoint to {out}")
 
 
+def _ensure_checkpoint(out: Path, what: str, argv: list[str], train_missing: bool, say: Callable[[str], None],
+                       train: Callable[[], None]) -> None:
+    """Train the checkpoint ``out`` with ``train()`` when it has no ``config.json`` (or raise, naming the
+    command ``crowdes argv`` that makes it, when ``train_missing`` is False)."""
+    if (out / "config.json").is_file():
+        return
+    if not train_missing:
+        raise ValidationError(f"no {what} checkpoint at {out} (train one with crowdes {' '.join(argv)})")
+    say(f"training the {what}: crowdes {' '.join(argv)}")
+    train()
+
+
 def load_split_model(
     split: str,
     root: str | Path,
@@ -139,12 +152,8 @@ def load_split_model(
     root = Path(root)
     dirs = {c: root / split / c for c in _COMPONENTS}
     for comp, argv in zip(_COMPONENTS, training_commands(split, root, data_dir, device), strict=True):
-        if (dirs[comp] / "config.json").is_file():
-            continue
-        if not train_missing:
-            raise ValidationError(f"no {comp} checkpoint at {dirs[comp]} (train one with crowdes {' '.join(argv)})")
-        say(f"training the {split} {comp}: crowdes {' '.join(argv)}")
-        train_component(comp, split, dirs[comp], data_dir=data_dir, device=device, log=say)
+        _ensure_checkpoint(dirs[comp], f"{split} {comp}", argv, train_missing, say,
+                           partial(train_component, comp, split, dirs[comp], data_dir=data_dir, device=device, log=say))
     return CrowdES(Emitter.from_pretrained(dirs["emitter"]), Simulator.from_pretrained(dirs["simulator"])).to(device)
 
 
@@ -174,11 +183,7 @@ def load_vae_model(
     root = Path(root)
     base = load_split_model(split, root, data_dir=data_dir, device=device, train_missing=train_missing, log=log)
     out = root / split / VAE_DIR
-    if not (out / "config.json").is_file():
-        argv = vae_training_command(split, root, data_dir, device)
-        if not train_missing:
-            raise ValidationError(f"no VAE emitter checkpoint at {out} (train one with crowdes {' '.join(argv)})")
-        say(f"training the {split} VAE emitter: crowdes {' '.join(argv)}")
-        train_component("emitter", split, out, data_dir=data_dir, device=device, log=say,
-                        settings={"backbone": "vae"}, layout_from=root / split / "emitter")
+    _ensure_checkpoint(out, f"{split} VAE emitter", vae_training_command(split, root, data_dir, device), train_missing,
+                       say, lambda: train_component("emitter", split, out, data_dir=data_dir, device=device, log=say,
+                                                    settings={"backbone": "vae"}, layout_from=root / split / "emitter"))
     return CrowdES(Emitter.from_pretrained(out), base.simulator).to(device)

@@ -17,6 +17,7 @@ raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
 from __future__ import annotations
 
 from crowdes.emitter._classes import fit_class_walk_ratio, walking_classes, walking_scene
+from crowdes.emitter._openings import fit_opening_fraction
 from crowdes.emitter._config import (
     AGENT_FIELDS,
     CHECKPOINT_VERSION,
@@ -55,6 +56,7 @@ __all__ = [
     "blur_normalise",
     "cell_areas",
     "fit_class_walk_ratio",
+    "fit_opening_fraction",
     "global_condition",
     "next_quantile",
     "positions_map",

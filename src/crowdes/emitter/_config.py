@@ -96,6 +96,13 @@ class EmitterConfig(Record):
             Scenes without openings are unaffected; a ``Controls`` spawn /
             destination region still has the last word.
         opening_radius_m: Distance (m) within which a point counts as at an opening.
+        opening_fraction: ``(starts, ends)`` in [0, 1]: the shares of starts and ends within
+            ``opening_radius_m`` of an opening to aim at, in place of ``opening_snap``: in each
+            emitted batch the far points are moved with the probability that brings the expected
+            share to the target (none when the model already puts that many there). Fitted on
+            recordings by :func:`~crowdes.emitter.fit_opening_fraction`. None (default) =
+            ``opening_snap`` decides. Not used by the shipped or the benchmark checkpoints: on
+            ETH and HOTEL it made Kinem. and DTW worse (docs/emitter.md, "Openings").
         class_walk_ratio: Per :class:`~crowdes.scene.SemanticClass`, the share of real
             walking on the class divided by its share of the walkable area, measured on
             training recordings with known semantics
@@ -125,8 +132,16 @@ class EmitterConfig(Record):
     group_time_s: float = Field(default=0.15, ge=0.0, le=10.0)
     opening_snap: float = Field(default=0.0, ge=0.0, le=1.0)
     opening_radius_m: float = Field(default=1.0, gt=0.0, le=20.0)
+    opening_fraction: tuple[float, float] | None = None
     class_walk_ratio: tuple[float, ...] | None = Field(default=None, min_length=7, max_length=7)
     class_min_ratio: float = Field(default=0.5, ge=0.0)
+
+    @field_validator("opening_fraction")
+    @classmethod
+    def _check_fraction(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None and not all(0.0 <= f <= 1.0 for f in v):
+            raise ValueError(f"opening_fraction must be two shares in [0, 1] (starts, ends), got {v}")
+        return v
 
     @field_validator("population_block")
     @classmethod

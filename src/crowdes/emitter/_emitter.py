@@ -444,7 +444,7 @@ class Emitter:
         else:
             raw = sample_ablation(self.stats, layout, sizes.size, generator)
         raw = snap_to_openings(scene, layout, raw, generator, prob=float(self.config.opening_snap),
-                               radius_m=float(self.config.opening_radius_m))
+                               radius_m=float(self.config.opening_radius_m), fraction=self.config.opening_fraction)
         groups = None
         if sizes.size < n:
             cfg = self.config
@@ -453,7 +453,7 @@ class Emitter:
             groups = group_ids(sizes)
             # members offset beside a first member at an opening may stand farther from it
             raw = snap_to_openings(scene, layout, raw, generator, prob=float(cfg.opening_snap),
-                                   radius_m=float(cfg.opening_radius_m))
+                                   radius_m=float(cfg.opening_radius_m), fraction=cfg.opening_fraction)
         out = raw_to_agents(scene, layout, self.stats, raw, window_start, w, self.config.fps)
         if groups is not None:  # window-local group index of each member of a group of 2+
             out = [a if g < 0 else a.model_copy(update={"group_id": int(g)})

@@ -19,9 +19,10 @@ import torch
 from crowdes._types import FloatArray, IntArray
 from crowdes.emitter._features import uv_to_world, world_to_uv
 from crowdes.emitter._layout import Layout
+from crowdes.scenario import opening_shares
 from crowdes.scene import Openings, Scene
 
-__all__ = ["OPENING_INSET_M", "snap_to_openings"]
+__all__ = ["OPENING_INSET_M", "fit_opening_fraction", "snap_probs", "snap_to_openings"]
 
 OPENING_INSET_M = 0.5
 """How far inside the picture (m) a start or end moved onto an opening is placed."""
@@ -58,8 +59,24 @@ def _pick(dist: FloatArray, allowed: np.ndarray[Any, np.dtype[np.bool_]]) -> Int
     return out
 
 
+def snap_probs(near: np.ndarray[Any, np.dtype[np.bool_]], target: float) -> float:
+    """The snap probability that makes the expected share of points near an opening ``target``.
+
+    ``near``: which of this batch's points already are; moving each of the others with probability
+    ``p`` gives ``f0 + (1 - f0) p`` near openings, so ``p = (target - f0) / (1 - f0)`` (clipped to
+    [0, 1]; 0 when the model already puts at least ``target`` there).
+
+    >>> snap_probs(np.array([True, False, False, False]), 0.625)
+    0.5
+    """
+    f0 = float(np.mean(near)) if near.size else 0.0
+    if f0 >= 1.0:
+        return 0.0
+    return float(np.clip((target - f0) / (1.0 - f0), 0.0, 1.0))
+
+
 def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: torch.Generator | None, *,
-                     prob: float, radius_m: float) -> FloatArray:
+                     prob: float, radius_m: float, fraction: tuple[float, float] | None = None) -> FloatArray:
     """Raw agent vectors with far-from-opening starts and ends moved onto the scene's openings.
 
     Args:
@@ -70,13 +87,15 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
         prob: Probability that a start (end) farther than ``radius_m`` from every
             opening is moved (1 = always, 0 = never: ``raw`` unchanged).
         radius_m: Distance (m) from an opening within which a point counts as at it.
+        fraction: ``(starts, ends)``: the shares of starts and ends near an opening that the
+            snap aims at (per call, :func:`snap_probs`), in place of ``prob``; None = ``prob``.
 
     Returns:
         (N, 7) a copy of ``raw`` with moved starts / ends (a scene without
         openings, or ``prob = 0``: ``raw`` itself).
     """
     n = raw.shape[0]
-    if n == 0 or prob <= 0.0:
+    if n == 0 or (prob <= 0.0 and fraction is None):
         return raw
     op, inset, comp_op = _scene_openings(scene, layout)
     if len(op) == 0:
@@ -88,7 +107,12 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
     comp_s = nav.component(s)
     same = comp_op[None, :] == comp_s[:, None]  # (N, M) openings of the start's island
     ds, qs = op.distances(s)
-    move_s = (ds.min(axis=1) > radius_m) & (u[0] < prob)
+    de, qe = op.distances(e)
+    far_s, far_e = ds.min(axis=1) > radius_m, de.min(axis=1) > radius_m
+    p_s = p_e = prob
+    if fraction is not None:
+        p_s, p_e = snap_probs(~far_s, fraction[0]), snap_probs(~far_e, fraction[1])
+    move_s = far_s & (u[0] < p_s)
     ks = _pick(ds, same)
     move_s &= ks >= 0
     rows = np.arange(n)
@@ -96,8 +120,7 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
     s_new[move_s] = _place(op, inset, ks[move_s], qs[rows, ks][move_s])
     # the opening the (new) start is at: an end moved onto an opening avoids it where the island has another
     ks_at = _pick(op.distances(s_new)[0], same)
-    de, qe = op.distances(e)
-    move_e = (de.min(axis=1) > radius_m) & (u[1] < prob)
+    move_e = far_e & (u[1] < p_e)
     other = same & (np.arange(len(op))[None, :] != ks_at[:, None])
     ke = _pick(de, other)
     ke = np.where(ke >= 0, ke, _pick(de, same))
@@ -110,3 +133,32 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
     if move_e.any():
         out[move_e, 5:7] = world_to_uv(scene, e_new[move_e])
     return out
+
+
+
+def fit_opening_fraction(recordings: Any, *, radius_m: float = 1.0) -> tuple[float, float] | None:
+    """The shares of real starts and ends within ``radius_m`` of an opening, on training recordings.
+
+    :func:`crowdes.scenario.opening_shares` of each recording whose scene has an opening (starts
+    of the agents that appear during it, ends of those that leave before its end: the trips the
+    emitter learns from); each recording weighs the same.
+
+    Args:
+        recordings: Objects with ``scene`` (:class:`~crowdes.scene.Scene`) and ``tracks``.
+        radius_m: Distance (m) within which a point counts as at an opening.
+
+    Returns:
+        ``(starts, ends)`` in [0, 1], or None when no recording's scene has an opening.
+    """
+    fs, fe = [], []
+    for rec in recordings:
+        if len(rec.scene.openings()) == 0:
+            continue
+        sh = opening_shares(rec.tracks, rec.scene, radius_m=radius_m)
+        if sh.n_start:
+            fs.append(sh.start)
+        if sh.n_end:
+            fe.append(sh.end)
+    if not fs or not fe:
+        return None
+    return float(np.mean(fs)), float(np.mean(fe))

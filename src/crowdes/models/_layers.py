@@ -13,7 +13,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["Affine", "affine", "fourier", "grid_features", "heads", "linear", "merge", "mlp", "norm", "timestep_embedding"]
+from crowdes.errors import ValidationError
+
+__all__ = [
+    "Affine", "affine", "fourier", "grid_features", "heads", "linear", "merge", "mlp", "norm", "sample_noise",
+    "timestep_embedding",
+]
 
 
 def heads(x: torch.Tensor, n_heads: int) -> torch.Tensor:
@@ -82,3 +87,33 @@ def grid_features(h: int, w: int, n_freq: int, device: torch.device) -> torch.Te
         f = (2.0 ** torch.arange(n_freq, dtype=torch.float32, device=device)) * math.pi
         a = pts[..., None] * f
         return torch.cat([a.sin(), a.cos()], dim=-1).reshape(h * w, -1)
+
+
+def sample_noise(
+    global_cond: torch.Tensor, mask: torch.Tensor, num_samples: int, dim: int, generator: torch.Generator | None,
+    device: torch.device,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The samplers' common start: each condition repeated ``num_samples`` times and N(0, I) noise.
+
+    Args:
+        global_cond: (B, G) scene-level scalars.
+        mask: (B, N) bool, True for real agents.
+        num_samples: Samples per condition (>= 1).
+        dim: Agent vector size D.
+        generator: CPU generator of the noise (drawn on the CPU, then moved: same numbers on any device).
+        device: Device of the result.
+
+    Returns:
+        ``(global_cond, mask, x)``: (B * k, G), (B * k, N) and (B * k, N, D) noise, zero at padded rows.
+    """
+    k = int(num_samples)
+    if k < 1:
+        raise ValidationError(f"num_samples must be >= 1, got {num_samples!r}")
+    if k > 1:
+        global_cond = global_cond.repeat_interleave(k, dim=0)
+        mask = mask.repeat_interleave(k, dim=0)
+    b, n = mask.shape
+    x = torch.randn((b, n, dim), generator=generator, dtype=torch.float32, device="cpu").to(device)
+    if not bool(mask.all()):
+        x = x * mask.to(x.dtype).unsqueeze(-1)
+    return global_cond, mask, x

@@ -25,7 +25,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from crowdes.errors import ValidationError
+from crowdes.models._layers import sample_noise
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 
 __all__ = ["AgentCVAE", "CVAEPipeline"]
@@ -130,14 +130,6 @@ class CVAEPipeline:
             batch item ``i``); padded rows are zero.
         """
         del num_inference_steps, eta
-        k = int(num_samples)
-        if k < 1:
-            raise ValidationError(f"num_samples must be >= 1, got {num_samples!r}")
-        if k > 1:
-            global_cond = global_cond.repeat_interleave(k, dim=0)
-            mask = mask.repeat_interleave(k, dim=0)
-        b, n = mask.shape
-        d = int(self.vae.config.agent_dim)
-        z = torch.randn((b, n, d), generator=generator, dtype=torch.float32).to(cond_maps.device)
-        z = z * mask.unsqueeze(-1).to(z.dtype)
+        global_cond, mask, z = sample_noise(global_cond, mask, num_samples, int(self.vae.config.agent_dim), generator,
+                                            cond_maps.device)
         return self.vae.decode(z, mask, cond_maps, global_cond, anchor)

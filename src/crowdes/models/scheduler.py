@@ -26,6 +26,7 @@ from pydantic import ConfigDict, Field
 
 from crowdes._model import Record
 from crowdes.errors import ValidationError
+from crowdes.models._layers import sample_noise
 
 __all__ = ["AgentDiffusionPipeline", "DDIMScheduler", "DPMSolverMultistepScheduler", "SchedulerConfig"]
 
@@ -358,19 +359,10 @@ class AgentDiffusionPipeline:
         """
         net = self.denoiser
         dev = cond_maps.device
-        k = int(num_samples)
-        if k < 1:
-            raise ValidationError(f"num_samples must be >= 1, got {num_samples!r}")
-        if k > 1:
-            global_cond = global_cond.repeat_interleave(k, dim=0)
-            mask = mask.repeat_interleave(k, dim=0)
+        global_cond, mask, x = sample_noise(global_cond, mask, num_samples, int(net.config.agent_dim), generator, dev)
         prep = net.prepare(mask, net.encode_condition(cond_maps), anchor)
-        b, n = mask.shape
-        d = int(net.config.agent_dim)
-        x = torch.randn((b, n, d), generator=generator, dtype=torch.float32, device="cpu").to(dev)
+        b = mask.shape[0]
         fmask = None if bool(mask.all()) else mask.to(x.dtype).unsqueeze(-1)
-        if fmask is not None:
-            x = x * fmask
         ts = self.scheduler.set_timesteps(num_inference_steps)
         terms = net.time_terms(ts.to(dev)[:, None].expand(-1, b), global_cond)
         for t, tt in zip(ts.tolist(), terms, strict=True):

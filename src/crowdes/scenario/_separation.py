@@ -68,6 +68,36 @@ def _spread(push: FloatArray, starts: IntArray, ends: IntArray, half: int) -> Fl
     return out
 
 
+def _wall_shares(x: FloatArray, y: FloatArray, i: IntArray, j: IntArray, w: FloatArray, navmesh: Any,
+                 starts: IntArray, ends: IntArray, half: int) -> tuple[FloatArray, FloatArray]:
+    """Each close pair's shares of its push (2 = the whole gap): an agent that its half would take
+    off the walkable area is held, near that frame, and its partner moves the whole gap.
+
+    Without this the row pushed into the wall is projected back while its neighbouring frames keep
+    their spread push: the track zig-zags from frame to frame (a 3 cm zig-zag at 25 fps is ~40 m/s^2
+    of acceleration). A hold covers the agent's frames within the spread's reach, so that the pushes of
+    one close passage share one split instead of alternating.
+    """
+    n = x.size
+    off = np.zeros(n, bool)
+    for rows, sign in ((i, 1.0), (j, -1.0)):
+        p = np.column_stack([x[rows] + sign * w[:, 0], y[rows] + sign * w[:, 1]])
+        off[rows[~np.asarray(navmesh.contains(p), bool)]] = True
+    if not off.any():
+        one = np.ones(i.size)
+        return one, one
+    if half:
+        from scipy.ndimage import maximum_filter1d
+
+        hit = np.unique(np.searchsorted(starts, np.flatnonzero(off), side="right") - 1)
+        for a in hit.tolist():
+            s, e = int(starts[a]), int(ends[a])
+            off[s:e] = maximum_filter1d(off[s:e].astype(np.uint8), size=2 * half + 1, mode="constant") > 0
+    hi, hj = off[i], off[j]
+    si = np.where(hi & ~hj, 0.0, np.where(hj & ~hi, 2.0, 1.0))
+    return si, 2.0 - si
+
+
 def separate_tracks(
     agent_id: IntArray,
     frame: IntArray,
@@ -126,9 +156,12 @@ def separate_tracks(
         u = d / np.maximum(dist, 1e-12)[:, None]
         u[dist < 1e-12] = (1.0, 0.0)  # coincident: split along a fixed axis
         w = (0.5 * (target - dist))[:, None] * u
+        si = sj = np.ones(i.size)
+        if navmesh is not None:
+            si, sj = _wall_shares(x, y, i, j, w, navmesh, starts, ends, half)
         push = np.zeros((x.size, 2))
-        np.add.at(push, i, w)
-        np.add.at(push, j, -w)
+        np.add.at(push, i, w * si[:, None])
+        np.add.at(push, j, -w * sj[:, None])
         if half:
             push = _spread(push, starts, ends, half)
         x += push[:, 0]

@@ -8,7 +8,7 @@ map M_D.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ from crowdes.training._emit_data import (
 )
 from crowdes.training._emit_settings import TrainSettings, cosine_lr, seeded
 
-__all__ = ["CondBank", "agent_stats", "diffusion_batch", "train_diffusion"]
+__all__ = ["AgentBatch", "CondBank", "agent_stats", "diffusion_batch", "train_agent_model", "train_diffusion"]
 
 
 def agent_stats(data: Sequence[RecordingData], k_types: int = 3) -> EmitterStats:
@@ -199,6 +199,56 @@ def train_diffusion(
     """
     with seeded(seed + 1):
         net = AgentDenoiser(cfg)
+    m = scheduler.num_train_timesteps
+
+    def noise_mse(net: Any, batch: AgentBatch, gen: torch.Generator) -> torch.Tensor:
+        cond, x0, mask, glob, anc = batch
+        t = torch.randint(0, m, (x0.shape[0],), generator=gen).to(x0.device)
+        noise = torch.randn(x0.shape, generator=gen).to(x0.device) * mask.unsqueeze(-1)
+        xt = scheduler.add_noise(x0, noise, t)
+        eps = net(xt, t, mask, net.encode_condition(cond), glob, anchor=anc)
+        fm = mask.unsqueeze(-1).to(eps.dtype)
+        out: torch.Tensor = (((eps - noise) ** 2) * fm).sum() / (fm.sum() * x0.shape[-1])
+        return out
+
+    return train_agent_model(net, data, is_crop, layout_net, stats, st, loss_fn=noise_mse, seed=seed, device=device,
+                             progress=progress, max_agents=max_agents, desc="diffusion", metric="mse")
+
+
+AgentBatch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, "torch.Tensor | None"]
+"""One training batch on the device: (cond, x0, mask, glob, anchors or None)."""
+
+
+def train_agent_model(
+    net: Any, data: Sequence[RecordingData], is_crop: Sequence[bool], layout_net: LayoutNet, stats: EmitterStats,
+    st: TrainSettings, *, loss_fn: Callable[[Any, AgentBatch, torch.Generator], torch.Tensor], seed: int,
+    device: torch.device, progress: bool, max_agents: int, desc: str, metric: str,
+) -> tuple[Any, list[float]]:
+    """The agent model's training loop, shared by the denoiser and the VAE baseline: AdamW,
+    warm-up + cosine LR, grad clip 1, on :func:`diffusion_batch` batches; ``loss_fn(net, batch,
+    generator)`` is the only difference.
+
+    Args:
+        net: A fresh network (``AgentDenoiser`` or ``AgentCVAE``) with ``config``.
+        data: Prepared training recordings (crops included).
+        is_crop: Whether each recording is a random crop.
+        layout_net: The trained layout net (condition maps).
+        stats: Normalisation of the agent vectors.
+        st: Hyper-parameters (``diffusion_steps`` / ``_batch`` / ``_lr``, ``relabel_prob``,
+            ``anchor_sigma_cells``).
+        loss_fn: The batch loss (a scalar tensor); draws its randomness from the generator.
+        seed: Base seed (``seed + 1`` seeds the batches and the generator).
+        device: Torch device.
+        progress: Show a tqdm progress bar (``desc``, the running mean as ``metric``).
+        max_agents: Most new agents per window.
+
+    Returns:
+        (network in eval mode, loss per step).
+
+    Raises:
+        DatasetError: When no recording has a window with new agents.
+    """
+    cfg = net.config
     idx = [i for pair in cfg.position_pairs for i in pair]
     net.set_position_stats(torch.tensor([stats.mean[i] for i in idx]), torch.tensor([stats.std[i] for i in idx]))
     net.to(device).train()
@@ -210,26 +260,20 @@ def train_diffusion(
     if index.size == 0:
         raise DatasetError("no training window with new agents in the training recordings")
     opt = torch.optim.AdamW(net.parameters(), lr=st.diffusion_lr, weight_decay=1e-4)
-    m = scheduler.num_train_timesteps
     losses: list[float] = []
-    bar = tqdm(range(st.diffusion_steps), desc="diffusion", disable=not progress, mininterval=1.0)
+    bar = tqdm(range(st.diffusion_steps), desc=desc, disable=not progress, mininterval=1.0)
     for step in bar:
         cosine_lr(opt, st.diffusion_lr, step, st.diffusion_steps)
         cond, x0, mask, glob, anc = diffusion_batch(data, index, bank, stats, rng, st.diffusion_batch,
                                                     st.relabel_prob, max_agents, anchor_sigma)
-        cond, x0, mask, glob = cond.to(device), x0.to(device), mask.to(device), glob.to(device)
-        t = torch.randint(0, m, (x0.shape[0],), generator=gen).to(device)
-        noise = torch.randn(x0.shape, generator=gen).to(device) * mask.unsqueeze(-1)
-        xt = scheduler.add_noise(x0, noise, t)
-        eps = net(xt, t, mask, net.encode_condition(cond), glob,
-                  anchor=anc.to(device) if cfg.start_anchor else None)
-        fm = mask.unsqueeze(-1).to(eps.dtype)
-        loss = (((eps - noise) ** 2) * fm).sum() / (fm.sum() * x0.shape[-1])
+        batch: AgentBatch = (cond.to(device), x0.to(device), mask.to(device), glob.to(device),
+                             anc.to(device) if cfg.start_anchor else None)
+        loss = loss_fn(net, batch, gen)
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]
         torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
         opt.step()
         losses.append(float(loss.detach()))
         if step % 10 == 0:
-            bar.set_postfix(mse=f"{np.mean(losses[-50:]):.4f}")
+            bar.set_postfix({metric: f"{np.mean(losses[-50:]):.4f}"})
     return net.eval(), losses
