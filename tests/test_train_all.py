@@ -51,3 +51,28 @@ def test_checkpoint_entry_points_are_public_and_check_their_arguments(tmp_path: 
         train_simulator_checkpoint("zara1", tmp_path, train_config=SimulatorTrainConfig(), max_steps=3)
     with pytest.raises(ValidationError, match="inside train_config"):
         train_simulator_checkpoint("zara1", tmp_path, train_config=SimulatorTrainConfig(), seed=1)
+
+
+def test_the_shipped_emitter_options_come_from_the_training_command(data_dir: Path) -> None:
+    """``crowdes train all --opening-snap 1 --class-ratio-split sdd`` (docs/model_card.md) gives the shipped
+    emitter's ``opening_snap`` and its class preference, fitted on the SDD training videos with known
+    semantics (the same numbers as in ``crowdes/assets/default``)."""
+    from crowdes.training.all import _shipped_fields
+
+    shipped = CrowdES.from_pretrained()
+    em = CrowdES.from_pretrained().emitter
+    em.config = em.config.model_copy(update={"opening_snap": 0.0, "class_walk_ratio": None})
+    em = _shipped_fields(em, 1.0, "sdd", data_dir)
+    assert em.config.opening_snap == 1.0
+    assert em.config.class_walk_ratio == pytest.approx(shipped.emitter.config.class_walk_ratio, rel=1e-9)
+    fit = em.training_info["class_walk_ratio_fit"]
+    assert fit["recordings"] == shipped.emitter.training_info["class_walk_ratio_fit"]["recordings"]
+
+
+def test_train_all_rejects_a_split_without_semantics(data_dir: Path, tmp_path: Path) -> None:
+    from crowdes.errors import DatasetError
+    from crowdes.training.all import _shipped_fields
+
+    em = CrowdES.from_pretrained().emitter
+    with pytest.raises(DatasetError, match="class-ratio-split zara1: no training recording with known semantics"):
+        _shipped_fields(em, None, "zara1", data_dir)

@@ -44,6 +44,8 @@ def train_all(
     emitter_settings: dict[str, Any] | None = None,
     simulator_steps: int | None = None,
     simulator_epochs: float | None = None,
+    opening_snap: float | None = None,
+    class_ratio_split: str | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train and save the default model.
@@ -57,10 +59,18 @@ def train_all(
         emitter_settings: Overrides of :class:`crowdes.training.emitter.TrainSettings`.
         simulator_steps: Cap on the simulator's optimiser steps.
         simulator_epochs: Simulator passes over the data (its default otherwise).
+        opening_snap: The emitter's ``opening_snap`` (None: the config default, 0); the shipped
+            model has 1 (starts and ends at the openings of users' maps, docs/emitter.md).
+        class_ratio_split: Fit the emitter's ``class_walk_ratio`` on this benchmark split's
+            training recordings with known semantics (``"sdd"`` for the shipped model: the
+            ETH/UCY maps are binary), recorded in ``training_info["class_walk_ratio_fit"]``.
         progress: Progress bars.
 
     Returns:
         The training summary written into ``config.json``'s ``info``.
+
+    Raises:
+        DatasetError: ``class_ratio_split`` has no training recording with known semantics.
     """
     from crowdes.datasets import ETH_UCY, load
     from crowdes.pipeline import CrowdES
@@ -78,6 +88,7 @@ def train_all(
         recs, seed=seed, device=device, max_population=MAX_POPULATION["eth_ucy"],
         settings=TrainSettings(**(emitter_settings or {})), progress=progress,
     )
+    em = _shipped_fields(em, opening_snap, class_ratio_split, data_dir)
     t_em = time.perf_counter() - t0
     tc_kw: dict[str, Any] = {"seed": seed}
     if simulator_steps is not None:
@@ -100,6 +111,34 @@ def train_all(
     model = CrowdES(em.to("cpu"), res.simulator.to("cpu"), info=info)
     model.save_pretrained(out)
     return info
+
+
+def _shipped_fields(em: Any, opening_snap: float | None, class_ratio_split: str | None, data_dir: Any) -> Any:
+    """``em`` with the shipped model's emitter options: ``opening_snap`` and a class preference
+    fitted on another split's recordings with known semantics."""
+    from crowdes.emitter import fit_class_walk_ratio
+
+    upd: dict[str, Any] = {}
+    if opening_snap is not None:
+        upd["opening_snap"] = float(opening_snap)
+    if class_ratio_split is not None:
+        from crowdes.datasets import benchmark_split
+        from crowdes.errors import DatasetError
+
+        recs = [r for r in benchmark_split(class_ratio_split, data_dir=data_dir).train if r.scene.semantics_known]
+        ratio = fit_class_walk_ratio(recs)
+        if ratio is None:
+            raise DatasetError(f"--class-ratio-split {class_ratio_split}: no training recording with known "
+                               "semantics (a semantic map) to fit the class preference on")
+        upd["class_walk_ratio"] = ratio
+        em.training_info["class_walk_ratio_fit"] = {
+            "recordings": sorted(r.name for r in recs),
+            "note": f"fitted with crowdes.emitter.fit_class_walk_ratio on the {class_ratio_split} benchmark's "
+                    "training recordings with known semantics",
+        }
+    if upd:
+        em.config = em.config.model_copy(update=upd)
+    return em
 
 
 def train_emitter_checkpoint(
@@ -258,6 +297,11 @@ def register_train(sub: Any) -> None:
     p.add_argument("--simulator-steps", type=int, default=None, help="cap on simulator steps")
     p.add_argument("--simulator-epochs", type=float, default=None, help="simulator passes over the data")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--opening-snap", type=float, default=None,
+                   help="the emitter's opening_snap in [0, 1] (the shipped model: 1)")
+    p.add_argument("--class-ratio-split", default=None,
+                   help="fit the emitter's semantic class preference on this split's training recordings "
+                        "with known semantics (the shipped model: sdd)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
@@ -276,11 +320,14 @@ def _run(args: argparse.Namespace) -> int:
         es["layout_steps"] = args.layout_steps
     if args.diffusion_steps is not None:
         es["diffusion_steps"] = args.diffusion_steps
+    if args.opening_snap is not None and not 0.0 <= args.opening_snap <= 1.0:
+        raise ValidationError(f"--opening-snap must be in [0, 1], got {args.opening_snap}")
     names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
     t0 = time.perf_counter()
     info = train_all(args.data_dir, args.out, recordings=names, seed=args.seed, device=args.device,
                      emitter_settings=es, simulator_steps=args.simulator_steps,
-                     simulator_epochs=args.simulator_epochs, progress=not args.quiet)
+                     simulator_epochs=args.simulator_epochs, opening_snap=args.opening_snap,
+                     class_ratio_split=args.class_ratio_split, progress=not args.quiet)
     out = Path(args.out)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"CrowdES model ({', '.join(info['training_data'])}) written to {out} ({size / 1e6:.2f} MB) in "
