@@ -17,7 +17,6 @@ raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
 from __future__ import annotations
 
 from crowdes.emitter._classes import fit_class_walk_ratio, walking_classes, walking_scene
-from crowdes.emitter._openings import fit_opening_fraction
 from crowdes.emitter._config import (
     AGENT_FIELDS,
     CHECKPOINT_VERSION,
@@ -37,6 +36,7 @@ from crowdes.emitter._features import (
 )
 from crowdes.emitter._groups import snap_beside
 from crowdes.emitter._layout import Layout
+from crowdes.emitter._openings import fit_opening_fraction
 from crowdes.emitter._population import PopulationState, block_length, next_quantile
 from crowdes.emitter._sampling import Sampler
 
