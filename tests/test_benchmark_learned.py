@@ -16,12 +16,14 @@ import crowdes.benchmark
 import crowdes.training
 from crowdes import CrowdES
 from crowdes.benchmark import (
+    EMITTER_STEPS,
     SIMULATOR_STEPS,
     learned_benchmark,
     load_split_model,
     training_commands,
 )
 from crowdes.errors import ValidationError
+from crowdes.training.emitter import TrainSettings
 
 
 @pytest.fixture(scope="module")
@@ -120,9 +122,9 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     for args, call in ((ea, e), (sa, s)):
         assert (call["split"], str(call["out"]), call["data_dir"], call["seed"], call["device"]) == (
             args.split, args.out, args.data_dir, args.seed, args.device)
-    # emitter: --quiet, no step overrides -> the default TrainSettings
-    assert e["progress"] is (not ea.quiet) and e.get("settings") is None
-    assert (ea.layout_steps, ea.diffusion_steps, ea.batch_size, ea.crops) == (None, None, None, None)
+    # emitter: --quiet, --diffusion-steps EMITTER_STEPS, nothing else -> TrainSettings(diffusion_steps=...)
+    assert e["progress"] is (not ea.quiet) and vars(e["settings"]) == vars(TrainSettings(diffusion_steps=EMITTER_STEPS))
+    assert (ea.layout_steps, ea.diffusion_steps, ea.batch_size, ea.crops) == (None, EMITTER_STEPS, None, None)
     # simulator: --max-steps, --no-progress; every other flag at the CLI's default = the function's defaults
     assert s["max_steps"] == sa.max_steps == SIMULATOR_STEPS and s["progress"] is (not sa.no_progress)
     assert s.get("train_config") is None and s.get("net_config") is None

@@ -25,6 +25,7 @@ from crowdes.benchmark._ablate import (
     run_ablation,
 )
 from crowdes.benchmark._checkpoints import (
+    EMITTER_STEPS,
     SIMULATOR_STEPS,
     VAE_DIR,
     load_split_model,
@@ -51,6 +52,7 @@ __all__ = [
     "ANNOTATION_MODES",
     "BASELINES",
     "EMITTERS",
+    "EMITTER_STEPS",
     "METHODS",
     "PAPER_ABLATIONS",
     "SIMULATOR_STEPS",

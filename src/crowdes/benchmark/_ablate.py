@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 from crowdes.benchmark._checkpoints import (
+    EMITTER_STEPS,
     SIMULATOR_STEPS,
     VAE_DIR,
     load_split_model,
@@ -305,6 +306,7 @@ def run_ablation(
     out["protocol"] = {
         "table": table, "split": split, "trials": trials, "seed": seed, "fps": fps or "default",
         "simulator_steps": SIMULATOR_STEPS if not steps else steps.get("max_steps", SIMULATOR_STEPS),
+        "emitter_steps": EMITTER_STEPS if not steps else steps.get("diffusion_steps", EMITTER_STEPS),
         "commands": {v.key: v.command(root, split, data_dir, device) for v in variants},
         "trained": trained,
     }

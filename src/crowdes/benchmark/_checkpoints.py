@@ -26,6 +26,10 @@ __all__ = ["SIMULATOR_STEPS", "VAE_DIR", "load_split_model", "load_vae_model", "
 SIMULATOR_STEPS = 1500
 """Optimiser steps of a split simulator trained by the benchmark (``--max-steps`` of the documented command)."""
 
+EMITTER_STEPS = 4000
+"""Agent-model steps of a split emitter trained by the benchmark (``--diffusion-steps`` of the documented
+command; 1000 before 0.7.0: too few for the denoiser to learn the trips of a scene, docs/benchmarks.md)."""
+
 _COMPONENTS = ("emitter", "simulator")
 VAE_DIR = "emitter_vae"
 """Folder (under ``ROOT/SPLIT``) of the VAE baseline's emitter checkpoint."""
@@ -44,7 +48,8 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
     if data_dir is not None:
         common += ["--data-dir", str(data_dir)]
     return [
-        ["train", "emitter", *common, "--out", str(root / split / "emitter"), "--quiet"],
+        ["train", "emitter", *common, "--out", str(root / split / "emitter"), "--diffusion-steps", str(EMITTER_STEPS),
+         "--quiet"],
         ["train", "simulator", *common, "--out", str(root / split / "simulator"),
          "--max-steps", str(SIMULATOR_STEPS), "--no-progress"],
     ]
@@ -56,6 +61,8 @@ def vae_training_command(split: str, root: Path, data_dir: Any, device: str = "c
 
     >>> vae_training_command("zara1", Path("ck"), None)[-4:]
     ['--backbone', 'vae', '--layout-from', 'ck/zara1/emitter']
+    >>> training_commands("zara1", Path("ck"), None)[0][-3:]
+    ['--diffusion-steps', '4000', '--quiet']
     """
     argv = training_commands(split, root, data_dir, device)[0]
     argv[argv.index("--out") + 1] = str(root / split / VAE_DIR)
@@ -89,9 +96,9 @@ def train_component(component: str, split: str, out: Path, *, data_dir: Any, dev
 
     threads = torch.get_num_threads()
     budget = dict(steps or {})
-    em_kw: dict[str, Any] = {}  # the documented command: the trainer's defaults, nothing passed
-    if settings or (budget and component == "emitter"):
-        em_kw["settings"] = TrainSettings(**{**(settings or {}), **budget})
+    # the documented command: the trainer's defaults with --diffusion-steps EMITTER_STEPS
+    em_kw: dict[str, Any] = {"settings": TrainSettings(**{"diffusion_steps": EMITTER_STEPS, **(settings or {}),
+                                                          **(budget if component == "emitter" else {})})}
     if layout_from is not None:
         em_kw["layout_from"] = layout_from
     sim_kw: dict[str, Any] = {"net_config": SimulatorNetConfig(**net)} if net else {}
@@ -107,15 +114,15 @@ def train_component(component: str, split: str, out: Path, *, data_dir: Any, dev
     log(f"saved the {split} {component} checkpoint to {out}")
 
 
-def _ensure_checkpoint(out: Path, what: str, argv: list[str], train_missing: bool, say: Callable[[str], None],
-                       train: Callable[[], None]) -> None:
+def _ensure_checkpoint(out: Path, split: str, what: str, argv: list[str], train_missing: bool,
+                       say: Callable[[str], None], train: Callable[[], None]) -> None:
     """Train the checkpoint ``out`` with ``train()`` when it has no ``config.json`` (or raise, naming the
     command ``crowdes argv`` that makes it, when ``train_missing`` is False)."""
     if (out / "config.json").is_file():
         return
     if not train_missing:
         raise ValidationError(f"no {what} checkpoint at {out} (train one with crowdes {' '.join(argv)})")
-    say(f"training the {what}: crowdes {' '.join(argv)}")
+    say(f"training the {split} {what}: crowdes {' '.join(argv)}")
     train()
 
 
@@ -152,7 +159,7 @@ def load_split_model(
     root = Path(root)
     dirs = {c: root / split / c for c in _COMPONENTS}
     for comp, argv in zip(_COMPONENTS, training_commands(split, root, data_dir, device), strict=True):
-        _ensure_checkpoint(dirs[comp], f"{split} {comp}", argv, train_missing, say,
+        _ensure_checkpoint(dirs[comp], split, comp, argv, train_missing, say,
                            partial(train_component, comp, split, dirs[comp], data_dir=data_dir, device=device, log=say))
     return CrowdES(Emitter.from_pretrained(dirs["emitter"]), Simulator.from_pretrained(dirs["simulator"])).to(device)
 
@@ -183,7 +190,7 @@ def load_vae_model(
     root = Path(root)
     base = load_split_model(split, root, data_dir=data_dir, device=device, train_missing=train_missing, log=log)
     out = root / split / VAE_DIR
-    _ensure_checkpoint(out, f"{split} VAE emitter", vae_training_command(split, root, data_dir, device), train_missing,
+    _ensure_checkpoint(out, split, "VAE emitter", vae_training_command(split, root, data_dir, device), train_missing,
                        say, lambda: train_component("emitter", split, out, data_dir=data_dir, device=device, log=say,
                                                     settings={"backbone": "vae"}, layout_from=root / split / "emitter"))
     return CrowdES(Emitter.from_pretrained(out), base.simulator).to(device)
