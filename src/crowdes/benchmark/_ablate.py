@@ -306,11 +306,22 @@ def run_ablation(
     out["protocol"] = {
         "table": table, "split": split, "trials": trials, "seed": seed, "fps": fps or "default",
         "simulator_steps": SIMULATOR_STEPS if not steps else steps.get("max_steps", SIMULATOR_STEPS),
-        "emitter_steps": EMITTER_STEPS if not steps else steps.get("diffusion_steps", EMITTER_STEPS),
+        # the budget the full emitter was trained with (checkpoints made before 0.7.0: 1000 steps)
+        "emitter_steps": _trained_steps(root / split / "emitter",
+                                        EMITTER_STEPS if not steps else steps.get("diffusion_steps", EMITTER_STEPS)),
         "commands": {v.key: v.command(root, split, data_dir, device) for v in variants},
         "trained": trained,
     }
     return out
+
+
+def _trained_steps(emitter_dir: Path, default: int) -> int:
+    """The agent-model steps recorded in an emitter checkpoint's ``config.json`` (``default`` if none)."""
+    try:
+        cfg = json.loads((emitter_dir / "config.json").read_text(encoding="utf-8"))
+        return int(cfg["training"]["settings"]["diffusion_steps"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return default
 
 
 def format_ablation(table: str, split: str, res: dict[str, Any], *, paper: bool = True) -> str:
