@@ -282,7 +282,8 @@ def test_ablate_cli_writes_json_and_resumes(ckpt_root: Path, data_dir: Path, tmp
     res = json.loads((tmp_path / "a.json").read_text())
     assert {"no_population_sampling", "no_collectivity", "full", "std", "protocol"} <= set(res)
     assert set(res["full"]) == set(res["no_collectivity"])
-    assert res["protocol"]["emitter_steps"] == 1000  # what the full emitter (the shipped one) was trained with
+    shipped = CrowdES.from_pretrained().emitter.training_info["settings"]["diffusion_steps"]
+    assert res["protocol"]["emitter_steps"] == shipped  # what the full emitter (the shipped one) was trained with
     cfg = json.loads((root / "zara1/ablations/emitter/no_collectivity/config.json").read_text())
     assert cfg["denoiser"]["collective"] is False
     cfg = json.loads((root / "zara1/ablations/emitter/no_population_sampling/config.json").read_text())

@@ -201,7 +201,7 @@ def test_opening_fraction_sets_the_share_of_starts_and_ends_at_openings(model: C
         em.config = cfg.model_copy(update=upd)
         try:
             g = torch.Generator().manual_seed(0)
-            ags = [a for w in range(60)
+            ags = [a for w in range(100)
                    for a in em.emit(s, lay, CurrentCrowd(np.zeros((0, 2))), w * 50, generator=g, n_agents=5)]
         finally:
             em.config = cfg
@@ -214,10 +214,37 @@ def test_opening_fraction_sets_the_share_of_starts_and_ends_at_openings(model: C
     assert off[0] < 0.8 and off[1] < 0.8
     assert shares(opening_snap=0.0, opening_fraction=(1.0, 1.0)) == (1.0, 1.0)
     low = shares(opening_snap=1.0, opening_fraction=(0.0, 0.0))  # the target overrides opening_snap: none moved
-    assert abs(low[0] - off[0]) < 0.08 and abs(low[1] - off[1]) < 0.08, (low, off)
+    assert low[0] < 0.8 and low[1] < 0.8, low  # (other random draws than `off`: compared exactly below)
     mid = (off[0] + 1.0) / 2, (off[1] + 1.0) / 2
     got = shares(opening_snap=0.0, opening_fraction=mid)
-    assert abs(got[0] - mid[0]) < 0.08 and abs(got[1] - mid[1]) < 0.08, (got, mid)
+    # a floor per batch: batches below the target reach it in expectation, those above keep their share
+    assert mid[0] - 0.05 < got[0] < 1.0 and mid[1] - 0.05 < got[1] < 1.0, (got, mid)
+
+
+def test_a_batch_below_the_target_reaches_it_in_expectation(model: CrowdES) -> None:
+    """The same raw batch snapped with 300 generator seeds: the mean share of starts (ends) near an
+    opening is the target, for a batch whose own share is below it."""
+    from crowdes.emitter._features import uv_to_world
+    from crowdes.emitter._openings import snap_to_openings
+
+    s = synthetic_map("corridor")
+    lay = model.emitter.layout(s, navmesh=model.navmesh(s))
+    op = s.openings()
+    rng = np.random.default_rng(1)
+    n = 20
+    raw = np.column_stack([np.zeros(n), rng.random(n), np.ones(n), rng.uniform(0.05, 0.95, (n, 2)),
+                           rng.uniform(0.05, 0.95, (n, 2))])
+
+    def near(r: np.ndarray, cols: slice) -> np.ndarray:
+        return op.distance(model.navmesh(s).nearest_walkable(uv_to_world(s, r[:, cols]))) <= 1.0
+
+    f0 = near(raw, slice(3, 5)).mean(), near(raw, slice(5, 7)).mean()
+    target = (0.5 * (f0[0] + 1.0), 0.5 * (f0[1] + 1.0))
+    got = np.array([[near(o, slice(3, 5)).mean(), near(o, slice(5, 7)).mean()]
+                    for o in (snap_to_openings(s, lay, raw, torch.Generator().manual_seed(k), prob=0.0, radius_m=1.0,
+                                               fraction=target) for k in range(300))])
+    assert f0[0] < 0.9 and f0[1] < 0.9
+    assert np.allclose(got.mean(axis=0), target, atol=0.02), (got.mean(axis=0), target)
 
 
 def test_a_zero_target_moves_no_point(model: CrowdES) -> None:

@@ -98,8 +98,9 @@ class EmitterConfig(Record):
         opening_radius_m: Distance (m) within which a point counts as at an opening.
         opening_fraction: ``(starts, ends)`` in [0, 1]: the shares of starts and ends within
             ``opening_radius_m`` of an opening to aim at, in place of ``opening_snap``: in each
-            emitted batch the far points are moved with the probability that brings the expected
-            share to the target (none when the model already puts that many there). Fitted on
+            emitted batch whose own share is below the target the far points are moved with the
+            probability that brings its expected share to the target; a batch above it keeps its
+            share (so over a run the share is at least the target). Fitted on
             recordings by :func:`~crowdes.emitter.fit_opening_fraction`. None (default) =
             ``opening_snap`` decides. Not used by the shipped or the benchmark checkpoints: on
             ETH and HOTEL it made Kinem. and DTW worse (docs/emitter.md, "Openings").
