@@ -48,6 +48,27 @@ def _close_pairs(frame: IntArray, x: FloatArray, y: FloatArray, dist: float) -> 
     return pairs
 
 
+def _directions(x: FloatArray, y: FloatArray, i: IntArray, j: IntArray) -> tuple[FloatArray, FloatArray]:
+    """Distances (P,) of the row pairs ``(i, j)`` and unit vectors (P, 2) from ``j`` to ``i``
+    (coincident rows: split along a fixed axis)."""
+    d = np.column_stack([x[i] - x[j], y[i] - y[j]])
+    dist = np.hypot(d[:, 0], d[:, 1])
+    u = d / np.maximum(dist, 1e-12)[:, None]
+    u[dist < 1e-12] = (1.0, 0.0)
+    return dist, u
+
+
+def _onto_walkable(navmesh: Any, x: FloatArray, y: FloatArray, moved: IntArray) -> IntArray:
+    """Project the ``moved`` rows that left the walkable area back onto it, in place; returns those rows."""
+    p = np.column_stack([x[moved], y[moved]])
+    off = ~np.asarray(navmesh.contains(p), bool)
+    if off.any():
+        q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
+        x[moved[off]], y[moved[off]] = q[:, 0], q[:, 1]
+    out: IntArray = moved[off]
+    return out
+
+
 def _spread(push: FloatArray, starts: IntArray, ends: IntArray, half: int) -> FloatArray:
     """Spread each agent's per-row push over +-``half`` frames of its own track."""
     from scipy.ndimage import maximum_filter1d
@@ -151,10 +172,7 @@ def separate_tracks(
         if pairs.size == 0:
             break
         i, j = pairs[:, 0], pairs[:, 1]
-        d = np.column_stack([x[i] - x[j], y[i] - y[j]])
-        dist = np.hypot(d[:, 0], d[:, 1])
-        u = d / np.maximum(dist, 1e-12)[:, None]
-        u[dist < 1e-12] = (1.0, 0.0)  # coincident: split along a fixed axis
+        dist, u = _directions(x, y, i, j)
         w = (0.5 * (target - dist))[:, None] * u
         si = sj = np.ones(i.size)
         if navmesh is not None:
@@ -167,12 +185,7 @@ def separate_tracks(
         x += push[:, 0]
         y += push[:, 1]
         if navmesh is not None:
-            moved = np.flatnonzero(np.abs(push).sum(axis=1) > 0)
-            p = np.column_stack([x[moved], y[moved]])
-            off = ~np.asarray(navmesh.contains(p), bool)
-            if off.any():
-                q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
-                x[moved[off]], y[moved[off]] = q[:, 0], q[:, 1]
+            _onto_walkable(navmesh, x, y, np.flatnonzero(np.abs(push).sum(axis=1) > 0))
         pairs = _close_pairs(frame, x, y, min_distance)
     if pairs.size:
         pairs = _exact_pass(frame, x, y, pairs, min_distance=min_distance, navmesh=navmesh)
@@ -199,10 +212,7 @@ def _exact_pass(frame: IntArray, x: FloatArray, y: FloatArray, pairs: IntArray, 
         if local.size == 0:
             break
         i, j = local[:, 0], local[:, 1]
-        d = np.column_stack([fx[i] - fx[j], fy[i] - fy[j]])
-        dist = np.hypot(d[:, 0], d[:, 1])
-        u = d / np.maximum(dist, 1e-12)[:, None]
-        u[dist < 1e-12] = (1.0, 0.0)
+        dist, u = _directions(fx, fy, i, j)
         wi = np.where(held[i], 0.1, 1.0)
         wj = np.where(held[j], 0.1, 1.0)
         gap = (target - dist)[:, None] * u
@@ -215,13 +225,7 @@ def _exact_pass(frame: IntArray, x: FloatArray, y: FloatArray, pairs: IntArray, 
         fy += push[:, 1]
         held[:] = False
         if navmesh is not None:
-            moved = np.flatnonzero(cnt > 0)
-            p = np.column_stack([fx[moved], fy[moved]])
-            off = ~np.asarray(navmesh.contains(p), bool)
-            if off.any():
-                q = np.asarray(navmesh.nearest_walkable(p[off]), np.float64)
-                fx[moved[off]], fy[moved[off]] = q[:, 0], q[:, 1]
-                held[moved[off]] = True
+            held[_onto_walkable(navmesh, fx, fy, np.flatnonzero(cnt > 0))] = True
         local = _close_pairs(ff, fx, fy, min_distance)
     x[rows], y[rows] = fx, fy
     return rows[local] if local.size else local
