@@ -13,7 +13,9 @@ import pytest
 import torch
 
 import crowdes.benchmark
+import crowdes.simulator
 import crowdes.training
+import crowdes.training.smoothing
 from crowdes import CrowdES
 from crowdes.benchmark import (
     EMITTER_STEPS,
@@ -33,7 +35,8 @@ def ckpt_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("ckpt")
     m = CrowdES.from_pretrained()
     m.emitter.save_pretrained(root / "zara1" / "emitter")
-    m.simulator.save_pretrained(root / "zara1" / "simulator", extra={"output_smoothing": {"spline": 0.8}})
+    m.simulator.save_pretrained(root / "zara1" / "simulator", extra={"output_smoothing": {"spline": 0.8},
+                                                                     "crowd_smoothing": {"default": 0.2}})
     return root
 
 
@@ -102,11 +105,19 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     def fake_simulator(split: str, out: Path, **kw: Any) -> dict[str, Any]:
         calls["simulator"] = {"split": split, "out": out, **kw}
         torch.set_num_threads(1)  # as the real trainer does
-        default.simulator.save_pretrained(out)
+        crowdes.simulator.Simulator(default.simulator.net).save_pretrained(out)  # no crowd fit yet
+        return {}
+
+    def fake_smoothing(model_dir: Path, **kw: Any) -> dict[str, Any]:
+        calls["smoothing"] = {"model": model_dir, **kw}
+        sim = crowdes.simulator.Simulator.from_pretrained(Path(model_dir) / "simulator")
+        sim.meta["crowd_smoothing"] = {"default": 0.35}
+        sim.save_pretrained(Path(model_dir) / "simulator")
         return {}
 
     monkeypatch.setattr(crowdes.training, "train_emitter_checkpoint", fake_emitter)
     monkeypatch.setattr(crowdes.training, "train_simulator_checkpoint", fake_simulator)
+    monkeypatch.setattr(crowdes.training, "fit_model_smoothing", fake_smoothing)
     n = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
@@ -115,9 +126,16 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     finally:
         torch.set_num_threads(n)
     assert isinstance(model, CrowdES)
-    em_argv, sim_argv = training_commands("zara1", tmp_path, "data", "cpu")
+    assert model.simulator.rules.smoothing_s == 0.35  # the fitted smoothing is the model's
+    em_argv, sim_argv, sm_argv = training_commands("zara1", tmp_path, "data", "cpu")
     parser = build_parser()
-    ea, sa = parser.parse_args(em_argv), parser.parse_args(sim_argv)
+    ea, sa, ma = parser.parse_args(em_argv), parser.parse_args(sim_argv), parser.parse_args(sm_argv)
+    # the third command: crowdes train smoothing --split zara1 --model ROOT/zara1 (seeds, rate: its defaults)
+    m = calls["smoothing"]
+    assert (str(m["model"]), m["split"], m["data_dir"], m["device"]) == (ma.model, ma.split, ma.data_dir, ma.device)
+    assert ma.seeds == 2 and ma.fps is None and ma.recordings is None
+    defaults = inspect.signature(crowdes.training.smoothing.fit_model_smoothing).parameters
+    assert defaults["seeds"].default == (0, 1) and defaults["eval_fps"].default is None
     e, s = calls["emitter"], calls["simulator"]
     for args, call in ((ea, e), (sa, s)):
         assert (call["split"], str(call["out"]), call["data_dir"], call["seed"], call["device"]) == (

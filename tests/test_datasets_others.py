@@ -138,13 +138,36 @@ def test_gcs_reader(gcs, data_dir: Path) -> None:  # type: ignore[no-untyped-def
     assert step[same].max() <= 1.2 * GCS_MAX_SPEED
 
 
-def test_gcs_split_is_80_20_in_time(gcs, data_dir: Path) -> None:  # type: ignore[no-untyped-def]
+def test_gcs_split_is_80_20_of_the_annotated_time(gcs, data_dir: Path) -> None:  # type: ignore[no-untyped-def]
+    """The files run to frame 120000, the annotation (the paper's 1.11 h) to ~frame 101500: the split
+    is 80/20 of the annotated span, so the test part is a crowd, not minutes of stragglers."""
+    from crowdes.datasets._common import annotated_span
+
+    a0, a1 = annotated_span(gcs.tracks.frame, fps=gcs.tracks.fps)
+    assert a0 == 0 and 99_000 <= a1 <= 102_000  # 1.10-1.13 h
+    assert (gcs.tracks.frame >= a1).mean() < 0.01  # what is left out: < 1 % of the rows
     s = benchmark_split("gcs", data_dir)
     (train,), (test,) = s.train, s.test
-    assert train.scene.length == 96000 and test.scene.length == 24001
-    assert train.tracks.frame.max() < 96000 and test.tracks.frame.min() == 0
-    assert test.frame_offset == gcs.frame_offset + 96000
+    cut = int(0.8 * (a1 - a0))
+    assert train.scene.length == cut and test.scene.length == a1 - a0 - cut
+    assert train.tracks.frame.max() < cut and test.tracks.frame.min() == 0
+    assert test.frame_offset == gcs.frame_offset + cut
     assert test.scene.is_walkable(test.tracks.xy[::50]).mean() > 0.97  # map made from train only
+    # every minute of the test part has a crowd (>= 10 % of the training part's median per minute)
+    per_min = lambda t: np.bincount(t.frame // 1500) / 1500  # noqa: E731
+    assert per_min(test.tracks).min() >= 0.1 * np.median(per_min(train.tracks))
+
+
+def test_annotated_span_trims_sparse_ends_only() -> None:
+    from crowdes.datasets._common import annotated_span
+
+    busy = np.repeat(np.arange(100, 900), 8)  # 8 agents per frame, frames 100-899
+    sparse = np.arange(900, 3000, 40)  # a straggler now and then after the annotation ends
+    gap = np.repeat(np.arange(400, 420), 1)  # a quiet stretch inside stays
+    f = np.sort(np.concatenate([busy[(busy < 400) | (busy >= 420)], gap, sparse, [5]]))
+    assert annotated_span(f, fps=10.0) == (100, 900)
+    assert annotated_span(np.zeros(0, np.int64), fps=10.0) == (0, 0)
+    assert annotated_span(np.arange(50), fps=10.0) == (0, 50)  # uniform: everything
 
 
 def test_gcs_malformed_file(tmp_path: Path) -> None:

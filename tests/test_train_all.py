@@ -22,6 +22,10 @@ def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> No
     assert info["training_data"] == ["crowds_zara01"]
     assert info["simulator"]["steps"] == 2
     assert json.loads((out / "config.json").read_text())["format"] == "crowdes-pipeline"
+    # the last step fitted the output smoothing on the model's own crowds on its recordings
+    fit = json.loads((out / "simulator" / "config.json").read_text())["crowd_smoothing"]
+    assert fit["fit"]["recordings"] == ["crowds_zara01"] and fit["spline"] == fit["default"]
+    assert CrowdES.from_pretrained(out).simulator.rules.smoothing_s == fit["default"]
     sc = CrowdES.from_pretrained(out).generate("campus", 20, seed=0, progress=False)
     assert sc.n_agents > 0 and sc.fps == 5
     assert sc.frame.min() >= 0 and sc.frame.max() < 100

@@ -42,7 +42,7 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
     :mod:`crowdes.training`'s functions.
 
     >>> [c[:3] for c in training_commands("zara1", Path("ck"), "data")]
-    [['train', 'emitter', '--split'], ['train', 'simulator', '--split']]
+    [['train', 'emitter', '--split'], ['train', 'simulator', '--split'], ['train', 'smoothing', '--split']]
     """
     common = ["--split", split, "--seed", "0", "--device", device]
     if data_dir is not None:
@@ -52,6 +52,9 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
          "--quiet"],
         ["train", "simulator", *common, "--out", str(root / split / "simulator"),
          "--max-steps", str(SIMULATOR_STEPS), "--no-progress"],
+        # the pipeline's output smoothing, fitted on its own crowds on the training maps (0.8.0)
+        ["train", "smoothing", "--split", split, "--device", device,
+         *(["--data-dir", str(data_dir)] if data_dir is not None else []), "--model", str(root / split), "--quiet"],
     ]
 
 
@@ -158,10 +161,29 @@ def load_split_model(
     say = log or (lambda _s: None)
     root = Path(root)
     dirs = {c: root / split / c for c in _COMPONENTS}
-    for comp, argv in zip(_COMPONENTS, training_commands(split, root, data_dir, device), strict=True):
+    commands = training_commands(split, root, data_dir, device)
+    for comp, argv in zip(_COMPONENTS, commands[:2], strict=True):
         _ensure_checkpoint(dirs[comp], split, comp, argv, train_missing, say,
                            partial(train_component, comp, split, dirs[comp], data_dir=data_dir, device=device, log=say))
-    return CrowdES(Emitter.from_pretrained(dirs["emitter"]), Simulator.from_pretrained(dirs["simulator"])).to(device)
+    sim = Simulator.from_pretrained(dirs["simulator"])
+    if not sim.meta.get("crowd_smoothing"):
+        # a checkpoint from before 0.8.0 (or trained by the first two commands only): fit when allowed,
+        # else its rules' smoothing stays (a log line says so)
+        if train_missing:
+            say(f"fitting the {split} crowd smoothing: crowdes {' '.join(commands[2])}")
+            fit_smoothing(root / split, split=split, data_dir=data_dir, device=device)
+            sim = Simulator.from_pretrained(dirs["simulator"])
+        else:
+            say(f"{dirs['simulator']}: no crowd smoothing fit (crowdes {' '.join(commands[2])}); "
+                f"smoothing {sim.rules.smoothing_s:g} s")
+    return CrowdES(Emitter.from_pretrained(dirs["emitter"]), sim).to(device)
+
+
+def fit_smoothing(model_dir: Path, *, split: str, data_dir: Any, device: str) -> None:
+    """The third documented command: fit and store the split model's crowd smoothing."""
+    from crowdes.training import fit_model_smoothing
+
+    fit_model_smoothing(model_dir, split=split, data_dir=data_dir, device=device)
 
 
 def load_vae_model(

@@ -23,6 +23,7 @@ from crowdes.scene import Scene, read_image
 __all__ = [
     "DOWNLOAD",
     "Recording",
+    "annotated_span",
     "densify",
     "parse_float_rows",
     "read_gray",
@@ -47,6 +48,44 @@ DOWNLOAD: dict[str, str] = {
     "edinburgh": "https://homepages.inf.ed.ac.uk/rbf/FORUMTRACKING/ "
     "(Edinburgh Informatics Forum; mirror: https://github.com/crowdbotp/OpenTraj/tree/master/datasets/Edinburgh)",
 }
+
+
+def annotated_span(frame: IntArray, *, fps: float, window_s: float = 10.0, fraction: float = 0.1) -> tuple[int, int]:
+    """Frames ``[start, stop)`` a recording is annotated over: leading and trailing stretches
+    whose agent count is a small fraction of the usual one are left out.
+
+    A recording can outlast its annotation: GCS's files run to frame 120000 (4800 s), but
+    99 % of their points lie before frame 100160 -- the paper's "1.11 hours" -- and the rest
+    are a few stragglers per minute. Counting those minutes as a sparse crowd would make
+    the last 20 % of time (the test part) mostly empty.
+
+    Args:
+        frame: (R,) frame index of every track row (a frame with k agents appears k times).
+        fps: Frames per second of ``frame``.
+        window_s: Width of the counting windows (s).
+        fraction: A window counts as annotated when its mean agents per frame reach this
+            fraction of the usual level (the count of the window holding the median row).
+
+    Returns:
+        ``(start, stop)``: the first frame of the first annotated window and one past the
+        last frame of the last one (``(0, 0)`` for no rows).
+
+    >>> f = np.concatenate([np.repeat(np.arange(1000), 20), np.arange(1000, 2000, 50)])
+    >>> annotated_span(f, fps=10.0)
+    (0, 1000)
+    """
+    frame = np.asarray(frame, dtype=np.int64)
+    if frame.size == 0:
+        return (0, 0)
+    w = max(round(window_s * fps), 1)
+    counts = np.bincount(frame // w).astype(np.float64) / w
+    # the usual level: the count of the window that holds the median row (stragglers hold few rows,
+    # however long their stretch is)
+    order = np.sort(counts)
+    level = float(order[np.searchsorted(np.cumsum(order), 0.5 * order.sum())])
+    ok = np.flatnonzero(counts >= fraction * level)
+    last = int(frame.max()) + 1
+    return (int(ok[0]) * w, min((int(ok[-1]) + 1) * w, last))
 
 
 def resolve_data_dir(data_dir: str | Path | None) -> Path:

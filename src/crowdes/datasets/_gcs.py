@@ -19,6 +19,7 @@ import numpy as np
 from crowdes._types import FloatArray, IntArray
 from crowdes.datasets._common import (
     Recording,
+    annotated_span,
     build_scenario_columns,
     densify_pieces,
     require,
@@ -142,7 +143,8 @@ def gcs_homography(root: Path) -> FloatArray:
 
 
 def load_gcs(name: str, root: Path) -> Recording:
-    """The whole GCS recording (~80 min at 25 fps)."""
+    """The whole GCS recording (80 min at 25 fps; annotated over the first ~67 min, see
+    :func:`~crowdes.datasets._common.annotated_span`)."""
     folder = require(root / "gcs" / "Annotation", "gcs")
     ref = root / "gcs" / "reference.jpg"
     h = gcs_homography(root)
@@ -173,8 +175,10 @@ def load_gcs(name: str, root: Path) -> Recording:
         fps=GCS_FPS, name=name,
     )
     length = tracks.n_frames
-    # no published map: walkable = where people walked in the first 80 % of time
-    early = tracks.frame < int(0.8 * length)
+    # no published map: walkable = where people walked in the first 80 % of the annotated time
+    # (the benchmark's training part; the annotation ends before the files do)
+    a0, a1 = annotated_span(tracks.frame, fps=GCS_FPS)
+    early = (tracks.frame >= a0) & (tracks.frame < a0 + int(0.8 * (a1 - a0)))
     sub = early & (tracks.frame % 5 == 0)
     px_all = apply_homography(np.asarray(np.linalg.inv(h), dtype=np.float64), tracks.xy[sub])
     mask = walkable_from_tracks(px_all, GCS_FRAME, radius=GCS_MAP_RADIUS)
@@ -183,7 +187,7 @@ def load_gcs(name: str, root: Path) -> Recording:
         name=name, dataset="gcs", scene=scene, tracks=tracks, native_fps=GCS_FPS,
         frame_offset=offset, sources=(str(folder), str(root / "gcs" / "H.json")),
         image_path=str(ref) if ref.exists() else None,
-        map_source=f"derived: positions of the first 80 % of time, dilated {GCS_MAP_RADIUS} px, closed, holes filled",
+        map_source=f"derived: positions of the first 80 % of the annotated time (frames {a0}-{a1}), dilated {GCS_MAP_RADIUS} px, closed, holes filled",
         notes="approximate metres (OpenTraj H.json on (row, col) x 0.8, hand-made from the hall size); "
         f"tracks split at gaps > {GCS_MAX_GAP} frames or steps > {GCS_MAX_SPEED:g} m/s, interpolated to 25 fps",
     )

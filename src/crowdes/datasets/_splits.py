@@ -7,7 +7,7 @@ from pathlib import Path
 from pydantic import ConfigDict
 
 from crowdes._model import Record
-from crowdes.datasets._common import Recording, resolve_data_dir
+from crowdes.datasets._common import Recording, annotated_span, resolve_data_dir
 from crowdes.datasets._edinburgh import edin_days, edin_shared_map
 from crowdes.datasets._ethucy import ETH_UCY
 from crowdes.datasets._registry import available, load
@@ -74,7 +74,8 @@ def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
       students001 + students003; crowds_zara03 and uni_examples train only.
     * ``sdd``: the paper's 17 test videos that have raw annotations here; all
       other SDD videos present train; absent ones are listed in ``missing``.
-    * ``gcs``: first 80 % of time train, last 20 % test.
+    * ``gcs``: first 80 % of the annotated time train, last 20 % test (the files run
+      ~13 min past the annotation, the paper's 1.11 h: :func:`annotated_span`).
     * ``edin``: test = the latest day present, train = the others, every day
       on the map of the training days' tracks; with a single day, its first
       80 % of time train and the last 20 % test (the map: the first 80 %).
@@ -101,7 +102,11 @@ def benchmark_split(name: str, data_dir: str | Path | None = None) -> Split:
     if key == "sdd":
         return _sdd_split(root)
     if key == "gcs":
-        return _time_split("gcs", load("gcs", root), 0.8, notes="GCS: first 80 % of time train, last 20 % test")
+        rec = load("gcs", root)
+        a0, a1 = annotated_span(rec.tracks.frame, fps=rec.tracks.fps)
+        return _time_split("gcs", rec.slice_frames(a0, a1), 0.8,
+                           notes=f"GCS: first 80 % of the annotated time (frames {a0}-{a1} of "
+                           f"{rec.tracks.n_frames}) train, last 20 % test")
     if key == "edin":
         return _edin_split(root)
     raise DatasetError(f"unknown benchmark {name!r}; known: {', '.join(BENCHMARKS)}")

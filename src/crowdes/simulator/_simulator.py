@@ -112,6 +112,11 @@ class Simulator:
     ) -> Simulator:
         """Load a checkpoint directory (``config.json`` + ``weights.pt``)."""
         net, meta = SimulatorNet.from_pretrained(directory, map_location=device)
+        if rules is None:
+            # the pipeline's fitted smoothing (crowdes train smoothing), when the checkpoint has one
+            fitted = (meta.get("crowd_smoothing") or {}).get("default")
+            if isinstance(fitted, (int, float)):
+                rules = RolloutRules(smoothing_s=float(fitted))
         sim = cls(net, rules=rules)
         sim.meta = meta
         return sim
@@ -119,9 +124,10 @@ class Simulator:
     def save_pretrained(self, directory: str | Path, *, extra: dict[str, Any] | None = None) -> None:
         """Write the checkpoint (``config.json`` with version and config, ``weights.pt``).
 
-        The fitted ``output_smoothing`` table (if any) is kept unless ``extra`` replaces it.
+        What :attr:`meta` holds besides the network config (the training summary, the fitted
+        ``output_smoothing`` and ``crowd_smoothing`` tables) is kept unless ``extra`` replaces it.
         """
-        keep = {"output_smoothing": self.meta["output_smoothing"]} if "output_smoothing" in self.meta else {}
+        keep = {k: v for k, v in self.meta.items() if k not in ("kind", "config")}
         self.net.save_pretrained(directory, extra={**keep, **(extra or {})})
 
     @property
@@ -130,18 +136,26 @@ class Simulator:
         table = self.meta.get("output_smoothing") or {}  # kinds -> s, plus the fit's scores and grid
         return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float))}
 
+    @property
+    def crowd_smoothing(self) -> dict[str, float]:
+        """Output smoothing (s) of the whole pipeline, fitted per annotation kind on generated crowds of
+        the training maps (:func:`crowdes.training.fit_crowd_smoothing`; may be empty)."""
+        table = self.meta.get("crowd_smoothing") or {}
+        return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+
     def smoothing_for(self, annotation: str | None) -> float:
         """Output smoothing sigma (s) for tracks compared with ground truth of this annotation kind.
 
-        The checkpoint's fitted value for ``annotation`` (see :func:`annotation_kind`), else
-        ``rules.smoothing_s``.
+        The checkpoint's value fitted on generated crowds for ``annotation`` (see
+        :func:`annotation_kind`), else its value fitted on the real agents' rollouts, else
+        ``rules.smoothing_s`` (which a checkpoint with a crowd fit sets to the fit's default).
         """
         if annotation is not None:
             if annotation not in ANNOTATION_KINDS:
                 raise ValidationError(f"annotation must be one of {ANNOTATION_KINDS} or None, got {annotation!r}")
-            table = self.output_smoothing
-            if annotation in table:
-                return table[annotation]
+            for table in (self.crowd_smoothing, self.output_smoothing):
+                if annotation in table:
+                    return table[annotation]
         return self.rules.smoothing_s
 
     def to(self, device: str | torch.device) -> Simulator:

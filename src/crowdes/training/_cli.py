@@ -17,6 +17,7 @@ _TRAIN_MODULES: tuple[str, ...] = (
     "crowdes.training.simulator",
     "crowdes.training.emitter",
     "crowdes.training.all",
+    "crowdes.training.smoothing",
 )
 
 

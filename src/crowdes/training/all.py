@@ -46,6 +46,7 @@ def train_all(
     simulator_epochs: float | None = None,
     opening_snap: float | None = None,
     class_ratio_split: str | None = None,
+    fit_smoothing: bool = True,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train and save the default model.
@@ -64,6 +65,9 @@ def train_all(
         class_ratio_split: Fit the emitter's ``class_walk_ratio`` on this benchmark split's
             training recordings with known semantics (``"sdd"`` for the shipped model: the
             ETH/UCY maps are binary), recorded in ``training_info["class_walk_ratio_fit"]``.
+        fit_smoothing: Then fit the saved model's output smoothing on the crowds it generates
+            on the training recordings (:func:`~crowdes.training.smoothing.fit_model_smoothing`,
+            what ``crowdes train smoothing --model OUT`` does), stored in ``simulator/config.json``.
         progress: Progress bars.
 
     Returns:
@@ -110,6 +114,11 @@ def train_all(
     }
     model = CrowdES(em.to("cpu"), res.simulator.to("cpu"), info=info)
     model.save_pretrained(out)
+    if fit_smoothing:
+        from crowdes.training.smoothing import fit_model_smoothing
+
+        # from the saved checkpoint, as `crowdes train smoothing --model OUT` does
+        fit_model_smoothing(out, recordings=list(names), data_dir=data_dir, device=device)
     return info
 
 
@@ -302,6 +311,8 @@ def register_train(sub: Any) -> None:
     p.add_argument("--class-ratio-split", default=None,
                    help="fit the emitter's semantic class preference on this split's training recordings "
                         "with known semantics (the shipped model: sdd)")
+    p.add_argument("--no-fit-smoothing", action="store_true",
+                   help="skip the output-smoothing fit on generated crowds (crowdes train smoothing)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
@@ -327,7 +338,8 @@ def _run(args: argparse.Namespace) -> int:
     info = train_all(args.data_dir, args.out, recordings=names, seed=args.seed, device=args.device,
                      emitter_settings=es, simulator_steps=args.simulator_steps,
                      simulator_epochs=args.simulator_epochs, opening_snap=args.opening_snap,
-                     class_ratio_split=args.class_ratio_split, progress=not args.quiet)
+                     class_ratio_split=args.class_ratio_split, fit_smoothing=not args.no_fit_smoothing,
+                     progress=not args.quiet)
     out = Path(args.out)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"CrowdES model ({', '.join(info['training_data'])}) written to {out} ({size / 1e6:.2f} MB) in "

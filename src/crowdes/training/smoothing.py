@@ -1,0 +1,120 @@
+"""``crowdes train smoothing``: fit a trained pipeline's output smoothing on generated crowds.
+
+The fit (:func:`crowdes.training.fit_crowd_smoothing`) rolls the model out on its training
+maps and stores the chosen sigmas in the simulator checkpoint as ``crowd_smoothing``; the
+simulator's weights are not touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from crowdes.training._crowd_smoothing import CROWD_SMOOTHING_GRID, fit_crowd_smoothing
+
+__all__ = ["CROWD_SMOOTHING_GRID", "fit_crowd_smoothing", "fit_model_smoothing", "register_train"]
+
+_ETH_UCY_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def fit_model_smoothing(
+    model_dir: str | Path,
+    *,
+    split: str | None = None,
+    recordings: list[str] | None = None,
+    data_dir: str | Path | None = None,
+    seeds: tuple[int, ...] = (0, 1),
+    eval_fps: float | None = None,
+    device: str = "cpu",
+    log: Any = None,
+) -> dict[str, Any]:
+    """Fit and store the crowd smoothing of the model in ``model_dir`` (``emitter/`` + ``simulator/``).
+
+    Args:
+        model_dir: Pipeline checkpoint directory; ``simulator/config.json`` gets the table.
+        split: Fit on this benchmark split's training recordings (compared at the
+            benchmark's rate: native for ETH/UCY, 5 fps otherwise, unless ``eval_fps``).
+        recordings: Else these recordings by name (default: every ETH/UCY recording, the
+            default model's training data), at their native rate unless ``eval_fps``.
+        data_dir: Dataset root (``$CROWDES_DATA`` when None).
+        seeds: Rollout seeds per recording.
+        eval_fps: Rate of the comparison.
+        device: Torch device of the rollouts.
+        log: Receives one line per recording and seed.
+
+    Returns:
+        The stored table (see :func:`fit_crowd_smoothing`).
+
+    Raises:
+        CheckpointError: ``model_dir`` is not a pipeline checkpoint.
+        ValidationError: both ``split`` and ``recordings`` given.
+    """
+    from crowdes.datasets import ETH_UCY, benchmark_split, load
+    from crowdes.emitter import Emitter
+    from crowdes.errors import CheckpointError, ValidationError
+    from crowdes.pipeline import CrowdES
+    from crowdes.simulator import Simulator
+
+    d = Path(model_dir)
+    if not (d / "emitter").is_dir() or not (d / "simulator").is_dir():
+        raise CheckpointError(f"{d}: not a CrowdES checkpoint (need emitter/ and simulator/ subdirectories)")
+    if split is not None and recordings:
+        raise ValidationError("give a split or recordings, not both")
+    if split is not None:
+        recs = list(benchmark_split(split, data_dir=data_dir).train)
+        fps = eval_fps if eval_fps is not None else (None if split.lower() in _ETH_UCY_SPLITS else 5.0)
+    else:
+        recs = [load(n, data_dir=data_dir) for n in (recordings or ETH_UCY)]
+        fps = eval_fps
+    sim = Simulator.from_pretrained(d / "simulator")
+    model = CrowdES(Emitter.from_pretrained(d / "emitter"), sim).to(device)
+    table = fit_crowd_smoothing(model, recs, seeds=seeds, eval_fps=fps, log=log)
+    if split is not None:
+        table["fit"]["split"] = split
+    sim.meta["crowd_smoothing"] = table
+    sim.to("cpu").save_pretrained(d / "simulator")
+    return table
+
+
+def register_train(sub: Any) -> None:
+    """Add ``crowdes train smoothing``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "smoothing", help="fit a trained model's output smoothing on crowds it generates on its training maps",
+    )
+    p.add_argument("--model", required=True, help="pipeline checkpoint directory (emitter/ + simulator/)")
+    p.add_argument("--split", default=None, help="benchmark split whose training recordings to use")
+    p.add_argument("--recordings", default=None, help="comma list of recordings (default: all ETH/UCY)")
+    p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
+    p.add_argument("--seeds", type=int, default=2, help="rollouts per recording (seeds 0..N-1)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="comparison rate (default: native for ETH/UCY, 5 fps for other splits)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--quiet", action="store_true", help="no line per recording")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    import torch
+
+    from crowdes.errors import ValidationError
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    if str(args.device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValidationError("--device cuda requested but CUDA is not available")
+    if args.seeds < 1:
+        raise ValidationError(f"--seeds must be >= 1, got {args.seeds}")
+    names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
+    t0 = time.perf_counter()
+    table = fit_model_smoothing(
+        args.model, split=args.split, recordings=names, data_dir=args.data_dir, seeds=tuple(range(args.seeds)),
+        eval_fps=args.fps, device=args.device,
+        log=None if args.quiet else (lambda s: print(f"  smoothing fit: {s}", file=sys.stderr)),
+    )
+    kinds = ", ".join(f"{k} {v:g} s" for k, v in table.items() if isinstance(v, float))
+    print(f"crowd smoothing of {args.model}: {kinds} ({time.perf_counter() - t0:.0f} s)", file=sys.stdout)
+    return 0
