@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,7 @@ def fit_model_smoothing(
     seeds: tuple[int, ...] = (0, 1),
     eval_fps: float | None = None,
     device: str = "cpu",
-    log: Any = None,
+    log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Fit and store the crowd smoothing of the model in ``model_dir`` (``emitter/`` + ``simulator/``).
 
