@@ -256,11 +256,10 @@ def train_simulator_checkpoint(
         ValidationError: ``cuda`` asked for but not available, or ``train_config``
             given together with ``seed`` / ``max_steps``.
     """
-    import torch
-
     from crowdes.datasets import benchmark_split
     from crowdes.errors import ValidationError
     from crowdes.models.simulator_net import SimulatorNetConfig
+    from crowdes.training._runtime import set_runtime
     from crowdes.training.simulator import (
         SimulatorTrainConfig,
         fit_output_smoothing,
@@ -270,9 +269,7 @@ def train_simulator_checkpoint(
 
     if train_config is not None and (seed != 0 or max_steps is not None):
         raise ValidationError("give seed and max_steps inside train_config")
-    torch.set_num_threads(threads)
-    if str(device).startswith("cuda") and not torch.cuda.is_available():
-        raise ValidationError("--device cuda requested but CUDA is not available")
+    set_runtime(threads, device)
     tc_kw: dict[str, Any] = {"seed": seed} if max_steps is None else {"seed": seed, "max_steps": max_steps}
     tc = train_config or SimulatorTrainConfig(**tc_kw)
     net_cfg = net_config or SimulatorNetConfig()
@@ -318,14 +315,10 @@ def register_train(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import torch
-
     from crowdes.errors import ValidationError
+    from crowdes.training._runtime import set_runtime
 
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if str(args.device).startswith("cuda") and not torch.cuda.is_available():
-        raise ValidationError("--device cuda requested but CUDA is not available")
+    set_runtime(args.threads, args.device)
     es: dict[str, Any] = {}
     if args.layout_steps is not None:
         es["layout_steps"] = args.layout_steps

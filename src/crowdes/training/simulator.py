@@ -37,6 +37,7 @@ from crowdes.simulator import (
     population_map,
     scene_maps,
 )
+from crowdes.training._runtime import set_runtime
 from crowdes.training._sim_data import Navigator, SampleSet, build_samples, fit_state_model
 
 __all__ = [
@@ -461,9 +462,7 @@ def register_train(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    torch.set_num_threads(args.threads)  # default 1: deterministic and fast on a shared CPU
-    if str(args.device).startswith("cuda") and not torch.cuda.is_available():
-        raise ValidationError("--device cuda requested but CUDA is not available")
+    set_runtime(args.threads, args.device)  # threads default 1: deterministic and fast on a shared CPU
     # a bad flag value raises FieldValidationError (a ValidationError naming the field)
     net_cfg = SimulatorNetConfig(
         future=args.future, history=args.history, n_states=args.states, state_mode=args.state_mode,

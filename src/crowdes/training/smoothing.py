@@ -99,14 +99,10 @@ def register_train(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    import torch
-
     from crowdes.errors import ValidationError
+    from crowdes.training._runtime import set_runtime
 
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if str(args.device).startswith("cuda") and not torch.cuda.is_available():
-        raise ValidationError("--device cuda requested but CUDA is not available")
+    set_runtime(args.threads, args.device)
     if args.seeds < 1:
         raise ValidationError(f"--seeds must be >= 1, got {args.seeds}")
     names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
