@@ -66,6 +66,19 @@ def test_bad_annotation_and_missing_checkpoint(ckpt_root: Path, data_dir: Path, 
         learned_benchmark("zara1", data_dir=data_dir, checkpoints=tmp_path, trials=1, train_missing=False)
 
 
+def test_a_checkpoint_without_crowd_fit_loads_with_its_rules_when_training_is_off(tmp_path: Path) -> None:
+    """train_missing=False never trains: a pre-0.8.0 split model keeps the rules' smoothing, and the log
+    names the command that fits it."""
+    m = CrowdES.from_pretrained()
+    m.emitter.save_pretrained(tmp_path / "zara1" / "emitter")
+    crowdes.simulator.Simulator(m.simulator.net).save_pretrained(tmp_path / "zara1" / "simulator")
+    lines: list[str] = []
+    model = load_split_model("zara1", tmp_path, data_dir="data", train_missing=False, log=lines.append)
+    assert model.simulator.rules.smoothing_s == crowdes.simulator.RolloutRules().smoothing_s
+    assert any("no crowd smoothing fit (crowdes train smoothing --split zara1" in ln for ln in lines)
+    assert "crowd_smoothing" not in model.simulator.meta
+
+
 def test_cli_bad_threads_and_json_path_fail_at_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from crowdes.cli import main
 
