@@ -170,20 +170,16 @@ def load_split_model(
         # a checkpoint from before 0.8.0 (or trained by the first two commands only): fit when allowed,
         # else its rules' smoothing stays (a log line says so)
         if train_missing:
+            from crowdes.training import fit_model_smoothing
+
             say(f"fitting the {split} crowd smoothing: crowdes {' '.join(commands[2])}")
-            fit_smoothing(root / split, split=split, data_dir=data_dir, device=device)
+            fit_model_smoothing(root / split, split=split, data_dir=data_dir, device=device)
             sim = Simulator.from_pretrained(dirs["simulator"])
         else:
             say(f"{dirs['simulator']}: no crowd smoothing fit (crowdes {' '.join(commands[2])}); "
                 f"smoothing {sim.rules.smoothing_s:g} s")
     return CrowdES(Emitter.from_pretrained(dirs["emitter"]), sim).to(device)
 
-
-def fit_smoothing(model_dir: Path, *, split: str, data_dir: Any, device: str) -> None:
-    """The third documented command: fit and store the split model's crowd smoothing."""
-    from crowdes.training import fit_model_smoothing
-
-    fit_model_smoothing(model_dir, split=split, data_dir=data_dir, device=device)
 
 
 def load_vae_model(

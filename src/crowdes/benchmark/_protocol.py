@@ -31,11 +31,12 @@ import numpy as np
 
 from crowdes.benchmark._checkpoints import load_split_model, load_vae_model
 from crowdes.benchmark._tables import ANNOTATION_MODES, format_metrics
+from crowdes.datasets import ETH_UCY_TEST
 from crowdes.errors import ValidationError
 
 __all__ = ["benchmark_models", "learned_benchmark"]
 
-_ETH_UCY = ("eth", "hotel", "univ", "zara1", "zara2")
+_ETH_UCY = tuple(ETH_UCY_TEST)  # the splits compared at the native rate
 
 _Reports = dict[str, list[dict[str, float]]]
 

@@ -112,13 +112,12 @@ class Simulator:
     ) -> Simulator:
         """Load a checkpoint directory (``config.json`` + ``weights.pt``)."""
         net, meta = SimulatorNet.from_pretrained(directory, map_location=device)
-        if rules is None:
-            # the pipeline's fitted smoothing (crowdes train smoothing), when the checkpoint has one
-            fitted = (meta.get("crowd_smoothing") or {}).get("default")
-            if isinstance(fitted, (int, float)):
-                rules = RolloutRules(smoothing_s=float(fitted))
         sim = cls(net, rules=rules)
         sim.meta = meta
+        fitted = sim.crowd_smoothing.get("default")
+        if rules is None and fitted is not None:
+            # the pipeline's fitted smoothing (crowdes train smoothing), when the checkpoint has one
+            sim.rules = RolloutRules(smoothing_s=fitted)
         return sim
 
     def save_pretrained(self, directory: str | Path, *, extra: dict[str, Any] | None = None) -> None:
@@ -133,14 +132,17 @@ class Simulator:
     @property
     def output_smoothing(self) -> dict[str, float]:
         """Output smoothing (s) fitted per annotation kind on the training recordings (may be empty)."""
-        table = self.meta.get("output_smoothing") or {}  # kinds -> s, plus the fit's scores and grid
-        return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float))}
+        return self._sigmas("output_smoothing")
 
     @property
     def crowd_smoothing(self) -> dict[str, float]:
         """Output smoothing (s) of the whole pipeline, fitted per annotation kind on generated crowds of
         the training maps (:func:`crowdes.training.fit_crowd_smoothing`; may be empty)."""
-        table = self.meta.get("crowd_smoothing") or {}
+        return self._sigmas("crowd_smoothing")
+
+    def _sigmas(self, key: str) -> dict[str, float]:
+        """The sigmas (s) of the fitted table ``meta[key]``: kinds -> s, without the fit's scores and grid."""
+        table = self.meta.get(key) or {}
         return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
     def smoothing_for(self, annotation: str | None) -> float:

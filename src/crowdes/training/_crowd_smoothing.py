@@ -16,8 +16,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from crowdes.errors import ValidationError
 
 if TYPE_CHECKING:
@@ -66,7 +64,8 @@ def fit_crowd_smoothing(
             non-positive ``max_duration_s`` / ``eval_fps``.
     """
     from crowdes.metrics import kinematics
-    from crowdes.simulator import ANNOTATION_KINDS, annotation_kind
+    from crowdes.simulator import annotation_kind
+    from crowdes.training.simulator import choose_sigmas, mean_scores
 
     sigmas = [float(g) for g in grid]
     if not recordings:
@@ -94,15 +93,9 @@ def fit_crowd_smoothing(
             per_recording.setdefault(str(rec.name), []).append(row)
             say(f"{rec.name} ({kind}, seed {s}): " + ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(sigmas, row,
                                                                                                strict=True)))
-    out: dict[str, Any] = {}
-    for kind, rows in scores.items():
-        if kind in ANNOTATION_KINDS:
-            out[kind] = sigmas[int(np.argmin(np.mean(rows, axis=0)))]
-    every = [r for rows in scores.values() for r in rows]
-    out["default"] = sigmas[int(np.argmin(np.mean(every, axis=0)))]
+    out: dict[str, Any] = choose_sigmas(scores, sigmas)
     out["fit"] = {
-        "scores": {k: [round(float(v), 4) for v in np.mean(rows, axis=0)] for k, rows in scores.items()},
-        "per_recording": {k: [round(float(v), 4) for v in np.mean(rows, axis=0)] for k, rows in per_recording.items()},
+        "scores": mean_scores(scores), "per_recording": mean_scores(per_recording),
         "grid": sigmas, "seeds": [int(s) for s in seeds], "recordings": [str(r.name) for r in recordings],
         "eval_fps": "native" if eval_fps is None else float(eval_fps), "max_duration_s": float(max_duration_s),
     }

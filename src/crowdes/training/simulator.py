@@ -44,7 +44,9 @@ __all__ = [
     "SMOOTHING_GRID",
     "SimulatorTrainConfig",
     "TrainResult",
+    "choose_sigmas",
     "fit_output_smoothing",
+    "mean_scores",
     "register_train",
     "split_recordings",
     "train_simulator",
@@ -402,15 +404,33 @@ def fit_output_smoothing(
         say(f"{rec.name} ({kind}): " + ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(grid, row, strict=True)))
     if not scores:
         raise ValidationError("fit_output_smoothing needs at least one recording")
-    out: dict[str, Any] = {}
-    for kind, rows in scores.items():
-        if kind in ANNOTATION_KINDS:
-            out[kind] = float(grid[int(np.argmin(np.mean(rows, axis=0)))])
-    every = [r for rows in scores.values() for r in rows]
-    out["default"] = float(grid[int(np.argmin(np.mean(every, axis=0)))])
-    out["scores"] = {k: [round(float(v), 4) for v in np.mean(rows, axis=0)] for k, rows in scores.items()}
+    out: dict[str, Any] = choose_sigmas(scores, grid)
+    out["scores"] = mean_scores(scores)
     out["grid"] = [float(g) for g in grid]
     return out
+
+
+def choose_sigmas(scores: dict[str, list[list[float]]], grid: Sequence[float]) -> dict[str, float]:
+    """Per annotation kind (and ``"default"``: over every row), the sigma of ``grid`` whose mean score is lowest.
+
+    Args:
+        scores: kind -> rows of scores, one per sigma of ``grid`` (lower is better); kinds that are not
+            annotation kinds count for the default only.
+        grid: The sigmas (s).
+
+    >>> choose_sigmas({"spline": [[0.5, 0.2, 0.3]], "obsmat": [[0.1, 0.2, 0.3]]}, [0.0, 0.1, 0.2])
+    {'spline': 0.1, 'obsmat': 0.0, 'default': 0.1}
+    """
+    out = {kind: float(grid[int(np.argmin(np.mean(rows, axis=0)))])
+           for kind, rows in scores.items() if kind in ANNOTATION_KINDS}
+    every = [r for rows in scores.values() for r in rows]
+    out["default"] = float(grid[int(np.argmin(np.mean(every, axis=0)))])
+    return out
+
+
+def mean_scores(scores: dict[str, list[list[float]]]) -> dict[str, list[float]]:
+    """key -> the mean row of its score rows, rounded to 4 decimals (the tables stored in checkpoints)."""
+    return {k: [round(float(v), 4) for v in np.mean(rows, axis=0)] for k, rows in scores.items()}
 
 
 def _fit_and_store(sim: Simulator, split: str, data_dir: str | Path | None) -> dict[str, Any]:

@@ -18,8 +18,6 @@ from crowdes.training._crowd_smoothing import CROWD_SMOOTHING_GRID, fit_crowd_sm
 
 __all__ = ["CROWD_SMOOTHING_GRID", "fit_crowd_smoothing", "fit_model_smoothing", "register_train"]
 
-_ETH_UCY_SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
-
 
 def fit_model_smoothing(
     model_dir: str | Path,
@@ -53,7 +51,7 @@ def fit_model_smoothing(
         CheckpointError: ``model_dir`` is not a pipeline checkpoint.
         ValidationError: both ``split`` and ``recordings`` given.
     """
-    from crowdes.datasets import ETH_UCY, benchmark_split, load
+    from crowdes.datasets import ETH_UCY, ETH_UCY_TEST, benchmark_split, load
     from crowdes.emitter import Emitter
     from crowdes.errors import CheckpointError, ValidationError
     from crowdes.pipeline import CrowdES
@@ -66,7 +64,7 @@ def fit_model_smoothing(
         raise ValidationError("give a split or recordings, not both")
     if split is not None:
         recs = list(benchmark_split(split, data_dir=data_dir).train)
-        fps = eval_fps if eval_fps is not None else (None if split.lower() in _ETH_UCY_SPLITS else 5.0)
+        fps = eval_fps if eval_fps is not None else (None if split.lower() in ETH_UCY_TEST else 5.0)
     else:
         recs = [load(n, data_dir=data_dir) for n in (recordings or ETH_UCY)]
         fps = eval_fps
