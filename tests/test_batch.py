@@ -210,3 +210,44 @@ def test_evaluate_many_matches_evaluate_and_reports_a_bad_pair(reference: dict[s
     assert rows[2]["density"] == ""
     with pytest.raises(ValidationError, match=r"the table is written as \.csv"):
         evaluate_many([], tmp_path / "table.txt")
+
+
+def test_a_pool_that_breaks_between_submits_loses_no_task(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker that dies after one wait and before the next submit breaks ``submit`` itself: that task
+    never ran and goes back to the queue, the ones in flight are rerun alone; each runs exactly once."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    import crowdes.batch._engines as eng
+
+    class FakePool:
+        made = 0
+
+        def __init__(self) -> None:
+            FakePool.made += 1
+            self.first = FakePool.made == 1
+            self.calls = 0
+
+        def submit(self, fn, item):  # type: ignore[no-untyped-def]
+            self.calls += 1
+            if self.first and self.calls == 3:  # the first pool breaks at its third submit
+                raise BrokenProcessPool("a child process terminated abruptly")
+            f: Future[dict[str, int]] = Future()
+            f.set_result(fn(item))
+            return f
+
+        def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+            pass
+
+    monkeypatch.setattr(eng, "_pool", lambda workers: FakePool())
+    runs: list[int] = []
+    done: dict[int, dict[str, int]] = {}
+
+    def fn(x: int) -> dict[str, int]:
+        runs.append(x)
+        return {"x": x}
+
+    eng._run_local(fn, list(range(6)), 2, lambda i, rec: done.__setitem__(i, rec), lambda item, msg: {"err": 1})
+    assert done == {i: {"x": i} for i in range(6)}
+    assert sorted(runs) == list(range(6))  # none run twice, none lost
+    assert FakePool.made >= 2

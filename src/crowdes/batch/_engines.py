@@ -108,7 +108,14 @@ def _run_local(fn: Callable[[Any], dict[str, Any]], items: Sequence[Any], worker
             while (queue or inflight) and not broken:
                 while queue and len(inflight) < workers:
                     i = queue.popleft()
-                    inflight[pool.submit(fn, items[i])] = i
+                    try:
+                        inflight[pool.submit(fn, items[i])] = i
+                    except BrokenProcessPool:  # a worker died since the last wait: this task never ran
+                        queue.appendleft(i)
+                        broken = True
+                        break
+                if broken:
+                    break
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                 for f in done:
                     i = inflight.pop(f)
