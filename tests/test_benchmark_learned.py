@@ -59,6 +59,27 @@ def test_annotation_both_smooths_one_rollout_two_ways(ckpt_root: Path, data_dir:
     assert all(v == 0.0 for v in res["std"]["crowdes"].values())  # one seed: no spread over seeds
 
 
+def test_annotation_row_uses_the_fitted_annotation_process(data_dir: Path, tmp_path: Path) -> None:
+    """A split model whose crowd fit kept an annotation emulation for the test's kind: the
+    annotation row passes the rollout through it (and says so in the protocol), still no collisions."""
+    m = CrowdES.from_pretrained()
+    m.emitter.save_pretrained(tmp_path / "zara1" / "emitter")
+    m.simulator.save_pretrained(tmp_path / "zara1" / "simulator", extra={"crowd_smoothing": {
+        "default": 0.2, "spline": 0.0, "annotation": {"spline": {"interval_s": 1.0, "noise_px": 2.0}}}})
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        res = learned_benchmark("zara1", data_dir=data_dir, checkpoints=tmp_path, trials=1, fps=5.0,
+                                methods=("crowdes",), train_missing=False, annotation="both", log=lambda s: None)
+    finally:
+        torch.set_num_threads(n)
+    assert res["protocol"]["annotation_emulation"] == {
+        "crowds_zara01": {"interval_s": 1.0, "noise_m": 0.0, "noise_px": 2.0}}
+    assert res["protocol"]["smoothing_s"] == {"default": 0.2, "crowds_zara01": 0.0}
+    a, b = res["crowdes"], res["crowdes_annotation"]
+    assert a["kinematics"] != b["kinematics"] and b["collision"] == 0.0
+
+
 def test_bad_annotation_and_missing_checkpoint(ckpt_root: Path, data_dir: Path, tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="--annotation must be one of"):
         learned_benchmark("zara1", data_dir=data_dir, checkpoints=ckpt_root, trials=1, annotation="kalman")

@@ -24,7 +24,9 @@ def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> No
     assert json.loads((out / "config.json").read_text())["format"] == "crowdes-pipeline"
     # the last step fitted the output smoothing on the model's own crowds on its recordings
     fit = json.loads((out / "simulator" / "config.json").read_text())["crowd_smoothing"]
-    assert fit["fit"]["recordings"] == ["crowds_zara01"] and fit["spline"] == fit["default"]
+    assert fit["fit"]["recordings"] == ["crowds_zara01"]
+    # one recording: the spline sigma is the default's, unless its annotation emulation won (sigma 0 then)
+    assert fit["spline"] == (0.0 if "spline" in fit.get("annotation", {}) else fit["default"])
     assert CrowdES.from_pretrained(out).simulator.rules.smoothing_s == fit["default"]
     sc = CrowdES.from_pretrained(out).generate("campus", 20, seed=0, progress=False)
     assert sc.n_agents > 0 and sc.fps == 5

@@ -54,6 +54,7 @@ class _Test:
     probs: np.ndarray[Any, Any]  # the emitter's population distribution P of the test scene
     sig_plain: float  # s, the rollout's default smoothing
     sig_kind: float  # s, the smoothing fitted for the recording's annotation kind
+    emulation: Any  # AnnotationEmulation | None, the annotation process fitted for that kind
 
 
 def _prepare(rec: Any, split: str, fps: float | None, model: Any, annotation: str,
@@ -66,14 +67,24 @@ def _prepare(rec: Any, split: str, fps: float | None, model: Any, annotation: st
     probs = model.emitter.layout(scene, navmesh=nav).population_probs
     sig_plain = model.simulator.smoothing_for(None)
     sig_kind = sig_plain
+    emulation = None
     if annotation != "none":
         from crowdes.simulator import annotation_kind
 
         kind = annotation_kind(rec)
         sig_kind = model.simulator.smoothing_for(kind)
-        say(f"{rec.name}: annotation {kind}: smoothing {sig_kind:g} s (default {sig_plain:g} s)")
+        emulation = model.simulator.annotation_for(kind)
+        keys = "" if emulation is None else (f", then annotated: keys every {emulation.interval_s:g} s, "
+                                             f"click noise {emulation.noise_m:g} m + {emulation.noise_px:g} px")
+        say(f"{rec.name}: annotation {kind}: smoothing {sig_kind:g} s{keys} (default {sig_plain:g} s)")
     say(f"{rec.name}: {ref.n_agents} agents, {duration:.0f} s, compared at {eval_fps:g} fps")
-    return _Test(rec.name, ref, eval_fps, duration, scene, nav, probs, sig_plain, sig_kind)
+    return _Test(rec.name, ref, eval_fps, duration, scene, nav, probs, sig_plain, sig_kind, emulation)
+
+
+def _kind_output(run: Any, t: _Test, seed: int) -> Any:
+    """The rollout as compared with ground truth of the test's annotation kind: smoothed with the
+    kind's sigma, then passed through the kind's annotation process where the fit found one."""
+    return run.to_scenario(smoothing_s=t.sig_kind, annotation=t.emulation, annotation_seed=seed)
 
 
 def _crowdes_trial(model: Any, t: _Test, k: int, s: int, annotation: str, reps: _Reports,
@@ -83,16 +94,14 @@ def _crowdes_trial(model: Any, t: _Test, k: int, s: int, annotation: str, reps: 
 
     t0 = time.perf_counter()
     run = model.rollout(t.scene, t.duration, None, seed=s, fps=t.eval_fps, progress=False)
-    sig = t.sig_kind if annotation == "auto" else t.sig_plain
-    gen = run.to_scenario(smoothing_s=sig)
+    gen = _kind_output(run, t, s) if annotation == "auto" else run.to_scenario(smoothing_s=t.sig_plain)
     r = evaluate(gen, t.ref, scene=t.scene).to_dict()
     reps["crowdes"].append(r)
     say(f"  crowdes trial {k}: {format_metrics(r)} ({time.perf_counter() - t0:.0f} s)")
     if annotation == "both":
         t0 = time.perf_counter()
-        if t.sig_kind != t.sig_plain:
-            gen = run.to_scenario(smoothing_s=t.sig_kind)
-            r = evaluate(gen, t.ref, scene=t.scene).to_dict()
+        if t.sig_kind != t.sig_plain or t.emulation is not None:
+            r = evaluate(_kind_output(run, t, s), t.ref, scene=t.scene).to_dict()
         reps["crowdes_annotation"].append(r)
         say(f"  crowdes_annotation trial {k}: {format_metrics(r)} ({time.perf_counter() - t0:.0f} s)")
 
@@ -205,10 +214,13 @@ def learned_benchmark(
     if "crowdes" in methods and annotation == "both":
         keys.insert(keys.index("crowdes") + 1, "crowdes_annotation")
     reps: _Reports = {m: [] for m in keys}
-    smoothing: dict[str, float] = {}
+    smoothing: dict[str, float] = {}  # per test recording: its kind's sigma (s) and annotation process
+    emulations: dict[str, dict[str, float]] = {}
     for rec in sp.test:
         t = _prepare(rec, split, fps, model, annotation, say)
         smoothing[t.name] = t.sig_kind
+        if t.emulation is not None:
+            emulations[t.name] = dict(zip(("interval_s", "noise_m", "noise_px"), t.emulation, strict=True))
         for k in range(trials):
             if "crowdes" in methods:
                 _crowdes_trial(model, t, k, seed + k, annotation, reps, say)
@@ -220,7 +232,8 @@ def learned_benchmark(
     out["protocol"] = {"split": split, "trials": trials, "seed": seed,
                        "test": [r.name for r in sp.test], "fps": fps or ("native" if split in _ETH_UCY else 5.0),
                        "annotation": annotation,
-                       "smoothing_s": {"default": model.simulator.smoothing_for(None), **smoothing}}
+                       "smoothing_s": {"default": model.simulator.smoothing_for(None), **smoothing},
+                       **({"annotation_emulation": emulations} if emulations else {})}
     return out
 
 

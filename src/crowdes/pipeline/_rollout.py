@@ -10,7 +10,13 @@ from crowdes.errors import SeparationWarning
 from crowdes.params import AgentParams
 from crowdes.pipeline._run import GenerationRun, TrackRows
 from crowdes.pipeline._stream import concat_rows
-from crowdes.scenario import CrowdScenario, separate_tracks, smooth_tracks
+from crowdes.scenario import (
+    AnnotationEmulation,
+    CrowdScenario,
+    emulate_annotation,
+    separate_tracks,
+    smooth_tracks,
+)
 
 __all__ = ["Rollout"]
 
@@ -33,7 +39,8 @@ class Rollout:
         self._run, self._rows = run, rows
         self.n_frames, self.fps = int(n_frames), float(fps)
 
-    def to_scenario(self, *, smoothing_s: float | None = None, min_distance: float = 0.2) -> CrowdScenario:
+    def to_scenario(self, *, smoothing_s: float | None = None, min_distance: float = 0.2,
+                    annotation: AnnotationEmulation | None = None, annotation_seed: int = 0) -> CrowdScenario:
         """The output tracks (world metres, every agent's :class:`AgentParams` in ``params``).
 
         Args:
@@ -41,6 +48,11 @@ class Rollout:
                 ``smoothing_s``), navmesh re-projection of smoothed points kept.
             min_distance: No two agents closer than this (m) at any output frame (0 = off);
                 see :func:`crowdes.scenario.separate_tracks`.
+            annotation: Pass the tracks through this hand-annotation process after the
+                smoothing and before the separation (:func:`crowdes.scenario.emulate_annotation`;
+                for comparisons with annotated ground truth, see
+                :meth:`crowdes.simulator.Simulator.annotation_for`); None = off.
+            annotation_seed: Seed of the annotation's click noise.
 
         Agents present at frame 0 since the warm-up get ``start_time = 0`` and their
         frame-0 position as ``start``.
@@ -55,6 +67,9 @@ class Rollout:
             sc = sc.resample(self.fps)
         if sc.n_rows:
             sc = sc.slice_frames(0, self.n_frames)
+        if annotation is not None and sc.n_rows:
+            sc = emulate_annotation(sc, interval_s=annotation.interval_s, noise_m=annotation.noise_m,
+                                    noise_px=annotation.noise_px, scene=run.scene, seed=annotation_seed)
         xs, ys = sc.x, sc.y
         if min_distance > 0 and sc.n_rows:
             xs, ys, n_close = separate_tracks(sc.agent_id, sc.frame, sc.x, sc.y, fps=self.fps,

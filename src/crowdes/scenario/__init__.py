@@ -5,9 +5,16 @@
 * :func:`track_pace`, :func:`agent_params_from_tracks` -- statistics of anyone's tracks.
 * :func:`smooth_tracks` -- Gaussian smoothing along time; :func:`separate_tracks` -- keep
   output tracks at least a minimum distance apart at every frame.
+* :func:`annotation_interval`, :func:`emulate_annotation` -- the key spacing of hand-annotated
+  tracks, and generated tracks passed through the same annotation (keys, click noise, lines).
 * :func:`opening_shares` -- how many agents appear / vanish near the scene's openings.
 """
 
+from crowdes.scenario._annotation import (
+    AnnotationEmulation,
+    annotation_interval,
+    emulate_annotation,
+)
 from crowdes.scenario._openings import OpeningShares, opening_shares
 from crowdes.scenario._scenario import (
     MAX_RESAMPLE_ROWS,
@@ -23,10 +30,13 @@ __all__ = [
     "MAX_RESAMPLE_ROWS",
     "REQUIRED_COLUMNS",
     "AgentTrack",
+    "AnnotationEmulation",
     "Coords",
     "CrowdScenario",
     "OpeningShares",
     "agent_params_from_tracks",
+    "annotation_interval",
+    "emulate_annotation",
     "opening_shares",
     "separate_tracks",
     "smooth_tracks",

@@ -44,7 +44,7 @@ import torch
 from crowdes.errors import ValidationError
 from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig, agent_features
 from crowdes.params import AgentParams
-from crowdes.scenario import CrowdScenario
+from crowdes.scenario import AnnotationEmulation, CrowdScenario
 from crowdes.scene import Scene
 from crowdes.simulator._exits import leaves_image, recheck_exits
 from crowdes.simulator._features import (
@@ -159,6 +159,21 @@ class Simulator:
                 if annotation in table:
                     return table[annotation]
         return self.rules.smoothing_s
+
+    def annotation_for(self, annotation: str | None) -> AnnotationEmulation | None:
+        """The annotation process to pass tracks through before comparing them with ground truth of
+        this kind (:func:`crowdes.scenario.emulate_annotation`, after smoothing with
+        :meth:`smoothing_for`), when the crowd fit found one better than any smoothing; else None.
+        """
+        if annotation is None:
+            return None
+        if annotation not in ANNOTATION_KINDS:
+            raise ValidationError(f"annotation must be one of {ANNOTATION_KINDS} or None, got {annotation!r}")
+        entry = ((self.meta.get("crowd_smoothing") or {}).get("annotation") or {}).get(annotation)
+        if not isinstance(entry, dict):
+            return None
+        return AnnotationEmulation(float(entry["interval_s"]), float(entry.get("noise_m", 0.0)),
+                                   float(entry.get("noise_px", 0.0)))
 
     def to(self, device: str | torch.device) -> Simulator:
         """Move the network to ``device`` (returns self)."""

@@ -111,5 +111,7 @@ def _run(args: argparse.Namespace) -> int:
         log=None if args.quiet else (lambda s: print(f"  smoothing fit: {s}", file=sys.stderr)),
     )
     kinds = ", ".join(f"{k} {v:g} s" for k, v in table.items() if isinstance(v, float))
+    for k, e in (table.get("annotation") or {}).items():
+        kinds += f"; {k} annotated: keys every {e['interval_s']:g} s, click noise {e['noise_px']:g} px"
     print(f"crowd smoothing of {args.model}: {kinds} ({time.perf_counter() - t0:.0f} s)", file=sys.stdout)
     return 0
