@@ -48,7 +48,7 @@ def test_emulation_keeps_keys_draws_lines_and_is_measured_back() -> None:
         inner = (f[1:-1] % 10) != 0
         assert np.all(d2[inner] < 1e-9)
     assert annotation_interval(out) == pytest.approx(0.4)
-    assert annotation_interval(walks) == pytest.approx(0.04)  # a smooth curve: a kink every frame
+    assert annotation_interval(walks) is None  # a smooth curve: no kink above 2 % of a step
     assert set(out.params) == {0} and out.n_agents == walks.n_agents
 
 
@@ -107,10 +107,13 @@ def test_pixel_noise_is_metres_through_the_scale_of_the_camera() -> None:
 
 def test_real_annotations_have_the_documented_key_spacing(data_dir: Path) -> None:
     """ETH/HOTEL obsmat: a click every 0.4 s (6 frames at 15 fps, 10 at 25); UCY zara splines: control
-    points about every 1.2-1.5 s; too few kinks -> None."""
+    points about every 1.1-1.5 s; too few kinks -> None."""
     assert annotation_interval(load("seq_eth", data_dir).tracks) == pytest.approx(0.4)
     assert annotation_interval(load("seq_hotel", data_dir).tracks) == pytest.approx(0.4)
     assert 1.0 < annotation_interval(load("crowds_zara01", data_dir).tracks) < 1.6  # type: ignore[operator]
+    # the students' camera has a perspective homography: lines stay straight but their speed drifts a
+    # little every frame; only kinks above 2 % of a step count, so the control points are found again
+    assert 0.9 < annotation_interval(load("students003", data_dir).tracks) < 1.3  # type: ignore[operator]
     assert annotation_interval(_walks(n=1, frames=5), min_keys=20) is None
 
 
@@ -142,14 +145,25 @@ def test_fit_keeps_the_emulation_only_where_it_beats_every_sigma(shipped: CrowdE
         fit_crowd_smoothing(shipped, [rec], noise_grid=[-0.01])
 
 
-def test_fit_skips_kinds_whose_recordings_disagree(shipped: CrowdES, data_dir: Path) -> None:
-    """zara01 (control points ~1.4 s apart) and students003 (a kink every frame) are both splines:
-    no one annotation to imitate, so the spline kind keeps a sigma."""
-    recs = [load("crowds_zara01", data_dir).slice_time(0.0, 40.0), load("students003", data_dir).slice_time(0.0, 40.0)]
+def test_fit_skips_kinds_whose_recordings_disagree() -> None:
+    """A kind gets one annotation to imitate only where its recordings agree on the key spacing
+    (within a factor 1.35, at least two frames): ZARA's 1.24-1.4 s and the students' 1.08 s do;
+    0.4 s against 1.4 s, a spacing under two frames, or an unmeasured one do not."""
+    from crowdes.training._crowd_smoothing import _Fitted, _shared_intervals
+
+    def rec(name: str, kind: str, interval: float | None, fps: float = 25.0) -> _Fitted:
+        return _Fitted(name, kind, fps, None, 10.0, None, interval)
+
     logs: list[str] = []
-    got = fit_crowd_smoothing(shipped, recs, seeds=(0,), max_duration_s=40.0, log=logs.append)
-    assert "annotation" not in got and got["fit"]["annotation_fit"]["shared_s"] == {}
-    assert any("key spacings disagree" in line for line in logs)
+    got = _shared_intervals([rec("z1", "spline", 1.4), rec("z2", "spline", 1.24), rec("s3", "spline", 1.08),
+                             rec("e", "obsmat", 0.4), rec("h", "obsmat", 0.4), rec("g", "other", 0.4)],
+                            [0.0, 1.0], logs.append)
+    assert got == {"spline": 1.24, "obsmat": 0.4}  # the median; "other" is never imitated
+    assert _shared_intervals([rec("a", "spline", 0.4), rec("b", "spline", 1.4)], [1.0], logs.append) == {}
+    assert _shared_intervals([rec("a", "spline", 0.04)], [1.0], logs.append) == {}
+    assert _shared_intervals([rec("a", "spline", None)], [1.0], logs.append) == {}
+    assert _shared_intervals([rec("a", "spline", 1.0)], [], logs.append) == {}  # no noise grid: off
+    assert any("key spacings disagree" in line for line in logs) and any("no key spacing" in line for line in logs)
 
 
 def test_simulator_reads_the_fitted_emulation(shipped: CrowdES, tmp_path: Path) -> None:

@@ -23,7 +23,10 @@ from crowdes.scene import Scene
 __all__ = ["AnnotationEmulation", "annotation_interval", "emulate_annotation"]
 
 _KINK_M = 1e-6
-"""A second difference above this (m) marks an annotation key (a kink of the interpolation)."""
+"""A second difference above this (m) marks an annotation key (a kink of the interpolation) ..."""
+_KINK_STEP = 0.02
+"""... and above this share of the track's median step: a straight line in the image is straight
+in the world too, but a perspective homography makes its speed drift a little every frame."""
 
 
 class AnnotationEmulation(NamedTuple):
@@ -46,7 +49,8 @@ def annotation_interval(tracks: CrowdScenario, *, min_keys: int = 20) -> float |
     """Median time between the annotation keys of tracks, in seconds.
 
     A key is a frame where a track's second difference is non-zero (linear
-    interpolation between keys is straight); the spacing of consecutive keys is
+    interpolation between keys is straight): above 1e-6 m and 2 % of the track's
+    median step (a perspective camera's lines drift a little); the spacing of consecutive keys is
     pooled over all agents with at least 4 consecutive rows.
 
     Args:
@@ -68,7 +72,8 @@ def annotation_interval(tracks: CrowdScenario, *, min_keys: int = 20) -> float |
         if b - a < 4 or tracks.frame[b - 1] - tracks.frame[a] != b - a - 1:
             continue
         d2 = np.hypot(np.diff(tracks.x[a:b], 2), np.diff(tracks.y[a:b], 2))
-        keys = np.flatnonzero(d2 > _KINK_M)
+        step = float(np.median(np.hypot(np.diff(tracks.x[a:b]), np.diff(tracks.y[a:b]))))
+        keys = np.flatnonzero(d2 > max(_KINK_M, _KINK_STEP * step))
         if keys.size > 1:
             gaps.append(np.diff(keys))
     g = np.concatenate(gaps) if gaps else np.zeros(0)

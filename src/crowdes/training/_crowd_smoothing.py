@@ -41,7 +41,7 @@ ANNOTATION_NOISE_GRID: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5
 """Candidate click noises (image pixels) of the annotation emulation in :func:`fit_crowd_smoothing`:
 annotators click pixels, so one noise carries over between cameras of different scales."""
 
-_INTERVAL_SPREAD = 1.25
+_INTERVAL_SPREAD = 1.35
 """A kind's recordings share a key spacing when the largest is at most this times the smallest."""
 
 
@@ -63,7 +63,7 @@ def fit_crowd_smoothing(
     model, no ground truth), smooths it with every sigma of ``grid`` and scores it
     against the recording's tracks with :func:`crowdes.metrics.kinematics`. For a
     named annotation kind whose recordings share one key spacing
-    (:func:`crowdes.scenario.annotation_interval` within a factor 1.25, at least two
+    (:func:`crowdes.scenario.annotation_interval` within a factor 1.35, at least two
     frames), the unsmoothed crowd is also passed through that annotation with every
     click noise of ``noise_grid`` and scored the same way.
 
@@ -199,6 +199,6 @@ def _shared_intervals(tests: Sequence[_Fitted], noises: Sequence[float],
             say(f"annotation {kind}: key spacings disagree or are under two frames ("
                 + ", ".join(f"{t.name} {v:g} s" for t, v in zip(mine, got, strict=True)) + "): no emulation")
             continue
-        out[kind] = float(np.median(got))
+        out[kind] = round(float(np.median(got)), 6)
         say(f"annotation {kind}: keys every {out[kind]:g} s")
     return out
