@@ -80,10 +80,14 @@ def test_emulation_drops_what_no_two_keys_hold_and_splits_at_gaps() -> None:
 
 @pytest.mark.parametrize("kw, match", [
     (dict(interval_s=0.0), "interval_s must be > 0"),
-    (dict(interval_s=float("nan")), "interval_s must be > 0"),
+    (dict(interval_s=float("nan")), "interval_s must be a finite number"),
     (dict(interval_s=0.4, noise_m=-0.01), "noise_m must be >= 0"),
     (dict(interval_s=0.4, noise_px=-1.0), "noise_px must be >= 0"),
     (dict(interval_s=0.4, noise_px=1.0), "noise_px needs world tracks and their scene"),
+    (dict(interval_s="0.4"), "interval_s must be a finite number, got '0.4'"),
+    (dict(interval_s=0.4, noise_m=float("inf")), "noise_m must be a finite number"),
+    (dict(interval_s=0.4, seed=-1), "seed must be a whole number >= 0, got -1"),
+    (dict(interval_s=0.4, seed=1.5), "seed must be a whole number >= 0, got 1.5"),
 ])
 def test_emulation_rejects_bad_settings(kw: dict, match: str) -> None:  # type: ignore[type-arg]
     with pytest.raises(ValidationError, match=match):
@@ -103,6 +107,12 @@ def test_pixel_noise_is_metres_through_the_scale_of_the_camera() -> None:
         keys = out.frame % 10 == 0
         spread.append(np.concatenate([(out.x - clean.x)[keys], (out.y - clean.y)[keys]]).std())
     assert spread[0] == pytest.approx(0.02, rel=0.1) and spread[1] == pytest.approx(0.04, rel=0.1)
+
+
+def test_interval_checks_min_keys_and_a_long_interval_leaves_nothing() -> None:
+    with pytest.raises(ValidationError, match="min_keys must be a whole number >= 1, got 0"):
+        annotation_interval(_walks(n=1), min_keys=0)
+    assert emulate_annotation(_walks(n=2), interval_s=1e9).n_rows == 0  # no track holds two keys
 
 
 def test_real_annotations_have_the_documented_key_spacing(data_dir: Path) -> None:
@@ -143,6 +153,8 @@ def test_fit_keeps_the_emulation_only_where_it_beats_every_sigma(shipped: CrowdE
     assert "annotation" not in off and off["fit"]["annotation_fit"]["shared_s"] == {}
     with pytest.raises(ValidationError, match="noise_grid must be noises >= 0 px"):
         fit_crowd_smoothing(shipped, [rec], noise_grid=[-0.01])
+    with pytest.raises(ValidationError, match="grid and noise_grid must be numbers"):
+        fit_crowd_smoothing(shipped, [rec], noise_grid=["1px"])  # type: ignore[list-item]
 
 
 def test_fit_skips_kinds_whose_recordings_disagree() -> None:
@@ -194,5 +206,7 @@ def test_rollout_output_through_an_annotation_keeps_min_distance(shipped: CrowdE
     assert annotation_interval(a) == pytest.approx(0.4)
     assert collision_rate(a, threshold=0.299) == 0.0
     assert set(a.params) == set(a.agent_ids.tolist())
+    with pytest.raises(ValidationError, match=r"annotation must be a crowdes\.scenario\.AnnotationEmulation"):
+        run.to_scenario(annotation=(0.4, 0.05))  # type: ignore[arg-type]
     plain = run.to_scenario(min_distance=0.3)
     assert not np.array_equal(plain.x[: a.n_rows], a.x)

@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 
-from crowdes.errors import SeparationWarning
+from crowdes.errors import SeparationWarning, ValidationError
 from crowdes.params import AgentParams
 from crowdes.pipeline._run import GenerationRun, TrackRows
 from crowdes.pipeline._stream import concat_rows
@@ -58,6 +58,9 @@ class Rollout:
         frame-0 position as ``start``.
         """
         run = self._run
+        if annotation is not None and not isinstance(annotation, AnnotationEmulation):
+            raise ValidationError("to_scenario: annotation must be a crowdes.scenario.AnnotationEmulation or None, "
+                                  f"got {type(annotation).__name__}")
         smooth = float(run.rules.smoothing_s) if smoothing_s is None else float(smoothing_s)
         ids, types, frames, x, y = concat_rows(self._rows)
         sc = CrowdScenario.from_arrays(ids, frames, x, y, agent_type=types, fps=run.fps, scene=run.scene.name)

@@ -67,6 +67,8 @@ def annotation_interval(tracks: CrowdScenario, *, min_keys: int = 20) -> float |
         >>> annotation_interval(s, min_keys=2)
         0.4
     """
+    if isinstance(min_keys, bool) or not isinstance(min_keys, (int, np.integer)) or min_keys < 1:
+        raise ValidationError(f"annotation_interval: min_keys must be a whole number >= 1, got {min_keys!r}")
     gaps: list[np.ndarray] = []
     for a, b in zip(*tracks.agent_bounds, strict=True):
         if b - a < 4 or tracks.frame[b - 1] - tracks.frame[a] != b - a - 1:
@@ -77,9 +79,17 @@ def annotation_interval(tracks: CrowdScenario, *, min_keys: int = 20) -> float |
         if keys.size > 1:
             gaps.append(np.diff(keys))
     g = np.concatenate(gaps) if gaps else np.zeros(0)
-    if g.size < min_keys:
+    if g.size < max(int(min_keys), 1):
         return None
     return float(np.median(g) / tracks.fps)
+
+
+def _number(name: str, value: object) -> float:
+    """``value`` as a finite float, or a ValidationError naming the setting."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(float(value)):
+        raise ValidationError(f"emulate_annotation: {name} must be a finite number, got {value!r}")
+    return float(value)
 
 
 def emulate_annotation(tracks: CrowdScenario, *, interval_s: float, noise_m: float = 0.0,
@@ -113,12 +123,17 @@ def emulate_annotation(tracks: CrowdScenario, *, interval_s: float, noise_m: flo
         >>> emulate_annotation(s, interval_s=1.0).x.tolist()
         [0.0, 0.5, 1.0, 1.5, 2.0, 3.5, 5.0, 6.5, 8.0]
     """
-    if not interval_s > 0 or not np.isfinite(interval_s):
+    interval_s = _number("interval_s", interval_s)
+    noise_m = _number("noise_m", noise_m)
+    noise_px = _number("noise_px", noise_px)
+    if not interval_s > 0:
         raise ValidationError(f"emulate_annotation: interval_s must be > 0 s, got {interval_s}")
-    if not noise_m >= 0 or not np.isfinite(noise_m):
+    if not noise_m >= 0:
         raise ValidationError(f"emulate_annotation: noise_m must be >= 0 m, got {noise_m}")
-    if not noise_px >= 0 or not np.isfinite(noise_px):
+    if not noise_px >= 0:
         raise ValidationError(f"emulate_annotation: noise_px must be >= 0 px, got {noise_px}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValidationError(f"emulate_annotation: seed must be a whole number >= 0, got {seed!r}")
     if noise_px and (scene is None or tracks.coords != "world"):
         raise ValidationError("emulate_annotation: noise_px needs world tracks and their scene (its homography)")
     period = max(1, round(interval_s * tracks.fps))

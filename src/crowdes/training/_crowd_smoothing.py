@@ -131,13 +131,16 @@ def fit_crowd_smoothing(
 def _checked(recordings: Sequence[Any], grid: Sequence[float], noise_grid: Sequence[float], seeds: Sequence[int],
              max_duration_s: float, eval_fps: float | None) -> tuple[list[float], list[float]]:
     """The fit's arguments checked: (sigmas, noises)."""
-    sigmas = [float(g) for g in grid]
+    try:
+        sigmas = [float(g) for g in grid]
+        noises = [float(n) for n in noise_grid]
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"fit_crowd_smoothing: grid and noise_grid must be numbers ({exc})") from None
     if not recordings:
         raise ValidationError("fit_crowd_smoothing needs at least one training recording")
-    if not sigmas or min(sigmas) < 0:
+    if not sigmas or any(not 0 <= g < np.inf for g in sigmas):
         raise ValidationError(f"fit_crowd_smoothing: grid must be non-empty sigmas >= 0 s, got {list(grid)}")
-    noises = [float(n) for n in noise_grid]
-    if any(not n >= 0 for n in noises):
+    if any(not 0 <= n < np.inf for n in noises):
         raise ValidationError(f"fit_crowd_smoothing: noise_grid must be noises >= 0 px, got {list(noise_grid)}")
     if not seeds:
         raise ValidationError("fit_crowd_smoothing needs at least one seed")
