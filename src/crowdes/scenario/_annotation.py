@@ -154,17 +154,18 @@ def emulate_annotation(tracks: CrowdScenario, *, interval_s: float, noise_m: flo
             px = scene.world_to_pixels(np.stack([kx, ky], axis=1)) + rng.normal(0.0, noise_px, (k.size, 2))
             kx, ky = scene.pixels_to_world(px).T
         kf = f[k]
-        # only between keys one period apart with every frame between them present
-        ok = (np.diff(kf) == period) & (np.diff(k) == period)
-        for j in np.flatnonzero(ok):
-            last = j + 1 == kf.size - 1 or not ok[j + 1]
-            seg = np.arange(kf[j], kf[j + 1] + (1 if last else 0))
-            t = (seg - kf[j]) / period
+        # straight lines only between keys one period apart with every frame between them present:
+        # each run of such keys is one stretch of output
+        ok = np.r_[False, (np.diff(kf) == period) & (np.diff(k) == period), False]
+        starts = np.flatnonzero(~ok[:-1] & ok[1:])  # first key of a run
+        ends = np.flatnonzero(ok[:-1] & ~ok[1:])  # last key of a run
+        for i0, i1 in zip(starts, ends, strict=True):
+            seg = np.arange(kf[i0], kf[i1] + 1)
             ids.append(np.full(seg.size, tracks.agent_id[a]))
             types.append(np.full(seg.size, tracks.agent_type[a]))
             frames.append(seg)
-            xs.append(kx[j] + (kx[j + 1] - kx[j]) * t)
-            ys.append(ky[j] + (ky[j + 1] - ky[j]) * t)
+            xs.append(np.interp(seg, kf[i0:i1 + 1], kx[i0:i1 + 1]))
+            ys.append(np.interp(seg, kf[i0:i1 + 1], ky[i0:i1 + 1]))
     if not ids:
         empty = np.zeros(0)
         return CrowdScenario.from_arrays(empty.astype(np.int64), empty.astype(np.int64), empty, empty,
