@@ -42,7 +42,9 @@ def register(sub: Any) -> None:
     p.add_argument("--checkpoints", default="checkpoints",
                    help="checkpoint root; the simulator is read from ROOT/SPLIT/simulator")
     p.add_argument("--simulator", default=None, help="simulator checkpoint directory (overrides --checkpoints)")
-    p.add_argument("--methods", default="crowdes,se_orca", help="comma list of crowdes, se_orca, vae")
+    p.add_argument("--methods", default=None,
+                   help="comma list of crowdes, se_orca, vae: exactly these run, plus the --baselines not listed "
+                        "(default: crowdes and the --baselines)")
     p.add_argument("--baselines", default="se_orca",
                    help="comma list of the baselines run next to CrowdES: se_orca (default), vae (the paper's "
                         "VAE baseline; its emitter is trained into ROOT/SPLIT/emitter_vae when missing)")
@@ -62,9 +64,14 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_run)
 
 
-def _methods(text: str, baselines: str = "se_orca") -> tuple[str, ...]:
-    """The methods to run: those of ``--methods`` that are CrowdES or a chosen baseline, then the
-    chosen baselines ``--methods`` does not list (``vae``)."""
+def _methods(text: str | None, baselines: str = "se_orca") -> tuple[str, ...]:
+    """The methods to run: every one ``--methods`` lists, then the chosen baselines it does not list;
+    without ``--methods``, CrowdES and the chosen baselines. Nothing listed is dropped."""
+    if text is None:
+        text = "crowdes"
+        implicit = True
+    else:
+        implicit = False
     methods = tuple(m.strip() for m in text.split(",") if m.strip())
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
@@ -74,8 +81,10 @@ def _methods(text: str, baselines: str = "se_orca") -> tuple[str, ...]:
     if bad or len(set(chosen)) != len(chosen):
         raise ValidationError(f"--baselines must be a comma list of distinct {', '.join(BASELINES)}; got "
                               f"{baselines!r} (unknown: {', '.join(bad) or 'none'})")
-    kept = tuple(m for m in methods if m == "crowdes" or m in chosen)
-    return kept + tuple(b for b in chosen if b not in kept and b not in ("se_orca",))
+    if implicit or "se_orca" in methods:
+        return methods + tuple(b for b in chosen if b not in methods)
+    # an explicit list without se_orca: the default --baselines does not add it back
+    return methods + tuple(b for b in chosen if b not in methods and b != "se_orca")
 
 
 def _run(args: argparse.Namespace) -> int:
