@@ -40,14 +40,19 @@ def ckpt_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def test_annotation_both_smooths_one_rollout_two_ways(ckpt_root: Path, data_dir: Path) -> None:
+def _one_zara1_trial(root: Path, data_dir: Path) -> dict:  # type: ignore[type-arg]
+    """One seeded trial of the zara1 benchmark, CrowdES only, both annotation rows, one torch thread."""
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        res = learned_benchmark("zara1", data_dir=data_dir, checkpoints=ckpt_root, trials=1, fps=5.0,
-                                methods=("crowdes",), train_missing=False, annotation="both", log=lambda s: None)
+        return learned_benchmark("zara1", data_dir=data_dir, checkpoints=root, trials=1, fps=5.0,
+                                 methods=("crowdes",), train_missing=False, annotation="both", log=lambda s: None)
     finally:
         torch.set_num_threads(n)
+
+
+def test_annotation_both_smooths_one_rollout_two_ways(ckpt_root: Path, data_dir: Path) -> None:
+    res = _one_zara1_trial(ckpt_root, data_dir)
     a, b = res["crowdes"], res["crowdes_annotation"]
     assert res["protocol"]["annotation"] == "both"
     assert res["protocol"]["smoothing_s"] == {"default": 0.2, "crowds_zara01": 0.8}
@@ -66,13 +71,7 @@ def test_annotation_row_uses_the_fitted_annotation_process(data_dir: Path, tmp_p
     m.emitter.save_pretrained(tmp_path / "zara1" / "emitter")
     m.simulator.save_pretrained(tmp_path / "zara1" / "simulator", extra={"crowd_smoothing": {
         "default": 0.2, "spline": 0.0, "annotation": {"spline": {"interval_s": 1.0, "noise_px": 2.0}}}})
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        res = learned_benchmark("zara1", data_dir=data_dir, checkpoints=tmp_path, trials=1, fps=5.0,
-                                methods=("crowdes",), train_missing=False, annotation="both", log=lambda s: None)
-    finally:
-        torch.set_num_threads(n)
+    res = _one_zara1_trial(tmp_path, data_dir)
     assert res["protocol"]["annotation_emulation"] == {
         "crowds_zara01": {"interval_s": 1.0, "noise_m": 0.0, "noise_px": 2.0}}
     assert res["protocol"]["smoothing_s"] == {"default": 0.2, "crowds_zara01": 0.0}
