@@ -41,10 +41,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdes.errors import ValidationError
 from crowdes.models.simulator_net import SimBatch, SimulatorNet, SimulatorNetConfig, agent_features
 from crowdes.params import AgentParams
-from crowdes.scenario import AnnotationEmulation, CrowdScenario
+from crowdes.scenario import CrowdScenario
 from crowdes.scene import Scene
 from crowdes.simulator._exits import leaves_image, recheck_exits
 from crowdes.simulator._features import (
@@ -56,6 +55,7 @@ from crowdes.simulator._features import (
     to_local,
     to_world,
 )
+from crowdes.simulator._fitted import FittedOutput
 from crowdes.simulator._kernels import (
     ACTIVE,
     DONE,
@@ -65,7 +65,7 @@ from crowdes.simulator._kernels import (
     separate_kernel,
 )
 from crowdes.simulator._neighbours import tracks_ahead
-from crowdes.simulator._rules import ANNOTATION_KINDS, NavMeshLike, RolloutRules
+from crowdes.simulator._rules import NavMeshLike, RolloutRules
 from crowdes.simulator._state import Rows, SimulationState, StepResult
 
 __all__ = ["Simulator"]
@@ -73,7 +73,7 @@ __all__ = ["Simulator"]
 _PENDING, _ACTIVE, _DONE = PENDING, ACTIVE, DONE
 
 
-class Simulator:
+class Simulator(FittedOutput):
     """The learned crowd simulator (orchestration around :class:`SimulatorNet`).
 
     Args:
@@ -128,52 +128,6 @@ class Simulator:
         """
         keep = {k: v for k, v in self.meta.items() if k not in ("kind", "config")}
         self.net.save_pretrained(directory, extra={**keep, **(extra or {})})
-
-    @property
-    def output_smoothing(self) -> dict[str, float]:
-        """Output smoothing (s) fitted per annotation kind on the training recordings (may be empty)."""
-        return self._sigmas("output_smoothing")
-
-    @property
-    def crowd_smoothing(self) -> dict[str, float]:
-        """Output smoothing (s) of the whole pipeline, fitted per annotation kind on generated crowds of
-        the training maps (:func:`crowdes.training.fit_crowd_smoothing`; may be empty)."""
-        return self._sigmas("crowd_smoothing")
-
-    def _sigmas(self, key: str) -> dict[str, float]:
-        """The sigmas (s) of the fitted table ``meta[key]``: kinds -> s, without the fit's scores and grid."""
-        table = self.meta.get(key) or {}
-        return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-
-    def smoothing_for(self, annotation: str | None) -> float:
-        """Output smoothing sigma (s) for tracks compared with ground truth of this annotation kind.
-
-        The checkpoint's value fitted on generated crowds for ``annotation`` (see
-        :func:`annotation_kind`), else its value fitted on the real agents' rollouts, else
-        ``rules.smoothing_s`` (which a checkpoint with a crowd fit sets to the fit's default).
-        """
-        if annotation is not None:
-            if annotation not in ANNOTATION_KINDS:
-                raise ValidationError(f"annotation must be one of {ANNOTATION_KINDS} or None, got {annotation!r}")
-            for table in (self.crowd_smoothing, self.output_smoothing):
-                if annotation in table:
-                    return table[annotation]
-        return self.rules.smoothing_s
-
-    def annotation_for(self, annotation: str | None) -> AnnotationEmulation | None:
-        """The annotation process to pass tracks through before comparing them with ground truth of
-        this kind (:func:`crowdes.scenario.emulate_annotation`, after smoothing with
-        :meth:`smoothing_for`), when the crowd fit found one better than any smoothing; else None.
-        """
-        if annotation is None:
-            return None
-        if annotation not in ANNOTATION_KINDS:
-            raise ValidationError(f"annotation must be one of {ANNOTATION_KINDS} or None, got {annotation!r}")
-        entry = ((self.meta.get("crowd_smoothing") or {}).get("annotation") or {}).get(annotation)
-        if not isinstance(entry, dict):
-            return None
-        return AnnotationEmulation(float(entry["interval_s"]), float(entry.get("noise_m", 0.0)),
-                                   float(entry.get("noise_px", 0.0)))
 
     def to(self, device: str | torch.device) -> Simulator:
         """Move the network to ``device`` (returns self)."""

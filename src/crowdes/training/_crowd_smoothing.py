@@ -89,7 +89,7 @@ def fit_crowd_smoothing(
             non-positive ``max_duration_s`` / ``eval_fps``.
     """
     from crowdes.metrics import kinematics
-    from crowdes.training.simulator import choose_sigmas, mean_scores
+    from crowdes.training._output_smoothing import choose_sigmas, mean_scores
 
     sigmas, noises = _checked(recordings, grid, noise_grid, seeds, max_duration_s, eval_fps)
     say = log or (lambda _s: None)
