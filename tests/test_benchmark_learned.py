@@ -5,6 +5,7 @@ with the settings of the documented commands."""
 from __future__ import annotations
 
 import ast
+import copy
 import inspect
 from pathlib import Path
 from typing import Any
@@ -13,8 +14,10 @@ import pytest
 import torch
 
 import crowdes.benchmark
+import crowdes.emitter
 import crowdes.simulator
 import crowdes.training
+import crowdes.training.appearance
 import crowdes.training.smoothing
 from crowdes import CrowdES
 from crowdes.benchmark import (
@@ -132,7 +135,17 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
 
     def fake_emitter(split: str, out: Path, **kw: Any) -> dict[str, Any]:
         calls["emitter"] = {"split": split, "out": out, **kw}
-        default.emitter.save_pretrained(out)
+        em = copy.deepcopy(default.emitter)
+        em.training_info.pop("appearance_fit", None)  # as trained: no M_A power fit yet
+        em.save_pretrained(out)
+        return {}
+
+    def fake_appearance(model_dir: Path, **kw: Any) -> dict[str, Any]:
+        calls["appearance"] = {"model": model_dir, **kw}
+        em = crowdes.emitter.Emitter.from_pretrained(Path(model_dir) / "emitter")
+        em.training_info["appearance_fit"] = {}
+        em.config = em.config.model_copy(update={"appearance_power_seen": 3.0})
+        em.save_pretrained(Path(model_dir) / "emitter")
         return {}
 
     def fake_simulator(split: str, out: Path, **kw: Any) -> dict[str, Any]:
@@ -151,6 +164,7 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     monkeypatch.setattr(crowdes.training, "train_emitter_checkpoint", fake_emitter)
     monkeypatch.setattr(crowdes.training, "train_simulator_checkpoint", fake_simulator)
     monkeypatch.setattr(crowdes.training, "fit_model_smoothing", fake_smoothing)
+    monkeypatch.setattr(crowdes.training, "fit_model_appearance", fake_appearance)
     n = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
@@ -160,10 +174,18 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
         torch.set_num_threads(n)
     assert isinstance(model, CrowdES)
     assert model.simulator.rules.smoothing_s == 0.35  # the fitted smoothing is the model's
-    em_argv, sim_argv, sm_argv = training_commands("zara1", tmp_path, "data", "cpu")
+    assert model.emitter.config.appearance_power_seen == 3.0  # the fitted power is the model's
+    em_argv, sim_argv, ap_argv, sm_argv = training_commands("zara1", tmp_path, "data", "cpu")
     parser = build_parser()
     ea, sa, ma = parser.parse_args(em_argv), parser.parse_args(sim_argv), parser.parse_args(sm_argv)
-    # the third command: crowdes train smoothing --split zara1 --model ROOT/zara1 (seeds, rate: its defaults)
+    # the third command: crowdes train appearance --split zara1 --model ROOT/zara1, before the smoothing
+    aa, a = parser.parse_args(ap_argv), calls["appearance"]
+    assert (str(a["model"]), a["split"], a["data_dir"], a["device"]) == (aa.model, aa.split, aa.data_dir, aa.device)
+    assert aa.seeds == 2 and aa.fps is None and aa.recordings is None and list(calls).index("appearance") < list(
+        calls).index("smoothing")
+    defaults = inspect.signature(crowdes.training.appearance.fit_model_appearance).parameters
+    assert defaults["seeds"].default == (0, 1) and defaults["eval_fps"].default is None
+    # the fourth command: crowdes train smoothing --split zara1 --model ROOT/zara1 (seeds, rate: its defaults)
     m = calls["smoothing"]
     assert (str(m["model"]), m["split"], m["data_dir"], m["device"]) == (ma.model, ma.split, ma.data_dir, ma.device)
     assert ma.seeds == 2 and ma.fps is None and ma.recordings is None

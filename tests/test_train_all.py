@@ -22,6 +22,10 @@ def test_train_all_writes_a_loadable_model(data_dir: Path, tmp_path: Path) -> No
     assert info["training_data"] == ["crowds_zara01"]
     assert info["simulator"]["steps"] == 2
     assert json.loads((out / "config.json").read_text())["format"] == "crowdes-pipeline"
+    # then the M_A power: one recording has no sibling on its camera, so the first power, without a rollout
+    ecfg = json.loads((out / "emitter" / "config.json").read_text())
+    assert ecfg["training"]["appearance_fit"]["recordings"] == [] and ecfg["emitter"]["appearance_power_seen"] == 1.0
+    assert ecfg["emitter"]["seen_scenes"] == []
     # the last step fitted the output smoothing on the model's own crowds on its recordings
     fit = json.loads((out / "simulator" / "config.json").read_text())["crowd_smoothing"]
     assert fit["fit"]["recordings"] == ["crowds_zara01"]

@@ -42,7 +42,7 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
     :mod:`crowdes.training`'s functions.
 
     >>> [c[:3] for c in training_commands("zara1", Path("ck"), "data")]
-    [['train', 'emitter', '--split'], ['train', 'simulator', '--split'], ['train', 'smoothing', '--split']]
+    [['train', 'emitter', '--split'], ['train', 'simulator', '--split'], ['train', 'appearance', '--split'], ['train', 'smoothing', '--split']]
     """
     common = ["--split", split, "--seed", "0", "--device", device]
     if data_dir is not None:
@@ -52,9 +52,11 @@ def training_commands(split: str, root: Path, data_dir: Any, device: str = "cpu"
          "--quiet"],
         ["train", "simulator", *common, "--out", str(root / split / "simulator"),
          "--max-steps", str(SIMULATOR_STEPS), "--no-progress"],
-        # the pipeline's output smoothing, fitted on its own crowds on the training maps (0.8.0)
-        ["train", "smoothing", "--split", split, "--device", device,
-         *(["--data-dir", str(data_dir)] if data_dir is not None else []), "--model", str(root / split), "--quiet"],
+        # the power of M_A on the training cameras (0.10.0), then the pipeline's output smoothing (0.8.0),
+        # both fitted on its own crowds on the training maps
+        *(["train", fit, "--split", split, "--device", device,
+           *(["--data-dir", str(data_dir)] if data_dir is not None else []), "--model", str(root / split), "--quiet"]
+          for fit in ("appearance", "smoothing")),
     ]
 
 
@@ -165,21 +167,41 @@ def load_split_model(
     for comp, argv in zip(_COMPONENTS, commands[:2], strict=True):
         _ensure_checkpoint(dirs[comp], split, comp, argv, train_missing, say,
                            partial(train_component, comp, split, dirs[comp], data_dir=data_dir, device=device, log=say))
+    refit = _fit_appearance(root, split, data_dir, device, commands[2], train_missing, say)
     sim = Simulator.from_pretrained(dirs["simulator"])
-    if not sim.meta.get("crowd_smoothing"):
+    if refit or not sim.meta.get("crowd_smoothing"):
         # a checkpoint from before 0.8.0 (or trained by the first two commands only): fit when allowed,
         # else its rules' smoothing stays (a log line says so)
         if train_missing:
             from crowdes.training import fit_model_smoothing
 
-            say(f"fitting the {split} crowd smoothing: crowdes {' '.join(commands[2])}")
+            say(f"fitting the {split} crowd smoothing: crowdes {' '.join(commands[3])}")
             fit_model_smoothing(root / split, split=split, data_dir=data_dir, device=device)
             sim = Simulator.from_pretrained(dirs["simulator"])
         else:
-            say(f"{dirs['simulator']}: no crowd smoothing fit (crowdes {' '.join(commands[2])}); "
+            say(f"{dirs['simulator']}: no crowd smoothing fit (crowdes {' '.join(commands[3])}); "
                 f"smoothing {sim.rules.smoothing_s:g} s")
     return CrowdES(Emitter.from_pretrained(dirs["emitter"]), sim).to(device)
 
+
+
+def _fit_appearance(root: Path, split: str, data_dir: Any, device: str, argv: list[str], train_missing: bool,
+                    say: Callable[[str], None]) -> bool:
+    """Fit the split emitter's M_A power where its checkpoint has none (and training is allowed): True if fitted."""
+    from crowdes.emitter import Emitter
+
+    d = root / split / "emitter"
+    if "appearance_fit" in Emitter.from_pretrained(d).training_info:
+        return False
+    if not train_missing:
+        say(f"{d}: no appearance fit (crowdes {' '.join(argv)}); M_A to its power "
+            f"{Emitter.from_pretrained(d).config.appearance_power:g} on every scene")
+        return False
+    from crowdes.training import fit_model_appearance
+
+    say(f"fitting the {split} M_A power: crowdes {' '.join(argv)}")
+    fit_model_appearance(root / split, split=split, data_dir=data_dir, device=device)
+    return True
 
 
 def load_vae_model(

@@ -35,7 +35,7 @@ from crowdes.emitter._features import (
     scene_input_maps,
 )
 from crowdes.emitter._groups import snap_beside
-from crowdes.emitter._layout import Layout
+from crowdes.emitter._layout import Layout, same_scene, scene_fingerprint
 from crowdes.emitter._openings import fit_opening_fraction
 from crowdes.emitter._population import PopulationState, block_length, next_quantile
 from crowdes.emitter._sampling import Sampler
@@ -60,7 +60,9 @@ __all__ = [
     "global_condition",
     "next_quantile",
     "positions_map",
+    "same_scene",
     "scene_extent_m",
+    "scene_fingerprint",
     "scene_input_maps",
     "snap_beside",
     "walking_classes",

@@ -109,6 +109,18 @@ class EmitterConfig(Record):
             training recordings with known semantics
             (:func:`~crowdes.emitter.fit_class_walk_ratio`); None = not learned (every
             walkable class alike, the paper).
+        appearance_power: The start proposals (and the guidance weights) follow
+            M_A ** this power on scenes the training did not see. M_A is the paper's
+            *binary* "someone appears or leaves here" map, so as a density it spreads a
+            cell with one start as much as a cell with fifty: 1 (default) = M_A as it is.
+        appearance_power_seen: The power on scenes of a camera the training saw
+            (``seen_scenes``, matched by :func:`crowdes.emitter.same_scene`): there the layout
+            net has learned where people come and go, and a higher power turns its map into their frequency. Fitted on
+            the training recordings by :func:`crowdes.training.fit_appearance_power`
+            (``crowdes train appearance``); None = ``appearance_power`` everywhere.
+        seen_scenes: Camera signatures (:func:`crowdes.emitter.scene_fingerprint`: extent and
+            coarse walkable map) of the cameras with two or more training recordings, stored by
+            that fit (a camera seen once is not: its one crowd is where the fit cannot measure the power).
         class_min_ratio: On a scene with known semantics, walkable classes whose
             ``class_walk_ratio`` is below this are not walked on (paths, starts and ends
             keep to the preferred ground, unless that would leave less than a quarter of
@@ -136,6 +148,9 @@ class EmitterConfig(Record):
     opening_fraction: tuple[float, float] | None = None
     class_walk_ratio: tuple[float, ...] | None = Field(default=None, min_length=7, max_length=7)
     class_min_ratio: float = Field(default=0.5, ge=0.0)
+    appearance_power: float = Field(default=1.0, ge=0.25, le=16.0)
+    appearance_power_seen: float | None = Field(default=None, ge=0.25, le=16.0)
+    seen_scenes: tuple[str, ...] = Field(default=(), max_length=4096)
 
     @field_validator("opening_fraction")
     @classmethod

@@ -15,13 +15,11 @@
   and on where the current agents are. Its starts and ends are projected onto
   the walkable area (start and end in the same walkable island), never replaced
   by samples from M_A unless the ``diffusion=False`` ablation is asked for. M_A
-  enters as a per-agent start proposal (a denoiser input) and as guidance
-  (candidate sets resampled by M_A at their starts and ends).
+  enters (to ``EmitterConfig.appearance_power``) as a per-agent start proposal (a denoiser input) and as
+  guidance (candidate sets resampled by M_A at their starts and ends).
 
-Coordinates: the networks see positions normalised to the image,
-``(u, v) = (col / width, row / height)``; everything returned is in world
-metres. Times: ``window_start`` / ``window_frames`` are frames at the emitter's
-``fps``; :attr:`AgentParams.start_time` is seconds.
+Coordinates: the networks see ``(u, v) = (col / width, row / height)``; everything returned is in world
+metres. Times: ``window_start`` / ``window_frames`` are frames at the emitter's ``fps``; ``start_time`` seconds.
 """
 
 from __future__ import annotations
@@ -48,7 +46,7 @@ from crowdes.emitter._features import (
     world_to_uv,
 )
 from crowdes.emitter._groups import expand_groups, group_ids, group_sizes
-from crowdes.emitter._layout import Layout, appearance_weights
+from crowdes.emitter._layout import Layout, appearance_weights, proposal_power, scene_fingerprint
 from crowdes.emitter._openings import snap_to_openings
 from crowdes.emitter._population import (
     PopulationState,
@@ -142,8 +140,6 @@ class Emitter:
         self.device = torch.device("cpu")
         self._mean = np.asarray(stats.mean, dtype=np.float64)
         self._std = np.asarray(stats.std, dtype=np.float64)
-        self._layouts: weakref.WeakKeyDictionary[Scene, Layout] = weakref.WeakKeyDictionary()
-        self._walk_scenes: weakref.WeakKeyDictionary[Scene, Scene] = weakref.WeakKeyDictionary()
         # population-rule state per stream, keyed by the stream's generator (see emit)
         self._pop_states: weakref.WeakKeyDictionary[torch.Generator, PopulationState] = (
             weakref.WeakKeyDictionary()
@@ -151,17 +147,23 @@ class Emitter:
 
     def __getstate__(self) -> dict[str, Any]:
         # the per-scene / per-generator caches are weak references (not picklable): a copy starts empty
-        state = self.__dict__.copy()
-        state["_layouts"] = None
-        state["_walk_scenes"] = None
-        state["_pop_states"] = None
-        return state
+        return {k: v for k, v in self.__dict__.items() if k not in ("_layouts", "_walk_scenes", "_pop_states")}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._layouts = weakref.WeakKeyDictionary()
-        self._walk_scenes = weakref.WeakKeyDictionary()
+        self.config = self._config  # fresh layout / walking-scene caches
         self._pop_states = weakref.WeakKeyDictionary()
+
+    @property
+    def config(self) -> EmitterConfig:
+        """Emission settings; new ones drop the layouts and walking scenes cached under the old."""
+        return self._config
+
+    @config.setter
+    def config(self, value: EmitterConfig) -> None:
+        self._config = value
+        self._layouts: weakref.WeakKeyDictionary[Scene, Layout] = weakref.WeakKeyDictionary()
+        self._walk_scenes: weakref.WeakKeyDictionary[Scene, Scene] = weakref.WeakKeyDictionary()
 
     @property
     def pipeline(self) -> Any:
@@ -194,11 +196,8 @@ class Emitter:
             "training": self.training_info,
         }
         (d / _CONFIG).write_text(json.dumps(cfg, indent=1), encoding="utf-8")
-        state = {
-            "layout_net": {k: v.detach().cpu() for k, v in self.layout_net.state_dict().items()},
-            "denoiser": {k: v.detach().cpu() for k, v in self.denoiser.state_dict().items()},
-        }
-        torch.save(state, d / _WEIGHTS)
+        nets = {"layout_net": self.layout_net, "denoiser": self.denoiser}
+        torch.save({n: {k: v.detach().cpu() for k, v in m.state_dict().items()} for n, m in nets.items()}, d / _WEIGHTS)
 
     @classmethod
     def from_pretrained(cls, path: str | Path, *, device: str | torch.device | None = None,
@@ -278,9 +277,12 @@ class Emitter:
         if navmesh is None:
             assert scene.walkable is not None  # checked by scene_input_maps
             navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
+        ext, cfg = scene_extent_m(scene), self.config
+        power = proposal_power(scene_fingerprint(maps_in, ext), power=cfg.appearance_power,
+                               power_seen=cfg.appearance_power_seen, seen=cfg.seen_scenes)
         lay = Layout(
             scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
-            cell_area_m2=areas, navmesh=navmesh, extent_m=scene_extent_m(scene),
+            cell_area_m2=areas, navmesh=navmesh, extent_m=ext, proposal_power=power,
         )
         self._layouts[scene] = lay
         return lay

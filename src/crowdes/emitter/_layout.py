@@ -16,7 +16,8 @@ from crowdes.emitter._features import positions_map
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
 
-__all__ = ["Layout", "appearance_at", "appearance_weights", "island_fix"]
+__all__ = ["Layout", "appearance_at", "appearance_weights", "island_fix", "proposal_power", "same_scene",
+           "scene_fingerprint"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,6 +32,9 @@ class Layout:
         cell_area_m2: (R, R) world area of each cell, m^2.
         navmesh: The scene's walkable navigation mesh (world metres).
         extent_m: (width, height) of the image in metres.
+        proposal_power: The start proposals and guidance weights follow
+            ``appearance ** proposal_power`` (1 = M_A as it is; see
+            ``EmitterConfig.appearance_power``).
     """
 
     scene_maps: FloatArray
@@ -40,6 +44,7 @@ class Layout:
     cell_area_m2: FloatArray
     navmesh: NavMesh
     extent_m: tuple[float, float]
+    proposal_power: float = 1.0
     _centroids: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -66,7 +71,21 @@ class Layout:
         if p.size < 1 or not np.all(np.isfinite(p)) or (p < 0).any() or p.sum() <= 0:
             raise ValidationError(f"population probabilities must be finite, >= 0 and not all 0, got {p[:8]}")
         return Layout(self.scene_maps, self.appearance, self.population_map, p / p.sum(),
-                      self.cell_area_m2, self.navmesh, self.extent_m)
+                      self.cell_area_m2, self.navmesh, self.extent_m, self.proposal_power)
+
+    @property
+    def fingerprint(self) -> str:
+        """:func:`scene_fingerprint` of this layout's scene (its input maps and extent)."""
+        return scene_fingerprint(self.scene_maps, self.extent_m)
+
+    @property
+    def proposal_map(self) -> FloatArray:
+        """(R, R) ``appearance ** proposal_power`` on walkable cells (0 elsewhere); cached."""
+        cache = self._centroids
+        if "proposal" not in cache:
+            cache["proposal"] = self.appearance ** self.proposal_power * (self.scene_maps[0] > 0)
+        out: FloatArray = cache["proposal"]
+        return out
 
 
 def appearance_at(layout: Layout, uv: FloatArray) -> FloatArray:
@@ -76,7 +95,7 @@ def appearance_at(layout: Layout, uv: FloatArray) -> FloatArray:
     """
     cache = layout._centroids
     if "ma" not in cache:
-        cache["ma"] = np.maximum(layout.appearance * (layout.scene_maps[0] > 0), 1e-3)
+        cache["ma"] = np.maximum(layout.proposal_map, 1e-3)
     ma = cache["ma"]
     r = ma.shape[0]
     ij = np.floor(np.nan_to_num(uv, nan=-1.0) * r).astype(np.int64)
@@ -87,10 +106,10 @@ def appearance_at(layout: Layout, uv: FloatArray) -> FloatArray:
 
 
 def appearance_weights(layout: Layout) -> FloatArray:
-    """(R, R) M_A restricted to walkable cells (the walkable map if that is empty); cached per layout."""
+    """(R, R) M_A (to its ``proposal_power``) restricted to walkable cells (the walkable map if that is empty); cached per layout."""
     cache = layout._centroids
     if "wts" not in cache:
-        wts = layout.appearance * (layout.scene_maps[0] > 0)
+        wts = layout.proposal_map
         cache["wts"] = wts if wts.sum() > 0 else layout.scene_maps[0].copy()
     out: FloatArray = cache["wts"]
     return out
@@ -124,3 +143,69 @@ def island_fix(layout: Layout, starts: FloatArray, ends: FloatArray) -> FloatArr
             continue
         ends[i] = cand[np.argmin(np.sum((cand - ends[i]) ** 2, axis=1))]
     return ends
+
+
+_SIG_CELLS = 16
+"""The signature's grid: the walkable fraction on 16 x 16 cells, in 16 levels (one hex digit each)."""
+
+
+def scene_fingerprint(scene_maps: FloatArray, extent_m: tuple[float, float]) -> str:
+    """A scene's camera signature: its extent (m) and its walkable fraction on a 16 x 16 grid.
+
+    The map in ``scene_maps[0]`` (the (C, R, R) network input's walkable channel, R a
+    multiple of 16) is averaged onto 16 x 16 cells and each fraction written as one hex
+    digit (16 levels). :func:`same_scene` compares two signatures with a tolerance, so the
+    masks of one camera that differ in a few hundred pixels (parked cars) still match.
+
+    Example:
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> sig = scene_fingerprint(m, (10.0, 8.0))
+        >>> sig[:12], len(sig)
+        ('10.00x8.00:0', 267)
+    """
+    walk = np.asarray(scene_maps, dtype=np.float64)[0]
+    r = walk.shape[0]
+    k = max(r // _SIG_CELLS, 1)
+    coarse = walk[: k * _SIG_CELLS, : k * _SIG_CELLS].reshape(_SIG_CELLS, k, _SIG_CELLS, k).mean(axis=(1, 3))
+    digits = np.clip(np.rint(coarse * 15.0), 0, 15).astype(np.int64).ravel()
+    return f"{extent_m[0]:.2f}x{extent_m[1]:.2f}:" + "".join("0123456789abcdef"[d] for d in digits)
+
+
+def same_scene(a: str, b: str, *, tol: float = 0.02) -> bool:
+    """Whether two :func:`scene_fingerprint` signatures are one camera: extents within 1 %, and
+    walkable fractions within ``tol`` on average.
+
+    Example:
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> a = scene_fingerprint(m, (10.0, 8.0))
+        >>> m2 = m.copy(); m2[0, 8, 0:2] = 0.0  # a few pixels edited
+        >>> same_scene(a, scene_fingerprint(m2, (10.0, 8.0))), same_scene(a, scene_fingerprint(m, (12.0, 8.0)))
+        (True, False)
+    """
+    try:
+        (ea, ma), (eb, mb) = a.split(":"), b.split(":")
+        wa, ha = (float(v) for v in ea.split("x"))
+        wb, hb = (float(v) for v in eb.split("x"))
+        da = np.array([int(c, 16) for c in ma]) / 15.0
+        db = np.array([int(c, 16) for c in mb]) / 15.0
+    except ValueError:
+        return False
+    if da.shape != db.shape or not (np.isclose(wa, wb, rtol=0.01) and np.isclose(ha, hb, rtol=0.01)):
+        return False
+    return bool(np.mean(np.abs(da - db)) <= tol)
+
+
+def proposal_power(fingerprint: str, *, power: float, power_seen: float | None, seen: tuple[str, ...]) -> float:
+    """The power of M_A for a scene: ``power_seen`` where the training saw its camera, else ``power``.
+
+    Example:
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> sig = scene_fingerprint(m, (10.0, 8.0))
+        >>> proposal_power(sig, power=1.0, power_seen=4.0, seen=(sig,))
+        4.0
+        >>> proposal_power(scene_fingerprint(m, (20.0, 8.0)), power=1.0, power_seen=4.0, seen=(sig,))
+        1.0
+    """
+    if power_seen is not None and any(same_scene(fingerprint, s) for s in seen):
+        return float(power_seen)
+    return float(power)

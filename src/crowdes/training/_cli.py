@@ -18,6 +18,7 @@ _TRAIN_MODULES: tuple[str, ...] = (
     "crowdes.training.emitter",
     "crowdes.training.all",
     "crowdes.training.smoothing",
+    "crowdes.training.appearance",
 )
 
 

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
 from crowdes.errors import ValidationError
 
-__all__ = ["set_runtime"]
+if TYPE_CHECKING:
+    from crowdes.pipeline import CrowdES
+
+__all__ = ["fit_inputs", "set_runtime"]
 
 
 def set_runtime(threads: int | None, device: str) -> None:
@@ -19,3 +25,46 @@ def set_runtime(threads: int | None, device: str) -> None:
         torch.set_num_threads(threads)
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise ValidationError("--device cuda requested but CUDA is not available")
+
+
+def fit_inputs(model_dir: str | Path, *, split: str | None, recordings: list[str] | None,
+               data_dir: str | Path | None, eval_fps: float | None,
+               device: str) -> tuple[CrowdES, list[Any], float | None]:
+    """The pipeline in ``model_dir`` and the recordings a post-training fit compares it with.
+
+    Args:
+        model_dir: Pipeline checkpoint directory (``emitter/`` + ``simulator/``).
+        split: A benchmark split's training recordings, compared at the benchmark's rate
+            (native for ETH/UCY, 5 fps otherwise) unless ``eval_fps``.
+        recordings: Else these recordings by name (default: every ETH/UCY recording, the
+            default model's training data), at their native rate unless ``eval_fps``.
+        data_dir: Dataset root (``$CROWDES_DATA`` when None).
+        eval_fps: Rate of the comparison.
+        device: Torch device of the model.
+
+    Returns:
+        (model, recordings, comparison fps or None for native).
+
+    Raises:
+        CheckpointError: ``model_dir`` is not a pipeline checkpoint.
+        ValidationError: both ``split`` and ``recordings`` given.
+    """
+    from crowdes.datasets import ETH_UCY, ETH_UCY_TEST, benchmark_split, load
+    from crowdes.emitter import Emitter
+    from crowdes.errors import CheckpointError
+    from crowdes.pipeline import CrowdES
+    from crowdes.simulator import Simulator
+
+    d = Path(model_dir)
+    if not (d / "emitter").is_dir() or not (d / "simulator").is_dir():
+        raise CheckpointError(f"{d}: not a CrowdES checkpoint (need emitter/ and simulator/ subdirectories)")
+    if split is not None and recordings:
+        raise ValidationError("give a split or recordings, not both")
+    if split is not None:
+        recs = list(benchmark_split(split, data_dir=data_dir).train)
+        fps = eval_fps if eval_fps is not None else (None if split.lower() in ETH_UCY_TEST else 5.0)
+    else:
+        recs = [load(n, data_dir=data_dir) for n in (recordings or ETH_UCY)]
+        fps = eval_fps
+    model = CrowdES(Emitter.from_pretrained(d / "emitter"), Simulator.from_pretrained(d / "simulator")).to(device)
+    return model, recs, fps

@@ -47,6 +47,7 @@ def train_all(
     opening_snap: float | None = None,
     class_ratio_split: str | None = None,
     fit_smoothing: bool = True,
+    fit_appearance: bool = True,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train and save the default model.
@@ -68,6 +69,9 @@ def train_all(
         fit_smoothing: Then fit the saved model's output smoothing on the crowds it generates
             on the training recordings (:func:`~crowdes.training.smoothing.fit_model_smoothing`,
             what ``crowdes train smoothing --model OUT`` does), stored in ``simulator/config.json``.
+        fit_appearance: Before that, fit the emitter's M_A power on the training cameras
+            (:func:`~crowdes.training.appearance.fit_model_appearance`, what ``crowdes train
+            appearance --model OUT`` does), stored in ``emitter/config.json``.
         progress: Progress bars.
 
     Returns:
@@ -114,12 +118,21 @@ def train_all(
     }
     model = CrowdES(em.to("cpu"), res.simulator.to("cpu"), info=info)
     model.save_pretrained(out)
-    if fit_smoothing:
-        from crowdes.training.smoothing import fit_model_smoothing
-
-        # from the saved checkpoint, as `crowdes train smoothing --model OUT` does
-        fit_model_smoothing(out, recordings=list(names), data_dir=data_dir, device=device)
+    _post_fits(out, list(names), data_dir, device, appearance=fit_appearance, smoothing=fit_smoothing)
     return info
+
+
+def _post_fits(out: str | Path, names: list[str], data_dir: Any, device: str, *, appearance: bool,
+               smoothing: bool) -> None:
+    """The fits on the saved model's own crowds, from the checkpoint as ``crowdes train appearance`` /
+    ``crowdes train smoothing --model OUT`` do: M_A's power first (it changes the crowds), then the smoothing."""
+    from crowdes.training.appearance import fit_model_appearance
+    from crowdes.training.smoothing import fit_model_smoothing
+
+    if appearance:
+        fit_model_appearance(out, recordings=names, data_dir=data_dir, device=device)
+    if smoothing:
+        fit_model_smoothing(out, recordings=names, data_dir=data_dir, device=device)
 
 
 def _shipped_fields(em: Any, opening_snap: float | None, class_ratio_split: str | None, data_dir: Any) -> Any:
@@ -310,6 +323,8 @@ def register_train(sub: Any) -> None:
                         "with known semantics (the shipped model: sdd)")
     p.add_argument("--no-fit-smoothing", action="store_true",
                    help="skip the output-smoothing fit on generated crowds (crowdes train smoothing)")
+    p.add_argument("--no-fit-appearance", action="store_true",
+                   help="skip the M_A power fit on the training cameras (crowdes train appearance)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_run)
 
@@ -332,7 +347,7 @@ def _run(args: argparse.Namespace) -> int:
                      emitter_settings=es, simulator_steps=args.simulator_steps,
                      simulator_epochs=args.simulator_epochs, opening_snap=args.opening_snap,
                      class_ratio_split=args.class_ratio_split, fit_smoothing=not args.no_fit_smoothing,
-                     progress=not args.quiet)
+                     fit_appearance=not args.no_fit_appearance, progress=not args.quiet)
     out = Path(args.out)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"CrowdES model ({', '.join(info['training_data'])}) written to {out} ({size / 1e6:.2f} MB) in "

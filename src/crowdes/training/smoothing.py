@@ -51,25 +51,12 @@ def fit_model_smoothing(
         CheckpointError: ``model_dir`` is not a pipeline checkpoint.
         ValidationError: both ``split`` and ``recordings`` given.
     """
-    from crowdes.datasets import ETH_UCY, ETH_UCY_TEST, benchmark_split, load
-    from crowdes.emitter import Emitter
-    from crowdes.errors import CheckpointError, ValidationError
-    from crowdes.pipeline import CrowdES
-    from crowdes.simulator import Simulator
+    from crowdes.training._runtime import fit_inputs
 
     d = Path(model_dir)
-    if not (d / "emitter").is_dir() or not (d / "simulator").is_dir():
-        raise CheckpointError(f"{d}: not a CrowdES checkpoint (need emitter/ and simulator/ subdirectories)")
-    if split is not None and recordings:
-        raise ValidationError("give a split or recordings, not both")
-    if split is not None:
-        recs = list(benchmark_split(split, data_dir=data_dir).train)
-        fps = eval_fps if eval_fps is not None else (None if split.lower() in ETH_UCY_TEST else 5.0)
-    else:
-        recs = [load(n, data_dir=data_dir) for n in (recordings or ETH_UCY)]
-        fps = eval_fps
-    sim = Simulator.from_pretrained(d / "simulator")
-    model = CrowdES(Emitter.from_pretrained(d / "emitter"), sim).to(device)
+    model, recs, fps = fit_inputs(d, split=split, recordings=recordings, data_dir=data_dir, eval_fps=eval_fps,
+                                  device=device)
+    sim = model.simulator
     table = fit_crowd_smoothing(model, recs, seeds=seeds, eval_fps=fps, log=log)
     if split is not None:
         table["fit"]["split"] = split
