@@ -53,6 +53,7 @@ def test_signatures_tell_cameras_apart(shipped: CrowdES, recs: dict[str, object]
 
 def test_the_power_applies_on_seen_cameras_only(shipped: CrowdES, recs: dict[str, object]) -> None:
     em = Emitter.from_pretrained(CrowdES.default_path() / "emitter")
+    em.config = em.config.model_copy(update={"appearance_power_seen": None, "seen_scenes": ()})
     zara = recs["crowds_zara02"].scene  # type: ignore[attr-defined]
     eth = recs["seq_eth"].scene  # type: ignore[attr-defined]
     before = em.layout(zara)
@@ -145,3 +146,15 @@ def test_cli_fits_and_stores_without_touching_the_weights(data_dir: Path, tmp_pa
         assert torch.equal(a, b)
     with pytest.raises(SystemExit):
         main(["train", "appearance"])  # --model is required
+
+
+def test_the_shipped_power_is_the_fit_of_the_training_command(shipped: CrowdES, recs: dict[str, object]) -> None:
+    """``crowdes train all`` (docs/model_card.md, 0.10.0) fitted the shipped power on its 8 recordings: the
+    ZARA and UCY-campus cameras (three recordings each) are seen, ETH and HOTEL (one each) are not."""
+    em = shipped.emitter
+    fit = em.training_info["appearance_fit"]
+    assert em.config.appearance_power_seen == fit["grid"][int(np.argmin(fit["scores"]))]
+    assert em.config.appearance_power == 1.0 and len(fit["recordings"]) == 6
+    power = {n: em.layout(em.walking_scene(r.scene)).proposal_power for n, r in recs.items()}  # type: ignore[attr-defined]
+    assert power["crowds_zara02"] == power["students001"] == em.config.appearance_power_seen
+    assert power["seq_eth"] == power["seq_hotel"] == 1.0

@@ -8,9 +8,11 @@ from typing import TYPE_CHECKING, Any
 from crowdes.errors import ValidationError
 
 if TYPE_CHECKING:
+    import argparse
+
     from crowdes.pipeline import CrowdES
 
-__all__ = ["fit_inputs", "set_runtime"]
+__all__ = ["fit_cli_kwargs", "fit_inputs", "fit_parser", "set_runtime"]
 
 
 def set_runtime(threads: int | None, device: str) -> None:
@@ -68,3 +70,36 @@ def fit_inputs(model_dir: str | Path, *, split: str | None, recordings: list[str
         fps = eval_fps
     model = CrowdES(Emitter.from_pretrained(d / "emitter"), Simulator.from_pretrained(d / "simulator")).to(device)
     return model, recs, fps
+
+
+def fit_parser(sub: Any, name: str, help_text: str) -> argparse.ArgumentParser:
+    """``crowdes train NAME``, a post-training fit command (``smoothing`` / ``appearance``), with its options."""
+    p: argparse.ArgumentParser = sub.add_parser(name, help=help_text)
+    p.add_argument("--model", required=True, help="pipeline checkpoint directory (emitter/ + simulator/)")
+    p.add_argument("--split", default=None, help="benchmark split whose training recordings to use")
+    p.add_argument("--recordings", default=None, help="comma list of recordings (default: all ETH/UCY)")
+    p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
+    p.add_argument("--seeds", type=int, default=2, help="rollouts per recording (seeds 0..N-1)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="comparison rate (default: native for ETH/UCY, 5 fps for other splits)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--quiet", action="store_true", help="no line per recording")
+    return p
+
+
+def fit_cli_kwargs(args: argparse.Namespace, what: str) -> dict[str, Any]:
+    """Set the runtime from the parsed options of :func:`fit_parser` and return the fit's keywords.
+
+    Raises:
+        ValidationError: ``--seeds`` below 1, or CUDA asked for and not available.
+    """
+    import sys
+
+    set_runtime(args.threads, args.device)
+    if args.seeds < 1:
+        raise ValidationError(f"--seeds must be >= 1, got {args.seeds}")
+    names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
+    return {"split": args.split, "recordings": names, "data_dir": args.data_dir, "seeds": tuple(range(args.seeds)),
+            "eval_fps": args.fps, "device": args.device,
+            "log": None if args.quiet else (lambda s: print(f"  {what} fit: {s}", file=sys.stderr))}

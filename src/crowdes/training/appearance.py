@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from crowdes.training._appearance import APPEARANCE_POWER_GRID, fit_appearance_power
+from crowdes.training._runtime import fit_cli_kwargs, fit_inputs, fit_parser
 
 __all__ = ["APPEARANCE_POWER_GRID", "fit_appearance_power", "fit_model_appearance", "register_train"]
 
@@ -41,8 +42,6 @@ def fit_model_appearance(
         The fit's record (see :func:`fit_appearance_power`), also stored in the emitter's
         ``training`` info under ``"appearance_fit"``.
     """
-    from crowdes.training._runtime import fit_inputs
-
     d = Path(model_dir)
     model, recs, fps = fit_inputs(d, split=split, recordings=recordings, data_dir=data_dir, eval_fps=eval_fps,
                                   device=device)
@@ -57,37 +56,14 @@ def fit_model_appearance(
 
 def register_train(sub: Any) -> None:
     """Add ``crowdes train appearance``."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "appearance", help="fit the power of the appearance map M_A on a trained model's training cameras",
-    )
-    p.add_argument("--model", required=True, help="pipeline checkpoint directory (emitter/ + simulator/)")
-    p.add_argument("--split", default=None, help="benchmark split whose training recordings to use")
-    p.add_argument("--recordings", default=None, help="comma list of recordings (default: all ETH/UCY)")
-    p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
-    p.add_argument("--seeds", type=int, default=2, help="rollouts per recording and power (seeds 0..N-1)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="comparison rate (default: native for ETH/UCY, 5 fps for other splits)")
+    p = fit_parser(sub, "appearance", "fit the power of the appearance map M_A on a trained model's training cameras")
     p.add_argument("--max-duration", type=float, default=300.0, help="seconds of each recording used (default 300)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--quiet", action="store_true", help="no line per recording")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from crowdes.errors import ValidationError
-    from crowdes.training._runtime import set_runtime
-
-    set_runtime(args.threads, args.device)
-    if args.seeds < 1:
-        raise ValidationError(f"--seeds must be >= 1, got {args.seeds}")
-    names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
     t0 = time.perf_counter()
-    out = fit_model_appearance(
-        args.model, split=args.split, recordings=names, data_dir=args.data_dir, seeds=tuple(range(args.seeds)),
-        eval_fps=args.fps, max_duration_s=args.max_duration, device=args.device,
-        log=None if args.quiet else (lambda s: print(f"  appearance fit: {s}", file=sys.stderr)),
-    )
+    out = fit_model_appearance(args.model, max_duration_s=args.max_duration, **fit_cli_kwargs(args, "appearance"))
     scores = ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(out["fit"]["grid"], out["fit"]["scores"], strict=True))
     print(f"M_A power of {args.model} on its cameras with 2+ training recordings ({len(out['seen_scenes'])} "
           f"scene signatures): {out['power_seen']:g} (scores {scores}; {time.perf_counter() - t0:.0f} s)",

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from crowdes.training._crowd_smoothing import CROWD_SMOOTHING_GRID, fit_crowd_smoothing
+from crowdes.training._runtime import fit_cli_kwargs, fit_inputs, fit_parser
 
 __all__ = ["CROWD_SMOOTHING_GRID", "fit_crowd_smoothing", "fit_model_smoothing", "register_train"]
 
@@ -51,8 +52,6 @@ def fit_model_smoothing(
         CheckpointError: ``model_dir`` is not a pipeline checkpoint.
         ValidationError: both ``split`` and ``recordings`` given.
     """
-    from crowdes.training._runtime import fit_inputs
-
     d = Path(model_dir)
     model, recs, fps = fit_inputs(d, split=split, recordings=recordings, data_dir=data_dir, eval_fps=eval_fps,
                                   device=device)
@@ -67,36 +66,13 @@ def fit_model_smoothing(
 
 def register_train(sub: Any) -> None:
     """Add ``crowdes train smoothing``."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "smoothing", help="fit a trained model's output smoothing on crowds it generates on its training maps",
-    )
-    p.add_argument("--model", required=True, help="pipeline checkpoint directory (emitter/ + simulator/)")
-    p.add_argument("--split", default=None, help="benchmark split whose training recordings to use")
-    p.add_argument("--recordings", default=None, help="comma list of recordings (default: all ETH/UCY)")
-    p.add_argument("--data-dir", default=None, help="dataset root (default $CROWDES_DATA)")
-    p.add_argument("--seeds", type=int, default=2, help="rollouts per recording (seeds 0..N-1)")
-    p.add_argument("--fps", type=float, default=None,
-                   help="comparison rate (default: native for ETH/UCY, 5 fps for other splits)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--quiet", action="store_true", help="no line per recording")
+    p = fit_parser(sub, "smoothing", "fit a trained model's output smoothing on crowds it generates on its training maps")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from crowdes.errors import ValidationError
-    from crowdes.training._runtime import set_runtime
-
-    set_runtime(args.threads, args.device)
-    if args.seeds < 1:
-        raise ValidationError(f"--seeds must be >= 1, got {args.seeds}")
-    names = [n.strip() for n in args.recordings.split(",") if n.strip()] if args.recordings else None
     t0 = time.perf_counter()
-    table = fit_model_smoothing(
-        args.model, split=args.split, recordings=names, data_dir=args.data_dir, seeds=tuple(range(args.seeds)),
-        eval_fps=args.fps, device=args.device,
-        log=None if args.quiet else (lambda s: print(f"  smoothing fit: {s}", file=sys.stderr)),
-    )
+    table = fit_model_smoothing(args.model, **fit_cli_kwargs(args, "smoothing"))
     kinds = ", ".join(f"{k} {v:g} s" for k, v in table.items() if isinstance(v, float))
     for k, e in (table.get("annotation") or {}).items():
         kinds += f"; {k} annotated: keys every {e['interval_s']:g} s, click noise {e['noise_px']:g} px"
