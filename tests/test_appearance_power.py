@@ -13,7 +13,13 @@ import torch
 from crowdes import CrowdES
 from crowdes.cli import main
 from crowdes.datasets import load
-from crowdes.emitter import Emitter, EmitterConfig, same_scene, scene_fingerprint
+from crowdes.emitter import (
+    Emitter,
+    EmitterConfig,
+    fit_opening_fraction,
+    same_scene,
+    scene_fingerprint,
+)
 from crowdes.errors import ValidationError
 from crowdes.scenario import opening_shares
 from crowdes.training import fit_appearance_power
@@ -85,6 +91,24 @@ def test_a_higher_power_moves_starts_to_where_people_appear(recs: dict[str, obje
     assert shares[8.0] >= shares[1.0] + 0.2, shares
 
 
+def test_a_camera_opening_target_moves_its_starts_and_ends_there(recs: dict[str, object]) -> None:
+    """``seen_openings`` on a camera: its scenes aim at those shares (as ``opening_fraction``), others do not."""
+    rec, other = recs["crowds_zara01"], recs["seq_hotel"]
+    model = CrowdES.from_pretrained()
+    em = model.emitter
+    em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": None})
+    before = opening_shares(model.rollout(rec.scene, 120.0, None, seed=1, fps=2.5).to_scenario(),  # type: ignore[attr-defined]
+                            rec.scene, radius_m=1.0)  # type: ignore[attr-defined]
+    em.config = em.config.model_copy(update={"seen_openings": ((_sig(em, rec), 0.97, 0.97),)})
+    assert em.layout(rec.scene).opening_target == (0.97, 0.97)  # type: ignore[attr-defined]
+    assert em.layout(other.scene).opening_target is None  # type: ignore[attr-defined]
+    after = opening_shares(model.rollout(rec.scene, 120.0, None, seed=1, fps=2.5).to_scenario(),  # type: ignore[attr-defined]
+                           rec.scene, radius_m=1.0)  # type: ignore[attr-defined]
+    assert before.start < 0.9 and after.start >= 0.9 and after.end >= before.end + 0.1, (before, after)
+    with pytest.raises(ValueError, match="shares must be in"):
+        EmitterConfig(seen_openings=(("x", 1.5, 0.2),))
+
+
 def test_fit_scores_shared_cameras_and_keeps_the_best(recs: dict[str, object]) -> None:
     model = CrowdES.from_pretrained()
     chosen = [recs["crowds_zara01"], recs["crowds_zara03"], recs["seq_eth"]]
@@ -92,7 +116,15 @@ def test_fit_scores_shared_cameras_and_keeps_the_best(recs: dict[str, object]) -
     out = fit_appearance_power(model, chosen, grid=(1.0, 4.0), seeds=(0,), max_duration_s=40.0, log=lines.append)
     fit = out["fit"]
     assert fit["recordings"] == ["crowds_zara01", "crowds_zara03"]  # ETH's camera has no sibling
-    assert len(lines) == 2 and fit["scores"][0] == 2.0  # relative to the first power
+    assert len(lines) == 4 and fit["scores"][0] == 2.0  # relative to the first power; then the openings rows
+    assert lines[2].startswith("crowds_zara01") and "opening shares 0.9" in lines[2]  # zara03's (leave one out)
+    without, with_op = fit["openings_scores"]["crowds_zara01"]  # one camera
+    if with_op < without:  # kept: the camera's shares over both recordings
+        ((_sig_kept, fs, fe),) = out["seen_openings"]
+        assert (fs, fe) == pytest.approx(fit_opening_fraction([recs["crowds_zara01"], recs["crowds_zara03"]]))
+    else:
+        assert out["seen_openings"] == []
+    assert [list(o) for o in model.emitter.config.seen_openings] == out["seen_openings"]
     assert out["power_seen"] == fit["grid"][int(np.argmin(fit["scores"]))]
     assert len(out["seen_scenes"]) == 1  # the camera seen twice; ETH's, seen once, keeps the power 1
     cfg = model.emitter.config

@@ -121,6 +121,11 @@ class EmitterConfig(Record):
         seen_scenes: Camera signatures (:func:`crowdes.emitter.scene_fingerprint`: extent and
             coarse walkable map) of the cameras with two or more training recordings, stored by
             that fit (a camera seen once is not: its one crowd is where the fit cannot measure the power).
+        seen_openings: ``(signature, starts, ends)`` per camera with two or more training
+            recordings: the shares of their real starts and ends within ``opening_radius_m`` of an
+            opening (:func:`~crowdes.emitter.fit_opening_fraction`), which the emitter aims at
+            on that camera's scenes (as ``opening_fraction`` does everywhere); stored by
+            :func:`crowdes.training.fit_appearance_power` where it scored better; () = none.
         class_min_ratio: On a scene with known semantics, walkable classes whose
             ``class_walk_ratio`` is below this are not walked on (paths, starts and ends
             keep to the preferred ground, unless that would leave less than a quarter of
@@ -151,12 +156,21 @@ class EmitterConfig(Record):
     appearance_power: float = Field(default=1.0, ge=0.25, le=16.0)
     appearance_power_seen: float | None = Field(default=None, ge=0.25, le=16.0)
     seen_scenes: tuple[str, ...] = Field(default=(), max_length=4096)
+    seen_openings: tuple[tuple[str, float, float], ...] = Field(default=(), max_length=4096)
 
     @field_validator("opening_fraction")
     @classmethod
     def _check_fraction(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
         if v is not None and not all(0.0 <= f <= 1.0 for f in v):
             raise ValueError(f"opening_fraction must be two shares in [0, 1] (starts, ends), got {v}")
+        return v
+
+    @field_validator("seen_openings")
+    @classmethod
+    def _check_seen_openings(cls, v: tuple[tuple[str, float, float], ...]) -> tuple[tuple[str, float, float], ...]:
+        for sig, fs, fe in v:
+            if not (0.0 <= fs <= 1.0 and 0.0 <= fe <= 1.0):
+                raise ValueError(f"seen_openings: shares must be in [0, 1], got {fs}, {fe} for {sig[:20]!r}")
         return v
 
     @field_validator("population_block")

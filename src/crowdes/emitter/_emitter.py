@@ -46,7 +46,7 @@ from crowdes.emitter._features import (
     world_to_uv,
 )
 from crowdes.emitter._groups import expand_groups, group_ids, group_sizes
-from crowdes.emitter._layout import Layout, appearance_weights, proposal_power, scene_fingerprint
+from crowdes.emitter._layout import Layout, appearance_weights, camera_settings, scene_fingerprint
 from crowdes.emitter._openings import snap_to_openings
 from crowdes.emitter._population import (
     PopulationState,
@@ -277,12 +277,11 @@ class Emitter:
         if navmesh is None:
             assert scene.walkable is not None  # checked by scene_input_maps
             navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
-        ext, cfg = scene_extent_m(scene), self.config
-        power = proposal_power(scene_fingerprint(maps_in, ext), power=cfg.appearance_power,
-                               power_seen=cfg.appearance_power_seen, seen=cfg.seen_scenes)
+        ext = scene_extent_m(scene)
+        power, target = camera_settings(scene_fingerprint(maps_in, ext), self.config)
         lay = Layout(
             scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
-            cell_area_m2=areas, navmesh=navmesh, extent_m=ext, proposal_power=power,
+            cell_area_m2=areas, navmesh=navmesh, extent_m=ext, proposal_power=power, opening_target=target,
         )
         self._layouts[scene] = lay
         return lay

@@ -16,8 +16,17 @@ from crowdes.emitter._features import positions_map
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
 
-__all__ = ["Layout", "appearance_at", "appearance_weights", "island_fix", "proposal_power", "same_scene",
-           "scene_fingerprint"]
+__all__ = [
+    "Layout",
+    "appearance_at",
+    "appearance_weights",
+    "camera_settings",
+    "island_fix",
+    "opening_target",
+    "proposal_power",
+    "same_scene",
+    "scene_fingerprint",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +44,8 @@ class Layout:
         proposal_power: The start proposals and guidance weights follow
             ``appearance ** proposal_power`` (1 = M_A as it is; see
             ``EmitterConfig.appearance_power``).
+        opening_target: ``(starts, ends)`` shares near an opening that the emitter aims at on
+            this scene (its camera's, ``EmitterConfig.seen_openings``); None = the config's.
     """
 
     scene_maps: FloatArray
@@ -45,6 +56,7 @@ class Layout:
     navmesh: NavMesh
     extent_m: tuple[float, float]
     proposal_power: float = 1.0
+    opening_target: tuple[float, float] | None = None
     _centroids: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -71,7 +83,7 @@ class Layout:
         if p.size < 1 or not np.all(np.isfinite(p)) or (p < 0).any() or p.sum() <= 0:
             raise ValidationError(f"population probabilities must be finite, >= 0 and not all 0, got {p[:8]}")
         return Layout(self.scene_maps, self.appearance, self.population_map, p / p.sum(),
-                      self.cell_area_m2, self.navmesh, self.extent_m, self.proposal_power)
+                      self.cell_area_m2, self.navmesh, self.extent_m, self.proposal_power, self.opening_target)
 
     @property
     def fingerprint(self) -> str:
@@ -209,3 +221,25 @@ def proposal_power(fingerprint: str, *, power: float, power_seen: float | None, 
     if power_seen is not None and any(same_scene(fingerprint, s) for s in seen):
         return float(power_seen)
     return float(power)
+
+
+def opening_target(fingerprint: str, seen: tuple[tuple[str, float, float], ...]) -> tuple[float, float] | None:
+    """The ``(starts, ends)`` opening shares fitted for the scene's camera (the first matching entry), or None.
+
+    Example:
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> sig = scene_fingerprint(m, (10.0, 8.0))
+        >>> opening_target(sig, ((sig, 0.9, 0.8),)), opening_target(sig, ())
+        ((0.9, 0.8), None)
+    """
+    for sig, fs, fe in seen:
+        if same_scene(fingerprint, sig):
+            return float(fs), float(fe)
+    return None
+
+
+def camera_settings(fingerprint: str, config: Any) -> tuple[float, tuple[float, float] | None]:
+    """``(proposal power, opening target)`` of a scene with this signature under an ``EmitterConfig``."""
+    power = proposal_power(fingerprint, power=config.appearance_power, power_seen=config.appearance_power_seen,
+                           seen=config.seen_scenes)
+    return power, opening_target(fingerprint, config.seen_openings)

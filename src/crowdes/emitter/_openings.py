@@ -89,12 +89,16 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
         radius_m: Distance (m) from an opening within which a point counts as at it.
         fraction: ``(starts, ends)``: the shares of starts and ends near an opening that the
             snap aims at (per call, :func:`snap_probs`), in place of ``prob``; None = ``prob``.
+            A layout with a camera's own fitted shares (``layout.opening_target``, from
+            ``EmitterConfig.seen_openings``) aims at those instead.
 
     Returns:
         (N, 7) a copy of ``raw`` with moved starts / ends (a scene without
         openings, or ``prob = 0``: ``raw`` itself).
     """
     n = raw.shape[0]
+    if layout.opening_target is not None:
+        fraction = layout.opening_target
     if n == 0 or (prob <= 0.0 and fraction is None):
         return raw
     op, inset, comp_op = _scene_openings(scene, layout)

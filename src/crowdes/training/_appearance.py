@@ -55,6 +55,10 @@ def fit_appearance_power(
     smoothing) with every power of ``grid`` on the seen scenes; the power with the lowest mean of
     ``Kinem. / Kinem.(grid[0]) + DTW / DTW(grid[0])`` is kept. Without such recordings the
     power is ``grid[0]`` and ``seen_scenes`` is empty. ``appearance_power`` (other scenes) is not changed.
+    Then, at that power, each of those recordings is generated once more aiming at its camera's share
+    of starts and ends near an opening as measured on its *sibling* recordings
+    (:func:`~crowdes.emitter.fit_opening_fraction`, leave one out); each camera whose recordings score
+    lower that way keeps its shares over all its recordings in ``seen_openings``.
 
     Args:
         model: The trained pipeline; its emitter's config is replaced by the fitted one.
@@ -66,15 +70,14 @@ def fit_appearance_power(
         log: Receives one line per recording and seed.
 
     Returns:
-        ``{"power_seen", "seen_scenes", "fit": {"grid", "scores", "per_recording", "recordings",
-        "seeds", "eval_fps", "max_duration_s"}}``.
+        ``{"power_seen", "seen_scenes", "seen_openings", "fit": {"grid", "scores", "per_recording",
+        "openings_scores" ({camera's first recording: [without, with]}), "recordings", "seeds", "eval_fps", "max_duration_s"}}``.
 
     Raises:
         ValidationError: no recordings, an empty or out-of-range grid, no seeds, or a
             non-positive ``max_duration_s`` / ``eval_fps``.
     """
     from crowdes.emitter import same_scene
-    from crowdes.metrics import dtw_distance, kinematics
     from crowdes.training._crowd_smoothing import _Fitted
 
     powers = _checked(recordings, grid, seeds, max_duration_s, eval_fps)
@@ -82,38 +85,93 @@ def fit_appearance_power(
     em = model.emitter
     tests = [_Fitted.of(rec, eval_fps, max_duration_s) for rec in recordings]
     prints = [em.layout(em.walking_scene(t.scene)).fingerprint for t in tests]
-    twice = [any(same_scene(prints[i], f) for j, f in enumerate(prints) if j != i) for i in range(len(tests))]
-    shared = [t for t, tw in zip(tests, twice, strict=True) if tw]
+    camera = [[j for j, f in enumerate(prints) if same_scene(p, f)] for p in prints]  # each recording's camera
     # only cameras with two or more training recordings: there the fit measures the power, and the layout
     # net learned where people come and go from more than one crowd
-    seen = tuple(sorted({f for f, tw in zip(prints, twice, strict=True) if tw}))
-    base = em.config.model_copy(update={"seen_scenes": seen})
+    shared = [i for i in range(len(tests)) if len(camera[i]) > 1]
+    seen = tuple(sorted({prints[i] for i in shared}))
+    base = em.config.model_copy(update={"seen_scenes": seen, "seen_openings": ()})
     rows: dict[str, list[list[float]]] = {}
+    first: dict[tuple[int, int], tuple[float, float]] = {}  # (recording, seed) -> Kinem., DTW at grid[0]
     try:
-        for t in shared:
+        for i in shared:
             for s in seeds:
-                kin, dt = [], []
-                for p in powers:
-                    em.config = base.model_copy(update={"appearance_power_seen": p})
-                    sc = model.rollout(t.scene, t.duration, None, seed=int(s), fps=t.fps, progress=False).to_scenario()
-                    kin.append(float(kinematics(sc, t.ref, scene=t.scene)))
-                    dt.append(float(dtw_distance(sc, t.ref, scene=t.scene)))
-                rows.setdefault(t.name, []).append(_relative(kin, dt))
-                say(f"{t.name} (seed {s}): " + ", ".join(
-                    f"power {p:g}: Kinem. {k:.3f} DTW {d:.3f}" for p, k, d in zip(powers, kin, dt, strict=True)))
+                scores = [_score(model, tests[i], int(s), base.model_copy(update={"appearance_power_seen": p}))
+                          for p in powers]
+                first[(i, int(s))] = scores[0]
+                rows.setdefault(tests[i].name, []).append(_relative([k for k, _ in scores], [d for _, d in scores]))
+                say(f"{tests[i].name} (seed {s}): " + ", ".join(
+                    f"power {p:g}: Kinem. {k:.3f} DTW {d:.3f}" for p, (k, d) in zip(powers, scores, strict=True)))
+        every = [r for rs in rows.values() for r in rs]
+        mean = np.mean(every, axis=0) if every else np.zeros(len(powers))
+        best = float(powers[int(np.argmin(mean))])
+        with_op, without = _opening_rows(model, recordings, tests, prints, camera, shared,
+                                         base.model_copy(update={"appearance_power_seen": best}),
+                                         first, [r[powers.index(best)] for i in shared for r in rows[tests[i].name]],
+                                         seeds, say)
     finally:
         em.config = base
-    every = [r for rs in rows.values() for r in rs]
-    mean = np.mean(every, axis=0) if every else np.zeros(len(powers))
-    best = float(powers[int(np.argmin(mean))])
-    em.config = base.model_copy(update={"appearance_power_seen": best})
+    # per camera: its shares are kept where they scored lower on its own recordings
+    kept = [c for c in with_op if float(np.mean(with_op[c])) < float(np.mean(without[c]))]
+    shares = {f: _camera_shares(recordings, prints, f, float(base.opening_radius_m)) for f in seen
+              if any(same_scene(f, prints[c]) for c in kept)}
+    openings = tuple((f, *v) for f, v in shares.items() if v is not None)
+    em.config = base.model_copy(update={"appearance_power_seen": best, "seen_openings": openings})
     return {
-        "power_seen": best, "seen_scenes": list(seen),
+        "power_seen": best, "seen_scenes": list(seen), "seen_openings": [list(o) for o in openings],
         "fit": {"grid": powers, "scores": [round(float(v), 4) for v in mean],
                 "per_recording": {k: [round(float(v), 4) for v in np.mean(r, axis=0)] for k, r in rows.items()},
-                "recordings": [t.name for t in shared], "seeds": [int(s) for s in seeds],
+                "openings_scores": {tests[c].name: [round(float(np.mean(without[c])), 4),
+                                                    round(float(np.mean(with_op[c])), 4)] for c in with_op},
+                "recordings": [tests[i].name for i in shared], "seeds": [int(s) for s in seeds],
                 "eval_fps": "native" if eval_fps is None else float(eval_fps), "max_duration_s": float(max_duration_s)},
     }
+
+
+def _opening_rows(model: CrowdES, recordings: Sequence[Any], tests: list[Any], prints: list[str],
+                  camera: list[list[int]], shared: list[int], cfg: Any, first: dict[tuple[int, int], tuple[float, float]],
+                  best_rows: list[float], seeds: Sequence[int],
+                  say: Callable[[str], None]) -> tuple[dict[int, list[float]], dict[int, list[float]]]:
+    """Scores of each shared recording aiming at its camera's opening shares measured on its siblings
+    (leave one out), and the same rows at the best power alone, keyed by the camera's first recording.
+
+    ``best_rows`` holds the relative score at the best power for ``shared`` x ``seeds`` in that order.
+    """
+    from crowdes.emitter import fit_opening_fraction
+
+    radius = float(cfg.opening_radius_m)
+    with_op: dict[int, list[float]] = {}
+    without: dict[int, list[float]] = {}
+    for n, i in enumerate(shared):
+        target = fit_opening_fraction([recordings[j] for j in camera[i] if j != i], radius_m=radius)
+        if target is None:
+            continue
+        for m, s in enumerate(seeds):
+            k, d = _score(model, tests[i], int(s), cfg.model_copy(update={"seen_openings": ((prints[i], *target),)}))
+            k0, d0 = first[(i, int(s))]
+            with_op.setdefault(camera[i][0], []).append(k / max(k0, 1e-9) + d / max(d0, 1e-9))
+            without.setdefault(camera[i][0], []).append(best_rows[n * len(seeds) + m])
+            say(f"{tests[i].name} (seed {s}): power {cfg.appearance_power_seen:g} + its camera's opening shares "
+                f"{target[0]:.2f} / {target[1]:.2f}: Kinem. {k:.3f} DTW {d:.3f}")
+    return with_op, without
+
+
+def _score(model: CrowdES, t: Any, seed: int, config: Any) -> tuple[float, float]:
+    """Kinem. and DTW of the model's crowd on a training recording under an emitter config."""
+    from crowdes.metrics import dtw_distance, kinematics
+
+    model.emitter.config = config
+    sc = model.rollout(t.scene, t.duration, None, seed=seed, fps=t.fps, progress=False).to_scenario()
+    return float(kinematics(sc, t.ref, scene=t.scene)), float(dtw_distance(sc, t.ref, scene=t.scene))
+
+
+def _camera_shares(recordings: Sequence[Any], prints: list[str], sig: str,
+                   radius: float) -> tuple[float, float] | None:
+    """The opening shares of all the training recordings of one camera (None: its scene has no opening)."""
+    from crowdes.emitter import fit_opening_fraction, same_scene
+
+    return fit_opening_fraction([r for r, f in zip(recordings, prints, strict=True) if same_scene(sig, f)],
+                                radius_m=radius)
 
 
 def _relative(kin: list[float], dt: list[float]) -> list[float]:
