@@ -133,6 +133,7 @@ def test_fit_scores_shared_cameras_and_keeps_the_best(recs: dict[str, object]) -
     # nothing to score: the first power, no rollout
     lone = fit_appearance_power(CrowdES.from_pretrained(), [recs["seq_eth"]], grid=(2.0, 4.0), seeds=(0,))
     assert lone["power_seen"] == 2.0 and lone["fit"]["recordings"] == [] and lone["seen_scenes"] == []
+    assert lone["fit"]["scores"] == []  # nothing scored
 
 
 @pytest.mark.parametrize(("kw", "match"), [
@@ -176,6 +177,11 @@ def test_cli_fits_and_stores_without_touching_the_weights(data_dir: Path, tmp_pa
     after = Emitter.from_pretrained(d / "emitter")
     for a, b in zip(before.denoiser.state_dict().values(), after.denoiser.state_dict().values(), strict=True):
         assert torch.equal(a, b)
+    # one recording: no camera seen twice, said so; the power is the grid's first and applies nowhere
+    assert main(["train", "appearance", "--model", str(d), "--recordings", "seq_eth", "--data-dir", str(data_dir),
+                 "--quiet"]) == 0
+    assert "no camera with two or more training recordings" in capsys.readouterr().out
+    assert Emitter.from_pretrained(d / "emitter").config.seen_scenes == ()
     with pytest.raises(SystemExit):
         main(["train", "appearance"])  # --model is required
 

@@ -103,8 +103,8 @@ def fit_appearance_power(
                 say(f"{tests[i].name} (seed {s}): " + ", ".join(
                     f"power {p:g}: Kinem. {k:.3f} DTW {d:.3f}" for p, (k, d) in zip(powers, scores, strict=True)))
         every = [r for rs in rows.values() for r in rs]
-        mean = np.mean(every, axis=0) if every else np.zeros(len(powers))
-        best = float(powers[int(np.argmin(mean))])
+        mean = np.mean(every, axis=0) if every else np.zeros(0)  # nothing to score: the first power
+        best = float(powers[int(np.argmin(mean))]) if every else float(powers[0])
         with_op, without = _opening_rows(model, recordings, tests, prints, camera, shared,
                                          base.model_copy(update={"appearance_power_seen": best}),
                                          first, [r[powers.index(best)] for i in shared for r in rows[tests[i].name]],
