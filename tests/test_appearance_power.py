@@ -85,7 +85,7 @@ def test_a_higher_power_moves_starts_to_where_people_appear(recs: dict[str, obje
         model = CrowdES.from_pretrained()
         em = model.emitter
         em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": p,
-                                                 "seen_scenes": (_sig(em, rec),)})
+                                                 "seen_scenes": (_sig(em, rec),), "seen_openings": ()})
         sc = model.rollout(rec.scene, 120.0, None, seed=3, fps=2.5).to_scenario()  # type: ignore[attr-defined]
         shares[p] = opening_shares(sc, rec.scene, radius_m=1.0).start  # type: ignore[attr-defined]
     assert shares[8.0] >= shares[1.0] + 0.2, shares
@@ -96,7 +96,7 @@ def test_a_camera_opening_target_moves_its_starts_and_ends_there(recs: dict[str,
     rec, other = recs["crowds_zara01"], recs["seq_hotel"]
     model = CrowdES.from_pretrained()
     em = model.emitter
-    em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": None})
+    em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": None, "seen_openings": ()})
     before = opening_shares(model.rollout(rec.scene, 120.0, None, seed=1, fps=2.5).to_scenario(),  # type: ignore[attr-defined]
                             rec.scene, radius_m=1.0)  # type: ignore[attr-defined]
     em.config = em.config.model_copy(update={"seen_openings": ((_sig(em, rec), 0.97, 0.97),)})
@@ -196,3 +196,32 @@ def test_the_shipped_power_is_the_fit_of_the_training_command(shipped: CrowdES, 
     power = {n: em.layout(em.walking_scene(r.scene)).proposal_power for n, r in recs.items()}  # type: ignore[attr-defined]
     assert power["crowds_zara02"] == power["students001"] == em.config.appearance_power_seen
     assert power["seq_eth"] == power["seq_hotel"] == 1.0
+    # the cameras whose own opening shares scored better keep them (the fit's per-camera rows say which)
+    kept = {n for n, (a, b) in fit["openings_scores"].items() if b < a}
+    target = {n: em.layout(em.walking_scene(r.scene)).opening_target for n, r in recs.items()}  # type: ignore[attr-defined]
+    assert (target["crowds_zara02"] is not None) == ("crowds_zara01" in kept)
+    assert target["seq_eth"] is None and target["seq_hotel"] is None
+
+
+def test_a_moved_end_keeps_the_trips_direction() -> None:
+    """On a seen camera (``_ray_exit``): the end goes on along start -> end to the opening it meets first,
+    the start back along it; a trip that meets no allowed opening keeps the nearest-opening choice."""
+    from crowdes.emitter._openings import _ray_exit
+    from crowdes.scene import Openings
+
+    # a 10 m square: left edge x = 0 (y 2..8), right edge x = 10 (y 0..10), bottom y = 0 (x 0..10)
+    seg = np.array([[[0.0, 2.0], [0.0, 8.0]], [[10.0, 0.0], [10.0, 10.0]], [[0.0, 0.0], [10.0, 0.0]]])
+    op = Openings(segments=seg, widths=np.array([6.0, 10.0, 10.0]), sides=("left", "right", "bottom"),
+                  inward=np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]]))
+    s = np.array([[1.0, 5.0], [2.0, 5.0], [5.0, 5.0]])
+    e = np.array([[5.0, 6.0], [4.0, 5.0], [5.0, 5.0]])  # the last trip has no direction
+    allowed = np.ones((3, 3), dtype=bool)
+    k, q = _ray_exit(op, s, e, allowed, np.full(3, 2), np.full((3, 2), -1.0))
+    assert k.tolist() == [1, 1, 2]
+    np.testing.assert_allclose(q[:2], [[10.0, 7.25], [10.0, 5.0]])
+    np.testing.assert_allclose(q[2], [-1.0, -1.0])  # the fallback's point
+    back, qb = _ray_exit(op, e, s, allowed, np.full(3, 2), np.full((3, 2), -1.0))  # a start: backwards
+    assert back[:2].tolist() == [0, 0]
+    np.testing.assert_allclose(qb[1], [0.0, 5.0])
+    only_bottom = np.array([[False, False, True]] * 3)
+    assert _ray_exit(op, s, e, only_bottom, np.full(3, 2), np.zeros((3, 2)))[0].tolist() == [2, 2, 2]

@@ -6,6 +6,10 @@ third of the default model's agents appeared and vanished in the middle. :func:`
 a generated start or end that lies farther than ``radius_m`` from every opening onto the nearest one of
 its walkable island (an end onto the nearest *other* opening than its start's, where there is one, so a
 trip crosses the scene), at the point of the opening closest to it, half a metre inside the picture.
+On a camera the training saw (a layout with its own ``opening_target``, ``EmitterConfig.seen_openings``)
+a moved point keeps the trip's planned direction instead: the end goes on along start -> end to the
+opening it meets first, the start back along it (on ZARA the nearest opening of a point on the
+sidewalk is often the road's edge along the bottom border, where 2 % of the real trips end).
 Points already near an opening are the model's, untouched.
 """
 
@@ -57,6 +61,27 @@ def _pick(dist: FloatArray, allowed: np.ndarray[Any, np.dtype[np.bool_]]) -> Int
     k = np.argmin(d, axis=1)
     out: IntArray = np.where(np.isfinite(d[np.arange(d.shape[0]), k]), k, -1).astype(np.int64)
     return out
+
+
+def _ray_exit(op: Openings, s: FloatArray, e: FloatArray, allowed: np.ndarray[Any, np.dtype[np.bool_]],
+              fallback: IntArray, fallback_q: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Per trip, the allowed opening that the ray from ``e`` onwards in the direction ``e - s`` meets first, and
+    where (N, 2); ``fallback`` / ``fallback_q`` where it meets none (or the trip has no direction)."""
+    a, b = op.segments[:, 0], op.segments[:, 1]  # (M, 2)
+    d = e - s  # (N, 2)
+    w = b - a  # (M, 2)
+    den = d[:, None, 0] * w[None, :, 1] - d[:, None, 1] * w[None, :, 0]  # (N, M) cross(d, w)
+    ae = a[None] - e[:, None]  # (N, M, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ae[..., 0] * w[None, :, 1] - ae[..., 1] * w[None, :, 0]) / den  # along the ray
+        v = (ae[..., 0] * d[:, None, 1] - ae[..., 1] * d[:, None, 0]) / den  # along the opening
+    hit = allowed & (np.abs(den) > 1e-12) & (t > 0) & (v >= 0) & (v <= 1)
+    t = np.where(hit, t, np.inf)
+    k = np.argmin(t, axis=1)
+    rows = np.arange(e.shape[0])
+    ok = np.isfinite(t[rows, k])
+    q = np.where(ok[:, None], e + np.where(ok, t[rows, k], 0.0)[:, None] * d, fallback_q)
+    return np.where(ok, k, fallback).astype(np.int64), q
 
 
 def snap_probs(near: np.ndarray[Any, np.dtype[np.bool_]], target: float) -> float:
@@ -118,19 +143,27 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
         p_s, p_e = snap_probs(~far_s, fraction[0]), snap_probs(~far_e, fraction[1])
     move_s = far_s & (u[0] < p_s)
     ks = _pick(ds, same)
-    move_s &= ks >= 0
     rows = np.arange(n)
+    qs_k = qs[rows, ks]
+    if layout.opening_target is not None:
+        # on a camera the training saw, a moved start / end keeps the trip's planned direction: the start
+        # goes back along it to the opening the person came in by, the end on to the one they leave by
+        ks, qs_k = _ray_exit(op, e, s, same, ks, qs_k)
+    move_s &= ks >= 0
     s_new = s.copy()
-    s_new[move_s] = _place(op, inset, ks[move_s], qs[rows, ks][move_s])
+    s_new[move_s] = _place(op, inset, ks[move_s], qs_k[move_s])
     # the opening the (new) start is at: an end moved onto an opening avoids it where the island has another
     ks_at = _pick(op.distances(s_new)[0], same)
     move_e = far_e & (u[1] < p_e)
     other = same & (np.arange(len(op))[None, :] != ks_at[:, None])
     ke = _pick(de, other)
     ke = np.where(ke >= 0, ke, _pick(de, same))
+    qe_k = qe[rows, ke]
+    if layout.opening_target is not None:
+        ke, qe_k = _ray_exit(op, s_new, e, other, ke, qe_k)
     move_e &= ke >= 0
     e_new = e.copy()
-    e_new[move_e] = _place(op, inset, ke[move_e], qe[rows, ke][move_e])
+    e_new[move_e] = _place(op, inset, ke[move_e], qe_k[move_e])
     out = raw.copy()
     if move_s.any():
         out[move_s, 3:5] = world_to_uv(scene, s_new[move_s])
