@@ -191,11 +191,12 @@ def _fit_appearance(root: Path, split: str, data_dir: Any, device: str, argv: li
     from crowdes.emitter import Emitter
 
     d = root / split / "emitter"
-    if "appearance_fit" in Emitter.from_pretrained(d).training_info:
+    em = Emitter.from_pretrained(d)  # one read: its fit record and, without one, its power
+    if "appearance_fit" in em.training_info:
         return False
     if not train_missing:
         say(f"{d}: no appearance fit (crowdes {' '.join(argv)}); M_A to its power "
-            f"{Emitter.from_pretrained(d).config.appearance_power:g} on every scene")
+            f"{em.config.appearance_power:g} on every scene")
         return False
     from crowdes.training import fit_model_appearance
 

@@ -149,7 +149,7 @@ def _opening_rows(model: CrowdES, recordings: Sequence[Any], tests: list[Any], p
         for m, s in enumerate(seeds):
             k, d = _score(model, tests[i], int(s), cfg.model_copy(update={"seen_openings": ((prints[i], *target),)}))
             k0, d0 = first[(i, int(s))]
-            with_op.setdefault(camera[i][0], []).append(k / max(k0, 1e-9) + d / max(d0, 1e-9))
+            with_op.setdefault(camera[i][0], []).append(_relative([k0, k], [d0, d])[1])
             without.setdefault(camera[i][0], []).append(best_rows[n * len(seeds) + m])
             say(f"{tests[i].name} (seed {s}): power {cfg.appearance_power_seen:g} + its camera's opening shares "
                 f"{target[0]:.2f} / {target[1]:.2f}: Kinem. {k:.3f} DTW {d:.3f}")
