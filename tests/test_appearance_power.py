@@ -116,7 +116,8 @@ def test_fit_scores_shared_cameras_and_keeps_the_best(recs: dict[str, object]) -
     out = fit_appearance_power(model, chosen, grid=(1.0, 4.0), seeds=(0,), max_duration_s=40.0, log=lines.append)
     fit = out["fit"]
     assert fit["recordings"] == ["crowds_zara01", "crowds_zara03"]  # ETH's camera has no sibling
-    assert len(lines) == 4 and fit["scores"][0] == 2.0  # relative to the first power; then the openings rows
+    # relative to the first power; then the openings rows, the density rows (ETH's: its two halves in time)
+    assert len(lines) == 8 and fit["scores"][0] == 2.0
     assert lines[2].startswith("crowds_zara01") and "opening shares 0.9" in lines[2]  # zara03's (leave one out)
     without, with_op = fit["openings_scores"]["crowds_zara01"]  # one camera
     if with_op < without:  # kept: the camera's shares over both recordings

@@ -10,7 +10,7 @@ Modules: ``_config`` (records, constants), ``_features`` (scene input maps and
 other network inputs), ``_layout`` (:class:`Layout`), ``_population`` (the
 target chain and its blocks), ``_groups`` (groups walking together),
 ``_crowd`` (:class:`CurrentCrowd`), ``_openings`` (starts and ends at the
-scene's openings), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,
+scene's openings), ``_density`` (a trained camera's own density of starts), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,
 raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
 """
 
@@ -25,6 +25,12 @@ from crowdes.emitter._config import (
     SamplingOptions,
 )
 from crowdes.emitter._crowd import CurrentCrowd
+from crowdes.emitter._density import (
+    DENSITY_CELLS,
+    decode_density,
+    encode_density,
+    fit_start_density,
+)
 from crowdes.emitter._emitter import BACKBONES, Emitter
 from crowdes.emitter._features import (
     blur_normalise,
@@ -44,6 +50,7 @@ __all__ = [
     "AGENT_FIELDS",
     "BACKBONES",
     "CHECKPOINT_VERSION",
+    "DENSITY_CELLS",
     "CurrentCrowd",
     "Emitter",
     "EmitterConfig",
@@ -55,8 +62,11 @@ __all__ = [
     "block_length",
     "blur_normalise",
     "cell_areas",
+    "decode_density",
+    "encode_density",
     "fit_class_walk_ratio",
     "fit_opening_fraction",
+    "fit_start_density",
     "global_condition",
     "next_quantile",
     "positions_map",

@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import ConfigDict, Field, field_validator
 
 from crowdes._model import Record
+from crowdes.errors import ValidationError
 from crowdes.params import normalised_shares
 
 __all__ = ["AGENT_FIELDS", "CHECKPOINT_VERSION", "EmitterConfig", "EmitterStats", "SamplingOptions"]
@@ -126,6 +127,11 @@ class EmitterConfig(Record):
             opening (:func:`~crowdes.emitter.fit_opening_fraction`), which the emitter aims at
             on that camera's scenes (as ``opening_fraction`` does everywhere); stored by
             :func:`crowdes.training.fit_appearance_power` where it scored better; () = none.
+        seen_starts: ``(signature, density)`` per camera with two or more training recordings: where
+            their real people appear and leave (:func:`~crowdes.emitter.fit_start_density`, stored as
+            :data:`~crowdes.emitter.DENSITY_CELLS` squared cells of two hex digits), which that camera's
+            start proposals and guidance weights follow instead of M_A; stored by
+            :func:`crowdes.training.fit_appearance_power` where it scored better; () = none.
         class_min_ratio: On a scene with known semantics, walkable classes whose
             ``class_walk_ratio`` is below this are not walked on (paths, starts and ends
             keep to the preferred ground, unless that would leave less than a quarter of
@@ -157,6 +163,7 @@ class EmitterConfig(Record):
     appearance_power_seen: float | None = Field(default=None, ge=0.25, le=16.0)
     seen_scenes: tuple[str, ...] = Field(default=(), max_length=4096)
     seen_openings: tuple[tuple[str, float, float], ...] = Field(default=(), max_length=4096)
+    seen_starts: tuple[tuple[str, str], ...] = Field(default=(), max_length=4096)
 
     @field_validator("opening_fraction")
     @classmethod
@@ -171,6 +178,18 @@ class EmitterConfig(Record):
         for sig, fs, fe in v:
             if not (0.0 <= fs <= 1.0 and 0.0 <= fe <= 1.0):
                 raise ValueError(f"seen_openings: shares must be in [0, 1], got {fs}, {fe} for {sig[:20]!r}")
+        return v
+
+    @field_validator("seen_starts")
+    @classmethod
+    def _check_seen_starts(cls, v: tuple[tuple[str, str], ...]) -> tuple[tuple[str, str], ...]:
+        from crowdes.emitter._density import decode_density
+
+        for sig, text in v:
+            try:
+                decode_density(text)
+            except ValidationError as e:
+                raise ValueError(f"seen_starts: {e} (camera {sig[:20]!r})") from None
         return v
 
     @field_validator("population_block")

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from crowdes._types import FloatArray
+from crowdes.emitter._density import decode_density, resample_density
 from crowdes.emitter._features import positions_map
 from crowdes.errors import ValidationError
 from crowdes.navmesh import NavMesh
@@ -20,6 +21,7 @@ __all__ = [
     "Layout",
     "appearance_at",
     "appearance_weights",
+    "camera_density",
     "camera_settings",
     "island_fix",
     "opening_target",
@@ -46,6 +48,9 @@ class Layout:
             ``EmitterConfig.appearance_power``).
         opening_target: ``(starts, ends)`` shares near an opening that the emitter aims at on
             this scene (its camera's, ``EmitterConfig.seen_openings``); None = the config's.
+        start_density: (DENSITY_CELLS, DENSITY_CELLS) density of this camera's real starts and ends
+            (``EmitterConfig.seen_starts``, :func:`~crowdes.emitter.fit_start_density`); where set, the
+            start proposals and guidance weights follow it instead of M_A. None = M_A.
     """
 
     scene_maps: FloatArray
@@ -57,6 +62,7 @@ class Layout:
     extent_m: tuple[float, float]
     proposal_power: float = 1.0
     opening_target: tuple[float, float] | None = None
+    start_density: FloatArray | None = None
     _centroids: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -83,7 +89,8 @@ class Layout:
         if p.size < 1 or not np.all(np.isfinite(p)) or (p < 0).any() or p.sum() <= 0:
             raise ValidationError(f"population probabilities must be finite, >= 0 and not all 0, got {p[:8]}")
         return Layout(self.scene_maps, self.appearance, self.population_map, p / p.sum(),
-                      self.cell_area_m2, self.navmesh, self.extent_m, self.proposal_power, self.opening_target)
+                      self.cell_area_m2, self.navmesh, self.extent_m, self.proposal_power, self.opening_target,
+                      self.start_density)
 
     @property
     def fingerprint(self) -> str:
@@ -92,10 +99,13 @@ class Layout:
 
     @property
     def proposal_map(self) -> FloatArray:
-        """(R, R) ``appearance ** proposal_power`` on walkable cells (0 elsewhere); cached."""
+        """(R, R) ``appearance ** proposal_power`` (the camera's ``start_density`` where set) on walkable
+        cells (0 elsewhere); cached."""
         cache = self._centroids
         if "proposal" not in cache:
-            cache["proposal"] = self.appearance ** self.proposal_power * (self.scene_maps[0] > 0)
+            base = (self.appearance ** self.proposal_power if self.start_density is None
+                    else resample_density(self.start_density, self.resolution))
+            cache["proposal"] = base * (self.scene_maps[0] > 0)
         out: FloatArray = cache["proposal"]
         return out
 
@@ -238,8 +248,26 @@ def opening_target(fingerprint: str, seen: tuple[tuple[str, float, float], ...])
     return None
 
 
-def camera_settings(fingerprint: str, config: Any) -> tuple[float, tuple[float, float] | None]:
-    """``(proposal power, opening target)`` of a scene with this signature under an ``EmitterConfig``."""
+def camera_density(fingerprint: str, seen: tuple[tuple[str, str], ...]) -> FloatArray | None:
+    """The stored start density (``(signature, text)`` entries, :func:`~crowdes.emitter._density.encode_density`)
+    of the scene's camera, the first matching entry's, or None.
+
+    Example:
+        >>> from crowdes.emitter._density import encode_density
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> sig = scene_fingerprint(m, (10.0, 8.0))
+        >>> d = np.ones((32, 32)); d[0, 0] = 4.0
+        >>> float(camera_density(sig, ((sig, encode_density(d)),))[0, 0]), camera_density(sig, ())
+        (1.0, None)
+    """
+    for sig, text in seen:
+        if same_scene(fingerprint, sig):
+            return decode_density(text)
+    return None
+
+
+def camera_settings(fingerprint: str, config: Any) -> tuple[float, tuple[float, float] | None, FloatArray | None]:
+    """``(proposal power, opening target, start density)`` of a scene with this signature under an ``EmitterConfig``."""
     power = proposal_power(fingerprint, power=config.appearance_power, power_seen=config.appearance_power_seen,
                            seen=config.seen_scenes)
-    return power, opening_target(fingerprint, config.seen_openings)
+    return power, opening_target(fingerprint, config.seen_openings), camera_density(fingerprint, config.seen_starts)

@@ -14,7 +14,9 @@ The fit (:func:`fit_appearance_power`) scores each candidate power on the traini
 whose camera has another training recording (the condition of a test recording on a trained
 camera: the layout net's maps depend on the scene only, so the recording's own tracks are the
 only thing the net saw beyond its siblings'), with the full pipeline, against the recording's
-own tracks: Kinem. and DTW, each relative to the first candidate's, summed.
+own tracks: Kinem. and DTW, each relative to the first candidate's, summed. The same score decides,
+per camera, its own opening shares and its own density of starts (``seen_starts``; a camera with one
+training recording is scored on the two halves of it, each generated with the other's density).
 """
 
 from __future__ import annotations
@@ -25,12 +27,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from crowdes.emitter import encode_density
 from crowdes.errors import ValidationError
 
 if TYPE_CHECKING:
     from crowdes.pipeline import CrowdES
 
 __all__ = ["APPEARANCE_POWER_GRID", "fit_appearance_power"]
+
+_MIN_HALF_S = 20.0
+"""Shortest half (s) of a lone camera's recording that the density step scores."""
 
 APPEARANCE_POWER_GRID: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
 """Candidate powers of :func:`fit_appearance_power` (the first is the reference of the scores)."""
@@ -58,7 +64,11 @@ def fit_appearance_power(
     Then, at that power, each of those recordings is generated once more aiming at its camera's share
     of starts and ends near an opening as measured on its *sibling* recordings
     (:func:`~crowdes.emitter.fit_opening_fraction`, leave one out); each camera whose recordings score
-    lower that way keeps its shares over all its recordings in ``seen_openings``.
+    lower that way keeps its shares over all its recordings in ``seen_openings``. Last, on top of that,
+    each such recording is generated with start proposals from its siblings' density of starts and ends
+    (:func:`~crowdes.emitter.fit_start_density`), and the recording of a camera seen once, cut in two
+    halves in time, each half with the other half's; a camera whose rows score lower that way keeps the
+    density of all its recordings in ``seen_starts`` (its power stays ``appearance_power``).
 
     Args:
         model: The trained pipeline; its emitter's config is replaced by the fitted one.
@@ -70,8 +80,9 @@ def fit_appearance_power(
         log: Receives one line per recording and seed.
 
     Returns:
-        ``{"power_seen", "seen_scenes", "seen_openings", "fit": {"grid", "scores", "per_recording",
-        "openings_scores" ({camera's first recording: [without, with]}), "recordings", "seeds", "eval_fps", "max_duration_s"}}``.
+        ``{"power_seen", "seen_scenes", "seen_openings", "seen_starts", "fit": {"grid", "scores", "per_recording",
+        "openings_scores", "starts_scores" (each {camera's first recording: [without, with]}), "recordings",
+        "seeds", "eval_fps", "max_duration_s"}}``.
 
     Raises:
         ValidationError: no recordings, an empty or out-of-range grid, no seeds, or a
@@ -90,70 +101,194 @@ def fit_appearance_power(
     # net learned where people come and go from more than one crowd
     shared = [i for i in range(len(tests)) if len(camera[i]) > 1]
     seen = tuple(sorted({prints[i] for i in shared}))
-    base = em.config.model_copy(update={"seen_scenes": seen, "seen_openings": ()})
-    rows: dict[str, list[list[float]]] = {}
-    first: dict[tuple[int, int], tuple[float, float]] = {}  # (recording, seed) -> Kinem., DTW at grid[0]
+    base = em.config.model_copy(update={"seen_scenes": seen, "seen_openings": (), "seen_starts": ()})
     try:
-        for i in shared:
-            for s in seeds:
-                scores = [_score(model, tests[i], int(s), base.model_copy(update={"appearance_power_seen": p}))
-                          for p in powers]
-                first[(i, int(s))] = scores[0]
-                rows.setdefault(tests[i].name, []).append(_relative([k for k, _ in scores], [d for _, d in scores]))
-                say(f"{tests[i].name} (seed {s}): " + ", ".join(
-                    f"power {p:g}: Kinem. {k:.3f} DTW {d:.3f}" for p, (k, d) in zip(powers, scores, strict=True)))
+        rows, first = _power_rows(model, tests, shared, base, powers, seeds, say)
         every = [r for rs in rows.values() for r in rs]
         mean = np.mean(every, axis=0) if every else np.zeros(0)  # nothing to score: the first power
         best = float(powers[int(np.argmin(mean))]) if every else float(powers[0])
         with_op, without = _opening_rows(model, recordings, tests, prints, camera, shared,
                                          base.model_copy(update={"appearance_power_seen": best}),
-                                         first, [r[powers.index(best)] for i in shared for r in rows[tests[i].name]],
+                                         first, {(i, int(s)): r[powers.index(best)] for i in shared
+                                                 for s, r in zip(seeds, rows[tests[i].name], strict=True)},
                                          seeds, say)
+        openings, now = _openings_kept(recordings, prints, camera, float(base.opening_radius_m), with_op, without)
+        chosen = base.model_copy(update={"appearance_power_seen": best, "seen_openings": openings})
+        seen_starts, now, with_st = _starts_step(model, recordings, tests, prints, camera, chosen, first, now,
+                                                 seeds=seeds, eval_fps=eval_fps, max_duration_s=max_duration_s, say=say)
     finally:
         em.config = base
-    # per camera: its shares are kept where they scored lower on its own recordings
-    kept = [c for c in with_op if float(np.mean(with_op[c])) < float(np.mean(without[c]))]
-    shares = {f: _camera_shares(recordings, prints, f, float(base.opening_radius_m)) for f in seen
-              if any(same_scene(f, prints[c]) for c in kept)}
-    openings = tuple((f, *v) for f, v in shares.items() if v is not None)
-    em.config = base.model_copy(update={"appearance_power_seen": best, "seen_openings": openings})
+    em.config = chosen.model_copy(update={"seen_starts": seen_starts})
     return {
         "power_seen": best, "seen_scenes": list(seen), "seen_openings": [list(o) for o in openings],
+        "seen_starts": [list(o) for o in seen_starts],
         "fit": {"grid": powers, "scores": [round(float(v), 4) for v in mean],
                 "per_recording": {k: [round(float(v), 4) for v in np.mean(r, axis=0)] for k, r in rows.items()},
-                "openings_scores": {tests[c].name: [round(float(np.mean(without[c])), 4),
-                                                    round(float(np.mean(with_op[c])), 4)] for c in with_op},
+                "openings_scores": _camera_scores(tests, camera, without, with_op),
+                "starts_scores": _camera_scores(tests, camera, now, with_st),
                 "recordings": [tests[i].name for i in shared], "seeds": [int(s) for s in seeds],
                 "eval_fps": "native" if eval_fps is None else float(eval_fps), "max_duration_s": float(max_duration_s)},
     }
 
 
-def _opening_rows(model: CrowdES, recordings: Sequence[Any], tests: list[Any], prints: list[str],
-                  camera: list[list[int]], shared: list[int], cfg: Any, first: dict[tuple[int, int], tuple[float, float]],
-                  best_rows: list[float], seeds: Sequence[int],
-                  say: Callable[[str], None]) -> tuple[dict[int, list[float]], dict[int, list[float]]]:
-    """Scores of each shared recording aiming at its camera's opening shares measured on its siblings
-    (leave one out), and the same rows at the best power alone, keyed by the camera's first recording.
+def _power_rows(model: CrowdES, tests: list[Any], shared: list[int], base: Any, powers: list[float],
+                seeds: Sequence[int], say: Callable[[str], None],
+                ) -> tuple[dict[str, list[list[float]]], dict[tuple[int, ...], tuple[float, float]]]:
+    """Relative scores of every power per shared recording (one row per seed), and the (Kinem., DTW) at
+    the first power per (recording, seed)."""
+    rows: dict[str, list[list[float]]] = {}
+    first: dict[tuple[int, ...], tuple[float, float]] = {}
+    for i in shared:
+        for s in seeds:
+            scores = [_score(model, tests[i], int(s), base.model_copy(update={"appearance_power_seen": p}))
+                      for p in powers]
+            first[(i, int(s))] = scores[0]
+            rows.setdefault(tests[i].name, []).append(_relative([k for k, _ in scores], [d for _, d in scores]))
+            say(f"{tests[i].name} (seed {s}): " + ", ".join(
+                f"power {p:g}: Kinem. {k:.3f} DTW {d:.3f}" for p, (k, d) in zip(powers, scores, strict=True)))
+    return rows, first
 
-    ``best_rows`` holds the relative score at the best power for ``shared`` x ``seeds`` in that order.
+
+def _opening_rows(model: CrowdES, recordings: Sequence[Any], tests: list[Any], prints: list[str],
+                  camera: list[list[int]], shared: list[int], cfg: Any, first: dict[tuple[int, ...], tuple[float, float]],
+                  best_rows: dict[tuple[int, ...], float], seeds: Sequence[int],
+                  say: Callable[[str], None]) -> tuple[dict[tuple[int, ...], float], dict[tuple[int, ...], float]]:
+    """Scores of each shared recording aiming at its camera's opening shares measured on its siblings
+    (leave one out), and the same rows at the best power alone (``best_rows``), keyed by (recording, seed).
     """
     from crowdes.emitter import fit_opening_fraction
 
     radius = float(cfg.opening_radius_m)
-    with_op: dict[int, list[float]] = {}
-    without: dict[int, list[float]] = {}
-    for n, i in enumerate(shared):
+    with_op: dict[tuple[int, ...], float] = {}
+    for i in shared:
         target = fit_opening_fraction([recordings[j] for j in camera[i] if j != i], radius_m=radius)
         if target is None:
             continue
-        for m, s in enumerate(seeds):
+        for s in seeds:
             k, d = _score(model, tests[i], int(s), cfg.model_copy(update={"seen_openings": ((prints[i], *target),)}))
             k0, d0 = first[(i, int(s))]
-            with_op.setdefault(camera[i][0], []).append(_relative([k0, k], [d0, d])[1])
-            without.setdefault(camera[i][0], []).append(best_rows[n * len(seeds) + m])
+            with_op[(i, int(s))] = _relative([k0, k], [d0, d])[1]
             say(f"{tests[i].name} (seed {s}): power {cfg.appearance_power_seen:g} + its camera's opening shares "
                 f"{target[0]:.2f} / {target[1]:.2f}: Kinem. {k:.3f} DTW {d:.3f}")
-    return with_op, without
+    return with_op, dict(best_rows)
+
+
+def _openings_kept(recordings: Sequence[Any], prints: list[str], camera: list[list[int]], radius: float,
+                   with_op: dict[tuple[int, ...], float], without: dict[tuple[int, ...], float],
+                   ) -> tuple[tuple[tuple[str, float, float], ...], dict[tuple[int, ...], float]]:
+    """``(seen_openings, rows)``: the shares over all its recordings of each camera whose rows scored lower
+    with its siblings' shares, and the rows of that choice per (recording, seed)."""
+    kept = [c for c in _by_camera(with_op, camera) if _lower(with_op, without, camera, c)]
+    shares = {f: _camera_shares(recordings, prints, f, radius) for f in _signatures(prints, camera, kept)}
+    now = {key: (with_op[key] if camera[key[0]][0] in kept and key in with_op else v) for key, v in without.items()}
+    return tuple((f, *v) for f, v in shares.items() if v is not None), now
+
+
+def _starts_step(model: CrowdES, recordings: Sequence[Any], tests: list[Any], prints: list[str],
+                 camera: list[list[int]], cfg: Any, first: dict[tuple[int, ...], tuple[float, float]],
+                 now: dict[tuple[int, ...], float], *, seeds: Sequence[int], eval_fps: float | None,
+                 max_duration_s: float, say: Callable[[str], None],
+                 ) -> tuple[tuple[tuple[str, str], ...], dict[tuple[int, ...], float], dict[tuple[int, ...], float]]:
+    """The density step on top of ``cfg`` (whose rows are ``now``): ``(seen_starts, rows before, rows with)``.
+
+    Cameras with two or more recordings: leave one out (:func:`_density_rows`); cameras seen once: the two
+    halves of their recording (:func:`_halves_rows`). A camera keeps the density of all its recordings
+    where its rows score lower with it.
+    """
+    from crowdes.emitter import fit_start_density, same_scene
+
+    shared = [i for i in range(len(tests)) if len(camera[i]) > 1]
+    with_st = _density_rows(model, recordings, tests, prints, camera, shared, cfg, first, seeds, say)
+    lone_now, lone_st = _halves_rows(model, recordings, prints, [i for i in range(len(tests)) if len(camera[i]) == 1],
+                                     cfg, seeds, eval_fps, max_duration_s, say)
+    before = {**now, **lone_now}
+    with_st.update(lone_st)
+    dense = [c for c in _by_camera(with_st, camera) if _lower(with_st, before, camera, c)]
+    starts = {f: fit_start_density([r for r, g in zip(recordings, prints, strict=True) if same_scene(f, g)])
+              for f in _signatures(prints, camera, dense)}
+    return tuple((f, encode_density(d)) for f, d in starts.items() if d is not None), before, with_st
+
+
+def _density_rows(model: CrowdES, recordings: Sequence[Any], tests: list[Any], prints: list[str],
+                  camera: list[list[int]], shared: list[int], cfg: Any, first: dict[tuple[int, ...], tuple[float, float]],
+                  seeds: Sequence[int], say: Callable[[str], None]) -> dict[tuple[int, ...], float]:
+    """Scores of each shared recording whose start proposals follow the start density of its camera's
+    *sibling* recordings (:func:`~crowdes.emitter.fit_start_density`, leave one out), on top of ``cfg``,
+    keyed by (recording, seed)."""
+    from crowdes.emitter import fit_start_density
+
+    out: dict[tuple[int, ...], float] = {}
+    for i in shared:
+        dens = fit_start_density([recordings[j] for j in camera[i] if j != i])
+        if dens is None:
+            continue
+        upd = cfg.model_copy(update={"seen_starts": ((prints[i], encode_density(dens)),)})
+        for s in seeds:
+            k, d = _score(model, tests[i], int(s), upd)
+            k0, d0 = first[(i, int(s))]
+            out[(i, int(s))] = _relative([k0, k], [d0, d])[1]
+            say(f"{tests[i].name} (seed {s}): + its camera's start density: Kinem. {k:.3f} DTW {d:.3f}")
+    return out
+
+
+def _halves_rows(model: CrowdES, recordings: Sequence[Any], prints: list[str], lone: list[int], cfg: Any,
+                 seeds: Sequence[int], eval_fps: float | None, max_duration_s: float,
+                 say: Callable[[str], None]) -> tuple[dict[tuple[int, ...], float], dict[tuple[int, ...], float]]:
+    """The density step on cameras with one training recording: each half of the recording (in time) is
+    generated under ``cfg`` and with the start density of the *other* half; rows keyed by
+    (recording, half, seed), relative to ``cfg``'s (2 = as good)."""
+    from crowdes.emitter import fit_start_density
+    from crowdes.training._crowd_smoothing import _Fitted
+
+    without: dict[tuple[int, ...], float] = {}
+    with_st: dict[tuple[int, ...], float] = {}
+    for i in lone:
+        rec = recordings[i]
+        span = rec.tracks.n_frames / rec.tracks.fps
+        if span < 2 * _MIN_HALF_S:
+            continue
+        halves = [rec.slice_time(0.0, span / 2), rec.slice_time(span / 2, span)]
+        for h in (0, 1):
+            dens = fit_start_density([halves[1 - h]])
+            if dens is None:
+                continue
+            t = _Fitted.of(halves[h], eval_fps, max_duration_s)
+            upd = cfg.model_copy(update={"seen_starts": ((prints[i], encode_density(dens)),)})
+            for s in seeds:
+                k0, d0 = _score(model, t, int(s), cfg)
+                k, d = _score(model, t, int(s), upd)
+                without[(i, h, int(s))], with_st[(i, h, int(s))] = _relative([k0, k], [d0, d])
+                say(f"{rec.name} half {h + 1} (seed {s}): Kinem. {k0:.3f} DTW {d0:.3f}; with the other half's "
+                    f"start density: Kinem. {k:.3f} DTW {d:.3f}")
+    return without, with_st
+
+
+def _signatures(prints: list[str], camera: list[list[int]], cameras: list[int]) -> list[str]:
+    """The distinct signatures of the recordings of ``cameras`` (each camera's first recording), sorted."""
+    return sorted({prints[j] for c in cameras for j in camera[c]})
+
+
+def _by_camera(rows: dict[tuple[int, ...], float], camera: list[list[int]]) -> list[int]:
+    """The cameras (first recording of each) with a row in ``rows``."""
+    return sorted({camera[k[0]][0] for k in rows})
+
+
+def _lower(new: dict[tuple[int, ...], float], old: dict[tuple[int, ...], float], camera: list[list[int]],
+           c: int) -> bool:
+    """Whether camera ``c``'s recordings score lower (mean) with ``new`` than with ``old`` on the same rows."""
+    keys = [k for k in new if camera[k[0]][0] == c and k in old]
+    return bool(keys) and float(np.mean([new[k] for k in keys])) < float(np.mean([old[k] for k in keys]))
+
+
+def _camera_scores(tests: list[Any], camera: list[list[int]], old: dict[tuple[int, ...], float],
+                   new: dict[tuple[int, ...], float]) -> dict[str, list[float]]:
+    """``{camera's first recording: [mean before, mean with the step]}`` over the rows the step scored."""
+    out = {}
+    for c in _by_camera(new, camera):
+        keys = [k for k in new if camera[k[0]][0] == c and k in old]
+        out[tests[c].name] = [round(float(np.mean([old[k] for k in keys])), 4),
+                              round(float(np.mean([new[k] for k in keys])), 4)]
+    return out
 
 
 def _score(model: CrowdES, t: Any, seed: int, config: Any) -> tuple[float, float]:

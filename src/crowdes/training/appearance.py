@@ -1,8 +1,8 @@
 """``crowdes train appearance``: fit the power of M_A on the training cameras of a trained pipeline.
 
 The fit (:func:`crowdes.training.fit_appearance_power`) rolls the model out on its training
-recordings and stores ``appearance_power_seen`` and ``seen_scenes`` in the emitter checkpoint's
-config; no weights are touched. Run it before ``crowdes train smoothing`` (the smoothing is fitted
+recordings and stores ``appearance_power_seen``, ``seen_scenes``, ``seen_openings`` and ``seen_starts``
+in the emitter checkpoint's config; no weights are touched. Run it before ``crowdes train smoothing`` (the smoothing is fitted
 on the crowds the emitter makes).
 """
 
@@ -70,8 +70,10 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     scores = ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(out["fit"]["grid"], out["fit"]["scores"], strict=True))
     ops = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["openings_scores"].items())
+    sts = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["starts_scores"].items())
     print(f"M_A power of {args.model} on its cameras with 2+ training recordings ({len(out['seen_scenes'])} "
           f"scene signatures): {out['power_seen']:g} (scores {scores}); their own opening shares "
-          f"({ops or 'none'}): kept on {len(out['seen_openings'])} signatures ({time.perf_counter() - t0:.0f} s)",
+          f"({ops or 'none'}): kept on {len(out['seen_openings'])} signatures; their own start densities "
+          f"({sts or 'none'}): kept on {len(out['seen_starts'])} ({time.perf_counter() - t0:.0f} s)",
           file=sys.stdout)
     return 0
