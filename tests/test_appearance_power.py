@@ -59,7 +59,7 @@ def test_signatures_tell_cameras_apart(shipped: CrowdES, recs: dict[str, object]
 
 def test_the_power_applies_on_seen_cameras_only(shipped: CrowdES, recs: dict[str, object]) -> None:
     em = Emitter.from_pretrained(CrowdES.default_path() / "emitter")
-    em.config = em.config.model_copy(update={"appearance_power_seen": None, "seen_scenes": ()})
+    em.config = em.config.model_copy(update={"appearance_power_seen": None, "seen_scenes": (), "seen_starts": ()})
     zara = recs["crowds_zara02"].scene  # type: ignore[attr-defined]
     eth = recs["seq_eth"].scene  # type: ignore[attr-defined]
     before = em.layout(zara)
@@ -85,7 +85,8 @@ def test_a_higher_power_moves_starts_to_where_people_appear(recs: dict[str, obje
         model = CrowdES.from_pretrained()
         em = model.emitter
         em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": p,
-                                                 "seen_scenes": (_sig(em, rec),), "seen_openings": ()})
+                                                 "seen_scenes": (_sig(em, rec),), "seen_openings": (),
+                                                 "seen_starts": ()})
         sc = model.rollout(rec.scene, 120.0, None, seed=3, fps=2.5).to_scenario()  # type: ignore[attr-defined]
         shares[p] = opening_shares(sc, rec.scene, radius_m=1.0).start  # type: ignore[attr-defined]
     assert shares[8.0] >= shares[1.0] + 0.2, shares
@@ -96,7 +97,8 @@ def test_a_camera_opening_target_moves_its_starts_and_ends_there(recs: dict[str,
     rec, other = recs["crowds_zara01"], recs["seq_hotel"]
     model = CrowdES.from_pretrained()
     em = model.emitter
-    em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": None, "seen_openings": ()})
+    em.config = em.config.model_copy(update={"opening_snap": 0.0, "appearance_power_seen": None, "seen_openings": (),
+                                             "seen_starts": ()})
     before = opening_shares(model.rollout(rec.scene, 120.0, None, seed=1, fps=2.5).to_scenario(),  # type: ignore[attr-defined]
                             rec.scene, radius_m=1.0)  # type: ignore[attr-defined]
     em.config = em.config.model_copy(update={"seen_openings": ((_sig(em, rec), 0.97, 0.97),)})
@@ -202,6 +204,13 @@ def test_the_shipped_power_is_the_fit_of_the_training_command(shipped: CrowdES, 
     target = {n: em.layout(em.walking_scene(r.scene)).opening_target for n, r in recs.items()}  # type: ignore[attr-defined]
     assert (target["crowds_zara02"] is not None) == ("crowds_zara01" in kept)
     assert target["seq_eth"] is None and target["seq_hotel"] is None
+    # 0.11.0: the cameras whose own start density scored lower keep it (ETH and HOTEL by their halves)
+    dense = {n for n, (a, b) in fit["starts_scores"].items() if b < a}
+    has = {n: em.layout(em.walking_scene(r.scene)).start_density is not None for n, r in recs.items()}  # type: ignore[attr-defined]
+    assert has["crowds_zara02"] == has["crowds_zara03"] == ("crowds_zara01" in dense)
+    assert has["seq_eth"] == ("seq_eth" in dense) and has["seq_hotel"] == ("seq_hotel" in dense)
+    assert has["students001"] == ("students001" in dense)
+    assert set(fit["starts_scores"]) == {"crowds_zara01", "students001", "seq_eth", "seq_hotel"}
 
 
 def test_a_moved_end_keeps_the_trips_direction() -> None:
