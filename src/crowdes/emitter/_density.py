@@ -105,7 +105,9 @@ def fit_start_density(recordings: Any, *, blur_cells: float = 1.0) -> FloatArray
     if not (isinstance(blur_cells, (int, float)) and np.isfinite(blur_cells) and blur_cells >= 0):
         raise ValidationError(f"fit_start_density: blur_cells must be a number >= 0, got {blur_cells!r}")
     total = np.zeros((DENSITY_CELLS, DENSITY_CELLS))
-    for rec in recordings:
+    for i, rec in enumerate(recordings):
+        if not (hasattr(rec, "scene") and hasattr(rec, "tracks")):
+            raise ValidationError(f"fit_start_density: recording {i} ({type(rec).__name__}) has no scene and tracks")
         h = _start_counts(rec.scene, rec.tracks)
         if h.sum() > 0:
             total += h / h.sum()
