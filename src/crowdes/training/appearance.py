@@ -64,16 +64,16 @@ def register_train(sub: Any) -> None:
 def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     out = fit_model_appearance(args.model, max_duration_s=args.max_duration, **fit_cli_kwargs(args, "appearance"))
+    sts = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["starts_scores"].items())
+    dens = (f"the cameras' own start densities ({sts or 'none scored'}): kept on {len(out['seen_starts'])} "
+            f"signatures ({time.perf_counter() - t0:.0f} s)")
     if not out["fit"]["recordings"]:
         print(f"M_A power of {args.model}: no camera with two or more training recordings, every scene keeps "
-              f"M_A as it is ({time.perf_counter() - t0:.0f} s)", file=sys.stdout)
+              f"M_A's power {out['power_seen']:g}; {dens}", file=sys.stdout)
         return 0
     scores = ", ".join(f"{g:g}: {v:.3f}" for g, v in zip(out["fit"]["grid"], out["fit"]["scores"], strict=True))
     ops = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["openings_scores"].items())
-    sts = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["starts_scores"].items())
     print(f"M_A power of {args.model} on its cameras with 2+ training recordings ({len(out['seen_scenes'])} "
           f"scene signatures): {out['power_seen']:g} (scores {scores}); their own opening shares "
-          f"({ops or 'none'}): kept on {len(out['seen_openings'])} signatures; their own start densities "
-          f"({sts or 'none'}): kept on {len(out['seen_starts'])} ({time.perf_counter() - t0:.0f} s)",
-          file=sys.stdout)
+          f"({ops or 'none'}): kept on {len(out['seen_openings'])} signatures; {dens}", file=sys.stdout)
     return 0
