@@ -121,6 +121,36 @@ def test_old_import_paths_still_work() -> None:
     assert format_table is crowdes.benchmark.format_table and callable(register)
 
 
+def test_an_appearance_fit_from_before_the_start_densities_is_refitted(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A split emitter fitted by 0.10.0 (no ``starts_scores``) gets the 0.11.0 fit, then its smoothing, when
+    training is allowed; without, it is used as it is and a log line says so."""
+    import shutil
+
+    shutil.copytree(CrowdES.default_path(), tmp_path / "zara1")
+    em = crowdes.emitter.Emitter.from_pretrained(tmp_path / "zara1" / "emitter")
+    em.training_info["appearance_fit"].pop("starts_scores")
+    em.save_pretrained(tmp_path / "zara1" / "emitter")
+    calls: list[str] = []
+
+    def fake_appearance(model_dir: Path, **kw: Any) -> dict[str, Any]:
+        calls.append("appearance")
+        e = crowdes.emitter.Emitter.from_pretrained(Path(model_dir) / "emitter")
+        e.training_info["appearance_fit"]["starts_scores"] = {}
+        e.save_pretrained(Path(model_dir) / "emitter")
+        return {}
+
+    monkeypatch.setattr(crowdes.training, "fit_model_appearance", fake_appearance)
+    monkeypatch.setattr(crowdes.training, "fit_model_smoothing", lambda *a, **k: calls.append("smoothing") or {})
+    lines: list[str] = []
+    load_split_model("zara1", tmp_path, data_dir="data", train_missing=False, log=lines.append)
+    assert calls == [] and any("without the start densities" in ln for ln in lines)
+    load_split_model("zara1", tmp_path, data_dir="data")
+    assert calls == ["appearance", "smoothing"]
+    load_split_model("zara1", tmp_path, data_dir="data")  # fitted now: nothing more
+    assert calls == ["appearance", "smoothing"]
+
+
 def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """load_split_model trains through crowdes.training with exactly the settings that the argv of
@@ -143,7 +173,7 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     def fake_appearance(model_dir: Path, **kw: Any) -> dict[str, Any]:
         calls["appearance"] = {"model": model_dir, **kw}
         em = crowdes.emitter.Emitter.from_pretrained(Path(model_dir) / "emitter")
-        em.training_info["appearance_fit"] = {}
+        em.training_info["appearance_fit"] = {"starts_scores": {}}
         em.config = em.config.model_copy(update={"appearance_power_seen": 3.0})
         em.save_pretrained(Path(model_dir) / "emitter")
         return {}

@@ -69,7 +69,7 @@ def test_the_density_is_where_real_people_appear(recs: dict[str, object]) -> Non
     assert fit_start_density([empty]) is None
     with pytest.raises(ValidationError, match="blur_cells"):
         fit_start_density([rec], blur_cells=-1.0)
-    with pytest.raises(ValidationError, match="recording 1 .* no scene and tracks"):
+    with pytest.raises(ValidationError, match=r"recording 1 .* no scene and tracks"):
         fit_start_density([rec, "not a recording"])
 
 
