@@ -130,13 +130,14 @@ def test_an_appearance_fit_from_before_the_start_densities_is_refitted(
     shutil.copytree(CrowdES.default_path(), tmp_path / "zara1")
     em = crowdes.emitter.Emitter.from_pretrained(tmp_path / "zara1" / "emitter")
     em.training_info["appearance_fit"].pop("starts_scores")
+    em.training_info["appearance_fit"].pop("population_scores", None)
     em.save_pretrained(tmp_path / "zara1" / "emitter")
     calls: list[str] = []
 
     def fake_appearance(model_dir: Path, **kw: Any) -> dict[str, Any]:
         calls.append("appearance")
         e = crowdes.emitter.Emitter.from_pretrained(Path(model_dir) / "emitter")
-        e.training_info["appearance_fit"]["starts_scores"] = {}
+        e.training_info["appearance_fit"].update(starts_scores={}, population_scores={})
         e.save_pretrained(Path(model_dir) / "emitter")
         return {}
 
@@ -173,7 +174,7 @@ def test_missing_checkpoints_are_trained_with_the_documented_commands_settings(
     def fake_appearance(model_dir: Path, **kw: Any) -> dict[str, Any]:
         calls["appearance"] = {"model": model_dir, **kw}
         em = crowdes.emitter.Emitter.from_pretrained(Path(model_dir) / "emitter")
-        em.training_info["appearance_fit"] = {"starts_scores": {}}
+        em.training_info["appearance_fit"] = {"starts_scores": {}, "population_scores": {}}
         em.config = em.config.model_copy(update={"appearance_power_seen": 3.0})
         em.save_pretrained(Path(model_dir) / "emitter")
         return {}

@@ -188,16 +188,16 @@ def load_split_model(
 def _fit_appearance(root: Path, split: str, data_dir: Any, device: str, argv: list[str], train_missing: bool,
                     say: Callable[[str], None]) -> bool:
     """Fit the split emitter's M_A power where its checkpoint has none, or one from before the start
-    densities (0.11.0), and training is allowed: True if fitted."""
+    densities and recent levels (0.11.0), and training is allowed: True if fitted."""
     from crowdes.emitter import Emitter
 
     d = root / split / "emitter"
     em = Emitter.from_pretrained(d)  # one read: its fit record and, without one, its power
     fit = em.training_info.get("appearance_fit")
-    if isinstance(fit, dict) and "starts_scores" in fit:
+    if isinstance(fit, dict) and "population_scores" in fit:
         return False
     if not train_missing:
-        what = "no appearance fit" if fit is None else "an appearance fit without the start densities"
+        what = "no appearance fit" if fit is None else "an appearance fit without the start densities / recent levels"
         say(f"{d}: {what} (crowdes {' '.join(argv)}); used as it is")
         return False
     from crowdes.training import fit_model_appearance

@@ -44,6 +44,7 @@ from crowdes.emitter._groups import snap_beside
 from crowdes.emitter._layout import Layout, same_scene, scene_fingerprint
 from crowdes.emitter._openings import fit_opening_fraction
 from crowdes.emitter._population import PopulationState, block_length, next_quantile
+from crowdes.emitter._recency import RECENCY_FRACTIONS, count_series, fit_recent_population
 from crowdes.emitter._sampling import Sampler
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "BACKBONES",
     "CHECKPOINT_VERSION",
     "DENSITY_CELLS",
+    "RECENCY_FRACTIONS",
     "CurrentCrowd",
     "Emitter",
     "EmitterConfig",
@@ -62,10 +64,12 @@ __all__ = [
     "block_length",
     "blur_normalise",
     "cell_areas",
+    "count_series",
     "decode_density",
     "encode_density",
     "fit_class_walk_ratio",
     "fit_opening_fraction",
+    "fit_recent_population",
     "fit_start_density",
     "global_condition",
     "next_quantile",

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 from pydantic import ConfigDict, Field, field_validator
 
 from crowdes._model import Record
@@ -132,6 +133,11 @@ class EmitterConfig(Record):
             :data:`~crowdes.emitter.DENSITY_CELLS` squared cells of two hex digits), which that camera's
             start proposals and guidance weights follow instead of M_A; stored by
             :func:`crowdes.training.fit_appearance_power` where it scored better; () = none.
+        seen_population: ``(signature, P)`` per camera whose one long training recording forecast its
+            own last stretch better from the stretch before it than from all of it
+            (:func:`~crowdes.emitter.fit_recent_population`): the count histogram (agents 0..K-1) of
+            that recording's last stretch, which replaces the layout net's P on that camera's scenes
+            (a user's population still overrides it); () = none.
         class_min_ratio: On a scene with known semantics, walkable classes whose
             ``class_walk_ratio`` is below this are not walked on (paths, starts and ends
             keep to the preferred ground, unless that would leave less than a quarter of
@@ -164,6 +170,7 @@ class EmitterConfig(Record):
     seen_scenes: tuple[str, ...] = Field(default=(), max_length=4096)
     seen_openings: tuple[tuple[str, float, float], ...] = Field(default=(), max_length=4096)
     seen_starts: tuple[tuple[str, str], ...] = Field(default=(), max_length=4096)
+    seen_population: tuple[tuple[str, tuple[float, ...]], ...] = Field(default=(), max_length=4096)
 
     @field_validator("opening_fraction")
     @classmethod
@@ -190,6 +197,17 @@ class EmitterConfig(Record):
                 decode_density(text)
             except ValidationError as e:
                 raise ValueError(f"seen_starts: {e} (camera {sig[:20]!r})") from None
+        return v
+
+    @field_validator("seen_population")
+    @classmethod
+    def _check_seen_population(cls, v: tuple[tuple[str, tuple[float, ...]], ...]
+                               ) -> tuple[tuple[str, tuple[float, ...]], ...]:
+        for sig, probs in v:
+            p = np.asarray(probs, dtype=np.float64)
+            if p.size < 2 or not np.all(np.isfinite(p)) or (p < 0).any() or p.sum() <= 0:
+                raise ValueError(f"seen_population: P must be 2+ finite values >= 0, not all 0, got "
+                                 f"{list(p[:8])} for camera {sig[:20]!r}")
         return v
 
     @field_validator("population_block")

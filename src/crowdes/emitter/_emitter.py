@@ -278,7 +278,9 @@ class Emitter:
             assert scene.walkable is not None  # checked by scene_input_maps
             navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
         ext = scene_extent_m(scene)
-        power, target, density = camera_settings(scene_fingerprint(maps_in, ext), self.config)
+        power, target, density, recent = camera_settings(scene_fingerprint(maps_in, ext), self.config)
+        if recent is not None:  # the camera's recent crowd level (EmitterConfig.seen_population)
+            probs = recent
         lay = Layout(
             scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
             cell_area_m2=areas, navmesh=navmesh, extent_m=ext, proposal_power=power, opening_target=target,

@@ -22,6 +22,7 @@ __all__ = [
     "appearance_at",
     "appearance_weights",
     "camera_density",
+    "camera_population",
     "camera_settings",
     "island_fix",
     "opening_target",
@@ -266,8 +267,28 @@ def camera_density(fingerprint: str, seen: tuple[tuple[str, str], ...]) -> Float
     return None
 
 
-def camera_settings(fingerprint: str, config: Any) -> tuple[float, tuple[float, float] | None, FloatArray | None]:
-    """``(proposal power, opening target, start density)`` of a scene with this signature under an ``EmitterConfig``."""
+def camera_population(fingerprint: str, seen: tuple[tuple[str, tuple[float, ...]], ...]) -> FloatArray | None:
+    """The stored recent P (``EmitterConfig.seen_population``) of the scene's camera, normalised, or None.
+
+    Example:
+        >>> m = np.zeros((9, 32, 32)); m[0, 8:24] = 1.0
+        >>> sig = scene_fingerprint(m, (10.0, 8.0))
+        >>> camera_population(sig, ((sig, (1.0, 3.0)),)).tolist(), camera_population(sig, ())
+        ([0.25, 0.75], None)
+    """
+    for sig, probs in seen:
+        if same_scene(fingerprint, sig):
+            p = np.asarray(probs, dtype=np.float64)
+            out: FloatArray = p / p.sum()
+            return out
+    return None
+
+
+def camera_settings(fingerprint: str, config: Any) -> tuple[float, tuple[float, float] | None, FloatArray | None,
+                                                            FloatArray | None]:
+    """``(proposal power, opening target, start density, recent P)`` of a scene with this signature under an
+    ``EmitterConfig``."""
     power = proposal_power(fingerprint, power=config.appearance_power, power_seen=config.appearance_power_seen,
                            seen=config.seen_scenes)
-    return power, opening_target(fingerprint, config.seen_openings), camera_density(fingerprint, config.seen_starts)
+    return (power, opening_target(fingerprint, config.seen_openings), camera_density(fingerprint, config.seen_starts),
+            camera_population(fingerprint, config.seen_population))

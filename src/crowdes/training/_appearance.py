@@ -101,7 +101,8 @@ def fit_appearance_power(
     # net learned where people come and go from more than one crowd
     shared = [i for i in range(len(tests)) if len(camera[i]) > 1]
     seen = tuple(sorted({prints[i] for i in shared}))
-    base = em.config.model_copy(update={"seen_scenes": seen, "seen_openings": (), "seen_starts": ()})
+    base = em.config.model_copy(update={"seen_scenes": seen, "seen_openings": (), "seen_starts": (),
+                                        "seen_population": ()})
     try:
         rows, first = _power_rows(model, tests, shared, base, powers, seeds, say)
         every = [r for rs in rows.values() for r in rs]
@@ -119,7 +120,7 @@ def fit_appearance_power(
     finally:
         em.config = base
     em.config = chosen.model_copy(update={"seen_starts": seen_starts})
-    return {
+    return _with_population(em, recordings, prints, camera, {
         "power_seen": best, "seen_scenes": list(seen), "seen_openings": [list(o) for o in openings],
         "seen_starts": [list(o) for o in seen_starts],
         "fit": {"grid": powers, "scores": [round(float(v), 4) for v in mean],
@@ -128,7 +129,32 @@ def fit_appearance_power(
                 "starts_scores": _camera_scores(tests, camera, now, with_st),
                 "recordings": [tests[i].name for i in shared], "seeds": [int(s) for s in seeds],
                 "eval_fps": "native" if eval_fps is None else float(eval_fps), "max_duration_s": float(max_duration_s)},
-    }
+    })
+
+
+def _with_population(em: Any, recordings: Sequence[Any], prints: list[str], camera: list[list[int]],
+                     out: dict[str, Any]) -> dict[str, Any]:
+    """The recent-level step: each camera with ONE training recording long enough for
+    :func:`~crowdes.emitter.fit_recent_population` gets its last stretch's P where that forecast its own
+    held-out end better; stored in ``seen_population`` (on ``em.config`` and in ``out``), the scores in
+    ``out["fit"]["population_scores"]``."""
+    from crowdes.emitter import fit_recent_population
+
+    seen: list[tuple[str, tuple[float, ...]]] = []
+    scores: dict[str, Any] = {}
+    for i, rec in enumerate(recordings):
+        if len(camera[i]) != 1:
+            continue
+        k = int(em.layout(em.walking_scene(rec.scene)).population_probs.size)
+        probs, record = fit_recent_population(rec.tracks, k=k)
+        if record["scores"]:
+            scores[str(rec.name)] = record
+        if probs is not None:
+            seen.append((prints[i], tuple(round(float(v), 6) for v in probs)))
+    em.config = em.config.model_copy(update={"seen_population": tuple(seen)})
+    out["seen_population"] = [[sig, list(p)] for sig, p in seen]
+    out["fit"]["population_scores"] = scores
+    return out
 
 
 def _power_rows(model: CrowdES, tests: list[Any], shared: list[int], base: Any, powers: list[float],
