@@ -65,8 +65,10 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     out = fit_model_appearance(args.model, max_duration_s=args.max_duration, **fit_cli_kwargs(args, "appearance"))
     sts = "; ".join(f"{k}'s camera {a:.3f} -> {b:.3f}" for k, (a, b) in out["fit"]["starts_scores"].items())
+    pops = "; ".join(f"{k} {r['fraction'] or 'none'}" for k, r in out["fit"]["population_scores"].items())
     dens = (f"the cameras' own start densities ({sts or 'none scored'}): kept on {len(out['seen_starts'])} "
-            f"signatures ({time.perf_counter() - t0:.0f} s)")
+            f"signatures; their recent crowd level ({pops or 'none scored'}): kept on "
+            f"{len(out['seen_population'])} ({time.perf_counter() - t0:.0f} s)")
     if not out["fit"]["recordings"]:
         print(f"M_A power of {args.model}: no camera with two or more training recordings, every scene keeps "
               f"M_A's power {out['power_seen']:g}; {dens}", file=sys.stdout)
