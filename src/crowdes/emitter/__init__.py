@@ -10,7 +10,7 @@ Modules: ``_config`` (records, constants), ``_features`` (scene input maps and
 other network inputs), ``_layout`` (:class:`Layout`), ``_population`` (the
 target chain and its blocks), ``_groups`` (groups walking together),
 ``_crowd`` (:class:`CurrentCrowd`), ``_openings`` (starts and ends at the
-scene's openings), ``_density`` (a trained camera's own density of starts), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,
+scene's openings), ``_density`` (a trained camera's own density of starts), ``_recency`` (its recent crowd level), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,
 raw vectors -> agents), ``_emitter`` (:class:`Emitter`).
 """
 
