@@ -7,7 +7,8 @@ diffusion model, stepped by a scheduler (:class:`Sampler`; injectable).
 :class:`CurrentCrowd` is the crowd in the scene when a window starts.
 
 Modules: ``_config`` (records, constants), ``_features`` (scene input maps and
-other network inputs), ``_layout`` (:class:`Layout`), ``_population`` (the
+other network inputs), ``_layout`` (:class:`Layout`), ``_predict`` (a scene's layout from the
+layout net and its camera's settings), ``_population`` (the
 target chain and its blocks), ``_groups`` (groups walking together),
 ``_crowd`` (:class:`CurrentCrowd`), ``_openings`` (starts and ends at the
 scene's openings), ``_density`` (a trained camera's own density of starts), ``_recency`` (its recent crowd level), ``_classes`` (the semantic classes people walk on), ``_sampling`` (sampler interface, draws,

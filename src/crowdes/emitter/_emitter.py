@@ -38,15 +38,12 @@ from crowdes.emitter._classes import walking_scene
 from crowdes.emitter._config import CHECKPOINT_VERSION, EmitterConfig, EmitterStats, SamplingOptions
 from crowdes.emitter._crowd import CurrentCrowd
 from crowdes.emitter._features import (
-    cell_areas,
     global_condition,
     positions_map,
-    scene_extent_m,
-    scene_input_maps,
     world_to_uv,
 )
 from crowdes.emitter._groups import expand_groups, group_ids, group_sizes
-from crowdes.emitter._layout import Layout, appearance_weights, camera_settings, scene_fingerprint
+from crowdes.emitter._layout import Layout, appearance_weights
 from crowdes.emitter._openings import snap_to_openings
 from crowdes.emitter._population import (
     PopulationState,
@@ -56,6 +53,7 @@ from crowdes.emitter._population import (
     paper_count,
     update_leave_fraction,
 )
+from crowdes.emitter._predict import predict_layout
 from crowdes.emitter._sampling import (
     Sampler,
     guided_pick,
@@ -63,7 +61,7 @@ from crowdes.emitter._sampling import (
     sample_ablation,
     sample_cells,
 )
-from crowdes.errors import CheckpointError, SceneError, ValidationError
+from crowdes.errors import CheckpointError, ValidationError
 from crowdes.models.cvae import AgentCVAE, CVAEPipeline
 from crowdes.models.denoiser import AgentDenoiser, DenoiserConfig
 from crowdes.models.layout import LayoutNet, LayoutNetConfig
@@ -262,33 +260,9 @@ class Emitter:
         cached = self._layouts.get(scene)
         if cached is not None:
             return cached
-        r = self.layout_net.config.resolution
-        maps_in = scene_input_maps(scene, r)
-        areas = cell_areas(scene, r)
-        walk_m2 = float((areas * maps_in[0]).sum())
-        if walk_m2 <= 0:
-            raise SceneError(f"scene {scene.name or ''!s} has no walkable area")
-        scal = LayoutNet.scene_scalars(walk_m2, float(areas.sum()))[None].to(self.device)
-        x = torch.from_numpy(maps_in.astype(np.float32))[None].to(self.device)
-        with torch.no_grad():
-            maps, logp = self.layout_net(x, scal)
-        m = torch.sigmoid(maps[0]).cpu().numpy().astype(np.float64)
-        probs = logp[0].exp().cpu().numpy().astype(np.float64)
-        if navmesh is None:
-            assert scene.walkable is not None  # checked by scene_input_maps
-            navmesh = NavMesh.from_mask(scene.walkable, homography=scene.homography)
-        ext = scene_extent_m(scene)
-        power, target, density, recent = camera_settings(scene_fingerprint(maps_in, ext), self.config)
-        if recent is not None:  # the camera's recent crowd level (EmitterConfig.seen_population)
-            probs = recent
-        lay = Layout(
-            scene_maps=maps_in, appearance=m[0], population_map=m[1], population_probs=probs / probs.sum(),
-            cell_area_m2=areas, navmesh=navmesh, extent_m=ext, proposal_power=power, opening_target=target,
-            start_density=density,
-        )
+        lay = predict_layout(self.layout_net, scene, self.config, device=self.device, navmesh=navmesh)
         self._layouts[scene] = lay
         return lay
-
 
     def walking_scene(self, scene: Scene) -> Scene:
         """``scene`` restricted to the semantic classes people walk on (``config.class_walk_ratio`` below
