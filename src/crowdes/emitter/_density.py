@@ -26,6 +26,7 @@ from scipy.ndimage import gaussian_filter
 from crowdes._types import FloatArray
 from crowdes.emitter._features import world_to_uv
 from crowdes.errors import ValidationError
+from crowdes.scenario import inner_endpoints
 
 __all__ = ["DENSITY_CELLS", "decode_density", "encode_density", "fit_start_density", "resample_density"]
 
@@ -123,13 +124,8 @@ def _start_counts(scene: Any, tracks: Any) -> FloatArray:
     """(DENSITY_CELLS, DENSITY_CELLS) counts of one recording's inner starts and ends."""
     if tracks.coords != "world":
         tracks = tracks.to_world(scene)
-    f = tracks.frame
     h = np.zeros((DENSITY_CELLS, DENSITY_CELLS))
-    if f.size == 0:
-        return h
-    first, last = tracks.agent_bounds
-    xy = np.column_stack([tracks.x, tracks.y])
-    pts = np.concatenate([xy[first[f[first] > f.min()]], xy[last[f[last - 1] < f.max()] - 1]])
+    pts = np.concatenate(inner_endpoints(tracks))  # the rule opening_shares counts by
     if pts.shape[0] == 0:
         return h
     uv = world_to_uv(scene, pts)

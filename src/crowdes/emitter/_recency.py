@@ -18,6 +18,7 @@ import numpy as np
 
 from crowdes._types import FloatArray, IntArray
 from crowdes.errors import ValidationError
+from crowdes.metrics import emd_1d, quadrat_series
 
 __all__ = ["RECENCY_FRACTIONS", "RECENCY_MARGIN", "RECENCY_MIN_GAIN", "RECENCY_MIN_WINDOW_S", "count_series", "fit_recent_population"]
 
@@ -36,8 +37,8 @@ RECENCY_MIN_WINDOW_S = 300.0
 
 
 def count_series(tracks: Any) -> IntArray:
-    """(T,) agents present once per second (frames ``0, step, 2 step, ...``, ``step = round(fps)``), as the
-    scene-level metrics sample them.
+    """(T,) agents present once per second, sampled as the scene-level metrics sample them
+    (:func:`crowdes.metrics.quadrat_series`: frames ``0, step, 2 step, ...``, ``step = round(fps)``).
 
     Example:
         >>> from crowdes.scenario import CrowdScenario
@@ -45,12 +46,11 @@ def count_series(tracks: Any) -> IntArray:
         >>> count_series(tr).tolist()
         [1, 2]
     """
-    n = int(tracks.n_frames)
     step = max(round(float(tracks.fps)), 1)
-    frames = np.arange(0, n, step)
     f = np.asarray(tracks.frame, dtype=np.int64)
-    on = f[(f % step == 0) & (f < n)] // step
-    out: IntArray = np.bincount(on, minlength=frames.size)[: frames.size]
+    zeros = np.zeros(f.size)
+    out: IntArray = quadrat_series(f, zeros, zeros, np.zeros(f.size, dtype=np.int64), length=int(tracks.n_frames),
+                                   step=step, bounds=(0.0, 1.0, 0.0, 1.0), grid=1).counts
     return out
 
 
@@ -58,11 +58,6 @@ def _histogram(counts: IntArray, k: int) -> FloatArray:
     h = np.bincount(np.minimum(counts, k - 1), minlength=k).astype(np.float64)
     out: FloatArray = h / max(h.sum(), 1.0)
     return out
-
-
-def _emd(a: FloatArray, b: FloatArray) -> float:
-    """1-D EMD (agents) between two histograms on 0..K-1."""
-    return float(np.abs(np.cumsum(a) - np.cumsum(b)).sum())
 
 
 def fit_recent_population(
@@ -116,9 +111,10 @@ def fit_recent_population(
         w = int(span * f)
         if w < min_window_s or 2 * w >= span:
             continue
-        held = _histogram(counts[span - w:], int(k))
-        recent = _emd(_histogram(counts[span - 2 * w: span - w], int(k)), held)
-        whole = _emd(_histogram(counts[: span - w], int(k)), held)
+        capped = np.minimum(counts, int(k) - 1)  # P's last bin holds every larger count
+        held = capped[span - w:]
+        recent = emd_1d(capped[span - 2 * w: span - w], held)
+        whole = emd_1d(capped[: span - w], held)
         scores[f"{f:g}"] = [round(recent, 4), round(whole, 4)]
         gain_needed = RECENCY_MIN_GAIN * max(float(counts[span - w:].mean()), 1.0)
         if recent <= RECENCY_MARGIN * whole and whole - recent >= gain_needed and (best is None or recent < best[1]):

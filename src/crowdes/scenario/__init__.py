@@ -7,7 +7,8 @@
   output tracks at least a minimum distance apart at every frame.
 * :func:`annotation_interval`, :func:`emulate_annotation` -- the key spacing of hand-annotated
   tracks, and generated tracks passed through the same annotation (keys, click noise, lines).
-* :func:`opening_shares` -- how many agents appear / vanish near the scene's openings.
+* :func:`opening_shares` -- how many agents appear / vanish near the scene's openings
+  (:func:`inner_endpoints`: where the agents that appear / vanish inside a recording do).
 """
 
 from crowdes.scenario._annotation import (
@@ -15,7 +16,7 @@ from crowdes.scenario._annotation import (
     annotation_interval,
     emulate_annotation,
 )
-from crowdes.scenario._openings import OpeningShares, opening_shares
+from crowdes.scenario._openings import OpeningShares, inner_endpoints, opening_shares
 from crowdes.scenario._scenario import (
     MAX_RESAMPLE_ROWS,
     REQUIRED_COLUMNS,
@@ -37,6 +38,7 @@ __all__ = [
     "agent_params_from_tracks",
     "annotation_interval",
     "emulate_annotation",
+    "inner_endpoints",
     "opening_shares",
     "separate_tracks",
     "smooth_tracks",
