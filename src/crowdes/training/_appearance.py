@@ -221,7 +221,7 @@ def _starts_step(model: CrowdES, recordings: Sequence[Any], tests: list[Any], pr
     halves of their recording (:func:`_halves_rows`). A camera keeps the density of all its recordings
     where its rows score lower with it.
     """
-    from crowdes.emitter import fit_start_density, same_scene
+    from crowdes.emitter import fit_start_density
 
     shared = [i for i in range(len(tests)) if len(camera[i]) > 1]
     with_st = _density_rows(model, recordings, tests, prints, camera, shared, cfg, first, seeds, say)
@@ -230,8 +230,7 @@ def _starts_step(model: CrowdES, recordings: Sequence[Any], tests: list[Any], pr
     before = {**now, **lone_now}
     with_st.update(lone_st)
     dense = [c for c in _by_camera(with_st, camera) if _lower(with_st, before, camera, c)]
-    starts = {f: fit_start_density([r for r, g in zip(recordings, prints, strict=True) if same_scene(f, g)])
-              for f in _signatures(prints, camera, dense)}
+    starts = {f: fit_start_density(_camera_recordings(recordings, prints, f)) for f in _signatures(prints, camera, dense)}
     return tuple((f, encode_density(d)) for f, d in starts.items() if d is not None), before, with_st
 
 
@@ -299,11 +298,20 @@ def _by_camera(rows: dict[tuple[int, ...], float], camera: list[list[int]]) -> l
     return sorted({camera[k[0]][0] for k in rows})
 
 
+def _means(new: dict[tuple[int, ...], float], old: dict[tuple[int, ...], float], camera: list[list[int]],
+           c: int) -> tuple[float, float] | None:
+    """Camera ``c``'s mean rows ``(before, with the step)`` over the rows both hold (None: none)."""
+    keys = [k for k in new if camera[k[0]][0] == c and k in old]
+    if not keys:
+        return None
+    return float(np.mean([old[k] for k in keys])), float(np.mean([new[k] for k in keys]))
+
+
 def _lower(new: dict[tuple[int, ...], float], old: dict[tuple[int, ...], float], camera: list[list[int]],
            c: int) -> bool:
     """Whether camera ``c``'s recordings score lower (mean) with ``new`` than with ``old`` on the same rows."""
-    keys = [k for k in new if camera[k[0]][0] == c and k in old]
-    return bool(keys) and float(np.mean([new[k] for k in keys])) < float(np.mean([old[k] for k in keys]))
+    m = _means(new, old, camera, c)
+    return m is not None and m[1] < m[0]
 
 
 def _camera_scores(tests: list[Any], camera: list[list[int]], old: dict[tuple[int, ...], float],
@@ -311,9 +319,9 @@ def _camera_scores(tests: list[Any], camera: list[list[int]], old: dict[tuple[in
     """``{camera's first recording: [mean before, mean with the step]}`` over the rows the step scored."""
     out = {}
     for c in _by_camera(new, camera):
-        keys = [k for k in new if camera[k[0]][0] == c and k in old]
-        out[tests[c].name] = [round(float(np.mean([old[k] for k in keys])), 4),
-                              round(float(np.mean([new[k] for k in keys])), 4)]
+        m = _means(new, old, camera, c)
+        if m is not None:
+            out[tests[c].name] = [round(m[0], 4), round(m[1], 4)]
     return out
 
 
@@ -326,13 +334,19 @@ def _score(model: CrowdES, t: Any, seed: int, config: Any) -> tuple[float, float
     return float(kinematics(sc, t.ref, scene=t.scene)), float(dtw_distance(sc, t.ref, scene=t.scene))
 
 
+def _camera_recordings(recordings: Sequence[Any], prints: list[str], sig: str) -> list[Any]:
+    """The training recordings whose scene is the camera with signature ``sig``."""
+    from crowdes.emitter import same_scene
+
+    return [r for r, f in zip(recordings, prints, strict=True) if same_scene(sig, f)]
+
+
 def _camera_shares(recordings: Sequence[Any], prints: list[str], sig: str,
                    radius: float) -> tuple[float, float] | None:
     """The opening shares of all the training recordings of one camera (None: its scene has no opening)."""
-    from crowdes.emitter import fit_opening_fraction, same_scene
+    from crowdes.emitter import fit_opening_fraction
 
-    return fit_opening_fraction([r for r, f in zip(recordings, prints, strict=True) if same_scene(sig, f)],
-                                radius_m=radius)
+    return fit_opening_fraction(_camera_recordings(recordings, prints, sig), radius_m=radius)
 
 
 def _relative(kin: list[float], dt: list[float]) -> list[float]:
