@@ -33,6 +33,13 @@ def test_data_info_json(data_dir: Path, tmp_path: Path, capsys: pytest.CaptureFi
     assert 10 <= z["max_simultaneous"] <= 40
     assert info["hyang_8"]["agent_types"] == {"pedestrian": 10, "rider": 4, "vehicle": 0}
     assert info["seq_eth"]["native_fps"] == 15.0
+    # trips: zara01's crossings take 12-13 s over 15-16 m and begin and end at the image border; seq_eth's
+    # annotation begins and ends inside the view for most agents
+    assert 11 < z["median_trip_s"] < 14 and 14 < z["median_trip_m"] < 17
+    assert z["opening_start_share"] > 0.95 and z["opening_end_share"] > 0.95
+    e = info["seq_eth"]
+    assert e["opening_start_share"] < 0.4 and e["opening_end_share"] < 0.5
+    assert e["median_trip_m"] / e["median_trip_s"] == pytest.approx(e["median_speed_mps"], rel=0.15)
 
 
 def test_data_export_reproduces_golden_reference(data_dir: Path, golden_dir: Path,

@@ -95,7 +95,8 @@ def _run_info(args: argparse.Namespace) -> int:
         raise DatasetError(f"no recording found under {where} (see docs/datasets.md for the expected layout)")
     rows: dict[str, dict[str, Any]] = {}
     head = (f"{'recording':<16}{'agents':>7}{'frames':>8}{'fps':>5}{'duration_s':>11}"
-            f"{'med_speed':>10}{'max_sim':>8}{'walkable':>9}  types (ped/rider/veh)")
+            f"{'med_speed':>10}{'max_sim':>8}{'walkable':>9}{'trip_s':>8}{'trip_m':>8}{'open_in':>8}{'open_out':>9}"
+            "  types (ped/rider/veh)")
     print(head)
     for n in names:
         rec = load(n, args.data_dir)
@@ -106,7 +107,8 @@ def _run_info(args: argparse.Namespace) -> int:
         t = info["agent_types"]
         print(f"{n:<16}{info['agents']:>7}{info['frames']:>8}{info['native_fps']:>5g}"
               f"{info['duration_s']:>11.1f}{info['median_speed_mps']:>10.3f}"
-              f"{info['max_simultaneous']:>8}{info['walkable_fraction']:>9.4f}  "
+              f"{info['max_simultaneous']:>8}{info['walkable_fraction']:>9.4f}{info['median_trip_s']:>8.1f}"
+              f"{info['median_trip_m']:>8.1f}{info['opening_start_share']:>8.3f}{info['opening_end_share']:>9.3f}  "
               f"{t['pedestrian']}/{t['rider']}/{t['vehicle']}", flush=True)
     if args.json_out:
         # strict JSON: a statistic that does not exist (no moving agent, no map) is null, not NaN
