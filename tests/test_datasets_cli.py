@@ -89,3 +89,24 @@ def test_data_cli_errors_are_one_line(data_dir: Path, tmp_path: Path,
     assert main(["data", "info", "--data-dir", str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert main(["data", "info", "--data-dir", str(data_dir), "--fps", "-1", "seq_eth"]) == 2
+
+
+def test_recording_info_trips_and_openings_without_agents_to_count() -> None:
+    """Agents on screen the whole recording have no inner start or end: the opening shares are NaN (null in
+    --json), the trip statistics still exist; an empty recording has none of them."""
+    from crowdes.datasets import Recording
+    from crowdes.datasets._stats import recording_info
+
+    m = np.zeros((40, 80), bool)
+    m[11:29, :] = True  # a corridor open at both ends, 0.1 m/px
+    scene = Scene.from_walkable(m, meters_per_pixel=0.1, name="corridor")
+    f = np.repeat(np.arange(11), 2)
+    ids = np.tile([0, 1], 11)
+    x = np.where(ids == 0, 1.0 + 0.5 * f, 7.0 - 0.25 * f)
+    tracks = CrowdScenario.from_arrays(ids, f, x, np.full(f.size, 2.0), fps=5.0)
+    info = recording_info(Recording(name="c", dataset="test", scene=scene, tracks=tracks, native_fps=5.0))
+    assert info["median_trip_s"] == pytest.approx(2.0) and info["median_trip_m"] == pytest.approx(3.75)
+    assert np.isnan(info["opening_start_share"]) and np.isnan(info["opening_end_share"])
+    empty = CrowdScenario.from_arrays([], [], [], [], fps=5.0)
+    e = recording_info(Recording(name="e", dataset="test", scene=scene, tracks=empty, native_fps=5.0))
+    assert np.isnan(e["median_trip_s"]) and np.isnan(e["opening_start_share"]) and e["agents"] == 0
