@@ -404,7 +404,8 @@ class Emitter:
             return []
         out = self._sample_agents(scene, layout, cur, n, int(window_start), w, generator, opts, group_size_probs)
         if state is not None and out:
-            update_leave_fraction(state, layout.navmesh, out, (int(window_start) + w) / self.config.fps)
+            update_leave_fraction(state, layout.navmesh, out, (int(window_start) + w) / self.config.fps,
+                                  window_s=w / self.config.fps)
         return out
 
     # --------------------------------------------------------------- internals

@@ -59,15 +59,18 @@ class PopulationState:
     With ``EmitterConfig.population_rule = "feedback"`` (the default) the count
     also subtracts ``FEEDBACK_GAIN`` (0.5) x ``excess``, the integral of the realised error: every window
     adds (the realised count) - (the previous window's target), clipped
-    to +-``excess_cap``. A low target cannot remove agents (the ratchet of
+    (:func:`feedback_update`). A low target cannot remove agents (the ratchet of
     ``max(N_P - N_staying, 0)``); the integral makes up for it by emitting fewer
-    in later windows, so the realised time-average follows P's mean
-    (:func:`feedback_update`).
+    in later windows, so the realised time-average follows P's mean. An over-count
+    drains only as its agents leave, so the integral's upper clip grows with
+    ``stay_windows``, the running mean stay (navmesh trip / pace) of new agents in windows.
 
     Attributes:
         z: The latent Gaussian (None = start a new stream at the next window).
         target: The last target ``N_P`` (agents).
         leave_fraction: Running share ``f`` in [0, 1] of new agents leaving within their window.
+        stay_windows: Running mean stay of new agents (navmesh trip length / pace), in windows
+            (0 = none emitted yet).
         rng: The stream's own generator for ``z``, the block jitter and the rounding.
         quantiles: The quantiles ``u`` in [0, 1) still to use in the current block.
         excess: The integral of (realised - target), agents x windows (feedback rule).
@@ -82,6 +85,7 @@ class PopulationState:
     z: float | None = None
     target: int | None = None
     leave_fraction: float = 0.0
+    stay_windows: float = 0.0
     rng: torch.Generator | None = field(default=None, repr=False)
     quantiles: list[float] = field(default_factory=list, repr=False)
     excess: float = 0.0
@@ -160,6 +164,7 @@ def next_quantile(state: PopulationState, generator: torch.Generator | None, *, 
         state.rng = torch.Generator().manual_seed(seed)
         state.z = None
         state.leave_fraction = 0.0
+        state.stay_windows = 0.0
         state.quantiles = []
         state.excess, state.aimed = 0.0, None
     assert state.rng is not None
@@ -212,9 +217,13 @@ def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -
     cleared) where the caller set it, else ``n_present``.
 
     Called at the start of a window, before its target is drawn. The integral is
-    clipped to +-:data:`FEEDBACK_CAP` x (P's 99th percentile, at least 1 agent), so a target the crowd
-    cannot reach (a full scene, a hook that drops agents) does not wind it up
-    without bound.
+    clipped below at -:data:`FEEDBACK_CAP` x (P's 99th percentile, at least 1 agent), so a target the
+    crowd cannot reach (a full scene, a hook that drops agents) does not wind it up
+    without bound, and above at that times ``max(1, state.stay_windows)``: an over-count
+    (the ratchet: a low target cannot remove agents) drains only as its agents leave,
+    and a clip shorter than their stay forgets part of it, so the realised mean ran
+    above P on maps whose trips last many windows (a 200 m x 120 m street grid, trips
+    of 2-3 min: +27-33 % with the symmetric clip; docs/emitter.md, "Population").
 
     Args:
         state: The stream's state (``excess`` updated in place).
@@ -228,17 +237,24 @@ def feedback_update(state: PopulationState, probs: FloatArray, n_present: int) -
         cdf = np.cumsum(probs)
         cap = FEEDBACK_CAP * max(float(np.searchsorted(cdf, 0.99 * cdf[-1], side="left")), 1.0)
         seen = float(n_present) if state.observed is None else float(state.observed)
-        state.excess = min(max(state.excess + (seen - state.aimed), -cap), cap)
+        state.excess = min(max(state.excess + (seen - state.aimed), -cap), cap * max(1.0, state.stay_windows))
     state.observed = None
     return FEEDBACK_GAIN * state.excess
 
 
 def update_leave_fraction(state: PopulationState, navmesh: NavMesh, agents: Sequence[AgentParams],
-                          t_end: float) -> None:
-    """Fold the share of ``agents`` whose trip (navmesh length / pace) ends before ``t_end`` (s) into ``f``."""
+                          t_end: float, *, window_s: float | None = None) -> None:
+    """Fold the share of ``agents`` whose trip (navmesh length / pace) ends before ``t_end`` (s) into ``f``,
+    and, given the window's length ``window_s`` (s), their mean trip in windows into ``stay_windows``
+    (the first batch of a stream sets it)."""
     st = np.array([a.start for a in agents])
     en = np.array([a.end for a in agents])
     length = navmesh.path_length(st, en, snap=True)
     length = np.where(np.isfinite(length), length, np.linalg.norm(en - st, axis=1))
-    gone = np.array([a.start_time for a in agents]) + length / np.array([a.pace for a in agents]) < t_end
+    trip = length / np.array([a.pace for a in agents])
+    gone = np.array([a.start_time for a in agents]) + trip < t_end
     state.leave_fraction += LEAVE_RATE * (float(gone.mean()) - state.leave_fraction)
+    if window_s is not None and window_s > 0:
+        stay = float(np.mean(trip)) / float(window_s)
+        rate = 1.0 if state.stay_windows <= 0.0 else LEAVE_RATE
+        state.stay_windows += rate * (stay - state.stay_windows)
