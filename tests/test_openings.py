@@ -293,3 +293,20 @@ def test_opening_fraction_validates() -> None:
     for bad in ((1.2, 0.5), (-0.1, 0.5)):
         with pytest.raises(ValueError, match="opening_fraction"):
             EmitterConfig(opening_fraction=bad)
+
+
+def test_a_one_door_room_gets_trips_into_it(model: CrowdES) -> None:
+    """A 5 m x 5 m room whose only opening is a 1 m door: an end is not snapped onto the door its agent came
+    in by (that trip left at once: ~0.9 s agents, 959 in 300 s, the crowd a third under P)."""
+    m = np.zeros((60, 60), bool)
+    m[5:55, 5:55] = True
+    m[25:35, :5] = True
+    s = Scene.from_walkable(m, meters_per_pixel=0.1, name="room")
+    assert len(s.openings()) == 1
+    sc = _generate(model, s, 120.0, seed=0)
+    first, last = sc.agent_bounds
+    inner = (sc.frame[first] > 0) & (sc.frame[last - 1] < sc.frame.max())
+    life = (sc.frame[last - 1] - sc.frame[first])[inner] / sc.fps
+    assert inner.sum() >= 10 and np.median(life) > 3.0, np.median(life)
+    sh = opening_shares(sc, s)
+    assert sh.start >= 0.95 and sh.far_start == 0, sh  # they still come in by the door

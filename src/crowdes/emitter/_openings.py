@@ -157,7 +157,11 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
     move_e = far_e & (u[1] < p_e)
     other = same & (np.arange(len(op))[None, :] != ks_at[:, None])
     ke = _pick(de, other)
-    ke = np.where(ke >= 0, ke, _pick(de, same))
+    # an island with one opening: an end moves onto it only from a start away from it (a trip from the
+    # door to the same door is no trip: it left at once, and a one-door room flickered with ~1-s agents)
+    k_one = _pick(de, same)
+    at_it = op.distances(s_new)[0][rows, np.maximum(k_one, 0)] <= radius_m
+    ke = np.where(ke >= 0, ke, np.where(at_it, -1, k_one))
     qe_k = qe[rows, ke]
     if layout.opening_target is not None:
         ke, qe_k = _ray_exit(op, s_new, e, other, ke, qe_k)
