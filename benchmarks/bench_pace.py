@@ -47,16 +47,17 @@ from crowdes.simulator import annotation_kind
 PARTS = ("kinematics", "travel_velocity", "travel_acceleration", "travel_distance", "travel_time")
 
 
-def median_speed(tracks: Any) -> float:
-    """Median over agents of their mean speed (m/s), as Kinem.'s speed part measures it."""
-    starts, ends = tracks.agent_bounds
-    k = agent_kinematics(tracks.x, tracks.y, tracks.frame, starts, ends, tracks.fps)
-    return float(np.median(k.velocity))
 
 
 def speeds(tracks: Any) -> Any:
+    """(N,) each agent's mean speed (m/s), as Kinem.'s speed part measures it."""
     starts, ends = tracks.agent_bounds
     return agent_kinematics(tracks.x, tracks.y, tracks.frame, starts, ends, tracks.fps).velocity
+
+
+def median_speed(tracks: Any) -> float:
+    """Median over agents of their mean speed (m/s)."""
+    return float(np.median(speeds(tracks)))
 
 
 def cv_scale(model: Any, split: Any) -> str:

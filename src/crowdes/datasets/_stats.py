@@ -8,8 +8,7 @@ import numpy as np
 
 from crowdes.datasets._common import Recording
 from crowdes.params import AgentType
-from crowdes.scenario import CrowdScenario, OpeningShares, opening_shares
-from crowdes.scene import OPENING_RADIUS_M
+from crowdes.scenario import CrowdScenario, opening_shares
 
 __all__ = ["INFO_KEYS", "agent_mean_speeds", "agent_trips", "recording_info"]
 
@@ -70,10 +69,12 @@ def recording_info(rec: Recording) -> dict[str, Any]:
     speeds = length / dur
     starts, _ = tr.agent_bounds
     types = np.bincount(tr.agent_type[starts], minlength=len(AgentType))
-    nan = OpeningShares(start=float("nan"), end=float("nan"), n_start=0, n_end=0, far_start=0, far_end=0,
-                        radius_m=OPENING_RADIUS_M)
-    shares = opening_shares(tr, rec.scene) if tr.n_rows and rec.scene.walkable is not None else nan
-    walk = rec.scene.is_walkable(tr.xy).mean() if tr.n_rows and rec.scene.walkable is not None else float("nan")
+    mapped = bool(tr.n_rows) and rec.scene.walkable is not None
+    walk = rec.scene.is_walkable(tr.xy).mean() if mapped else float("nan")
+    start = end = float("nan")
+    if mapped:
+        sh = opening_shares(tr, rec.scene)
+        start, end = sh.start, sh.end
     return {
         "agents": tr.n_agents,
         "frames": tr.n_frames,
@@ -85,8 +86,8 @@ def recording_info(rec: Recording) -> dict[str, Any]:
         "agent_types": {t.name.lower(): int(types[t.value]) for t in AgentType},
         "median_trip_s": _median(dur),
         "median_trip_m": _median(length),
-        "opening_start_share": round(float(shares.start), 4),
-        "opening_end_share": round(float(shares.end), 4),
+        "opening_start_share": round(float(start), 4),
+        "opening_end_share": round(float(end), 4),
     }
 
 

@@ -153,14 +153,15 @@ def snap_to_openings(scene: Scene, layout: Layout, raw: FloatArray, generator: t
     s_new = s.copy()
     s_new[move_s] = _place(op, inset, ks[move_s], qs_k[move_s])
     # the opening the (new) start is at: an end moved onto an opening avoids it where the island has another
-    ks_at = _pick(op.distances(s_new)[0], same)
+    ds_new = op.distances(s_new)[0]
+    ks_at = _pick(ds_new, same)
     move_e = far_e & (u[1] < p_e)
     other = same & (np.arange(len(op))[None, :] != ks_at[:, None])
     ke = _pick(de, other)
     # an island with one opening: an end moves onto it only from a start away from it (a trip from the
     # door to the same door is no trip: it left at once, and a one-door room flickered with ~1-s agents)
     k_one = _pick(de, same)
-    at_it = op.distances(s_new)[0][rows, np.maximum(k_one, 0)] <= radius_m
+    at_it = ds_new[rows, np.maximum(k_one, 0)] <= radius_m
     ke = np.where(ke >= 0, ke, np.where(at_it, -1, k_one))
     qe_k = qe[rows, ke]
     if layout.opening_target is not None:
